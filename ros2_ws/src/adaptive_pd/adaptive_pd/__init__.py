@@ -1,0 +1,27 @@
+"""Adaptive pole-placement PD position control with Coulomb friction compensation.
+
+The pure control law (no ROS imports): :class:`AdaptivePD`, its parameters and state, and the
+reference :class:`BezierReference`. The rclpy node lives in ``adaptive_pd.node``.
+"""
+
+from .control import (
+    AdaptivePD,
+    AdaptivePDParameters,
+    compensation_sign,
+    ControllerState,
+    EstimateLike,
+    pole_placement_gains,
+    ReferenceLike,
+)
+from .reference import BezierReference
+
+__all__ = [
+    'AdaptivePD',
+    'AdaptivePDParameters',
+    'BezierReference',
+    'ControllerState',
+    'EstimateLike',
+    'ReferenceLike',
+    'compensation_sign',
+    'pole_placement_gains',
+]

@@ -1,0 +1,669 @@
+r"""Adaptive pole-placement PD position control law with Coulomb friction compensation.
+
+Pure Python (``math`` only), no ROS imports: the node adapts it to rclpy, the tests and the
+benchmarks call it directly with synthetic time.
+
+Model (paper eq. 4, scaled form):
+
+.. math:: \ddot\theta + B \dot\theta + \mu\,\mathrm{sign}(\dot\theta) = A V,
+
+with the amplifier voltage :math:`V` in V clamped to :math:`\pm` ``voltage_limit``,
+:math:`A` in rad/(V s^2), :math:`B` in 1/s and :math:`\mu` in rad/s^2. The paper's motor has
+A = 61.13, B = 15.15, mu = 34.74.
+"""
+
+from dataclasses import dataclass, replace
+import math
+from typing import Callable, Optional, Protocol
+
+from .reference import BezierReference
+
+__all__ = [
+    'AdaptivePD',
+    'AdaptivePDParameters',
+    'ControllerState',
+    'EstimateLike',
+    'ReferenceLike',
+    'compensation_sign',
+    'pole_placement_gains',
+]
+
+ReferenceLike = Callable[[float], tuple[float, float]]
+"""A position reference: ``t`` in s -> ``(theta*, theta*')`` in rad and rad/s."""
+
+
+class EstimateLike(Protocol):
+    """What :meth:`AdaptivePD.update` reads from the estimator's latest output.
+
+    Any object with these attributes fits (a frozen dataclass, a message wrapper, ...).
+    Only ``acceleration`` is not used by the law; it is part of the estimator's output.
+    """
+
+    @property
+    def A(self) -> float:
+        """Estimated input gain A, rad/(V s^2)."""
+        ...
+
+    @property
+    def B(self) -> float:
+        """Estimated viscous coefficient B, 1/s."""
+        ...
+
+    @property
+    def mu(self) -> float:
+        """Estimated scaled Coulomb friction mu, rad/s^2."""
+        ...
+
+    @property
+    def velocity(self) -> float:
+        """Estimated velocity theta', rad/s."""
+        ...
+
+    @property
+    def acceleration(self) -> float:
+        """Estimated acceleration theta'', rad/s^2 (not used by the law)."""
+        ...
+
+    @property
+    def ready(self) -> bool:
+        """True once the estimator declares A, B and mu identified."""
+        ...
+
+
+def pole_placement_gains(a: float, A: float, B: float) -> tuple[float, float]:
+    r"""PD gains that place both closed-loop poles of the linear model at -a.
+
+    Parameters
+    ----------
+    a : float
+        Closed-loop double pole at -a, 1/s; must be > 0 and > B/2.
+    A : float
+        Input gain of the model, rad/(V s^2); must be > 0.
+    B : float
+        Viscous coefficient of the model, 1/s; any finite value.
+
+    Returns
+    -------
+    tuple of float
+        ``(kp, kv)``: proportional gain in V/rad and derivative gain in V s/rad, both > 0.
+
+    Raises
+    ------
+    ValueError
+        If an argument is non-finite, ``a <= 0``, ``A <= 0``, ``kv <= 0`` (``a <= B/2``), or
+        the gains over- or underflow.
+
+    Notes
+    -----
+    With :math:`V = k_p e + k_v \dot e` and :math:`G(s) = A / (s (s + B))` the closed-loop
+    characteristic polynomial is :math:`s^2 + (k_v A + B) s + k_p A` (paper eq. 43). Equating
+    it with :math:`(s + a)^2 = s^2 + 2 a s + a^2` (eq. 44) gives :math:`k_p = a^2/A` and
+    :math:`k_v = (2a - B)/A` (eqs. 45, 46). A derivative gain :math:`k_v \le 0` would be a
+    valid pole placement on paper but means the controller has to inject energy (negative
+    damping) to slow the model's own damping down to 2a; it amplifies velocity noise with the
+    wrong sign, so it is refused: choose ``a > B/2``.
+    """
+    for name, value in (('a', a), ('A', A), ('B', B)):
+        if not math.isfinite(value):
+            raise ValueError(f'{name} = {value!r} must be finite')
+    if not a > 0.0:
+        raise ValueError(f'a = {a!r} 1/s must be > 0 (closed-loop double pole at -a)')
+    if not A > 0.0:
+        raise ValueError(
+            f'A = {A!r} rad/(V s^2) must be > 0 (a positive voltage accelerates the motor '
+            'forward)')
+    kp = a * a / A
+    kv = (2.0 * a - B) / A
+    if not (math.isfinite(kp) and math.isfinite(kv)):
+        raise ValueError(
+            f'gains overflow: kp = a^2/A = {kp!r} V/rad, kv = (2a - B)/A = {kv!r} V s/rad '
+            f'for a = {a!r} 1/s, A = {A!r} rad/(V s^2), B = {B!r} 1/s')
+    if not kv > 0.0:
+        raise ValueError(
+            f'kv <= 0 because a <= B/2: a = {a:g} 1/s, B = {B:g} 1/s, '
+            f'kv = (2a - B)/A = {kv:g} V s/rad; the double pole at -a needs '
+            f'a > B/2 = {B / 2.0:g} 1/s')
+    if not kp > 0.0:
+        raise ValueError(f'kp = a^2/A = {kp!r} V/rad underflows for a = {a!r}, A = {A!r}')
+    return kp, kv
+
+
+def _smooth_sign(value: float, band: float) -> float:
+    """clip(value/band, -1, 1); the plain sign (0 at 0) when band == 0."""
+    if band == 0.0:
+        return 0.0 if value == 0.0 else math.copysign(1.0, value)
+    return min(max(value / band, -1.0), 1.0)
+
+
+def compensation_sign(
+    velocity: float, pd_voltage: float, velocity_band: float, command_band: float
+) -> float:
+    r"""Direction of the Coulomb compensation, a continuous stand-in for sign in [-1, 1].
+
+    Parameters
+    ----------
+    velocity : float
+        Velocity estimate, rad/s.
+    pd_voltage : float
+        PD part of the command, V (its sign is the direction the controller pushes).
+    velocity_band : float
+        Velocity below which the motor counts as at standstill, rad/s; >= 0 (0: plain sign).
+    command_band : float
+        PD command below which its sign counts as undecided, V; >= 0 (0: plain sign).
+
+    Returns
+    -------
+    float
+        :math:`\sigma = s_\omega + (1 - |s_\omega|)\, s_V` with
+        :math:`s_\omega = \mathrm{clip}(\dot\theta / \omega_b, -1, 1)` and
+        :math:`s_V = \mathrm{clip}(V_{pd} / V_b, -1, 1)`; :math:`|\sigma| \le 1`.
+
+    Notes
+    -----
+    Moving (:math:`|\dot\theta| \ge \omega_b`) it is the sign of the velocity (paper
+    eq. 47); at standstill (:math:`\dot\theta = 0`) it is the saturated sign of the PD
+    command (eq. 48, the direction the motor will break away); in between it blends the two
+    linearly. It is continuous and Lipschitz in both inputs
+    (:math:`|\partial\sigma/\partial\dot\theta| \le 2/\omega_b`,
+    :math:`|\partial\sigma/\partial V_{pd}| \le 1/V_b`), so noise smaller than the bands
+    cannot flip the compensation between :math:`\pm\mu/A` from one sample to the next, and it
+    is memoryless, so it carries no state across a gain switch.
+    """
+    s_velocity = _smooth_sign(velocity, velocity_band)
+    return s_velocity + (1.0 - abs(s_velocity)) * _smooth_sign(pd_voltage, command_band)
+
+
+def _check_finite(name: str, value: float, unit: str, low: Optional[float] = None,
+                  strict: bool = True) -> None:
+    """Raise ValueError unless value is finite (and > low, or >= low when not strict)."""
+    if not math.isfinite(value):
+        raise ValueError(f'{name} = {value!r} {unit} must be finite')
+    if low is not None:
+        ok = value > low if strict else value >= low
+        if not ok:
+            relation = '>' if strict else '>='
+            raise ValueError(f'{name} = {value!r} {unit} must be {relation} {low:g} {unit}')
+
+
+@dataclass(frozen=True)
+class AdaptivePDParameters:
+    r"""Parameters of :class:`AdaptivePD`.
+
+    Parameters
+    ----------
+    a : float
+        Closed-loop double pole at -a, 1/s; > 0 and > B0/2. Default 10 1/s (see Notes).
+    A0 : float
+        Initial (arbitrary) model input gain used before identification, rad/(V s^2); > 0.
+        The paper uses 1.
+    B0 : float
+        Initial (arbitrary) model viscous coefficient, 1/s; finite. The paper uses 1.
+    voltage_limit : float
+        Amplifier range, V; the command is clamped to +-voltage_limit; > 0. Default 10 V.
+    compensation : bool
+        Add the Coulomb compensation once identified gains are active (switch s1 of the
+        paper's Fig. 2). Default True.
+    velocity_band : float
+        Velocity band of :func:`compensation_sign`, rad/s; >= 0 (0: plain sign, chatters).
+        Default 0.1 rad/s.
+    command_band : float
+        PD-command band of :func:`compensation_sign`, V; >= 0 (0: plain sign, chatters).
+        Default 0.005 V.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter, its value and the allowed range.
+
+    Notes
+    -----
+    Default ``a`` = 10 1/s: the paper does not state it. With the paper's motor the
+    identified gains need ``a > B/2`` = 7.6 1/s; 10 1/s leaves room for B up to 20 1/s (32 %
+    over the true value) and keeps the command well inside the rails while tracking the
+    default reference (about 1.1 V peak with the true A, B). With A0 = B0 = 1 the initial
+    gains are kp0 = 100 V/rad and kv0 = 19 V s/rad, so the 0.2 rad initial error saturates
+    the amplifier until the switch; the estimator notes (section 6) measured the switch at
+    0.024 s for a = 10 noise-free, while a = 20 kept the voltage on a rail (a constant
+    voltage identifies nothing) until about 0.17 s.
+
+    Band defaults, for the paper's motor with a = 10 (kp = 1.64 V/rad, kv = 0.079 V s/rad,
+    mu/A = 0.568 V):
+
+    - ``command_band`` = 0.005 V. With stiction the motor at rest stays stuck while
+      :math:`|A V| \le \mu`; inside the band the compensation is only
+      :math:`(\mu/A)\, V_{pd}/V_b`, so the motor stays stuck while
+      :math:`|V_{pd}| \le V_b / (1 + A V_b/\mu)`: a steady-state error up to
+      :math:`V_b / (k_p (1 + A V_b/\mu))` = 3.0 mrad, and the noise-free closed loop does
+      settle at that edge (it approaches from the side of the move). A wider band costs
+      steady-state accuracy in proportion; a narrower one lets the 1e-3 rad encoder noise
+      (1.6 mV rms on the PD command) flip the compensation between :math:`\pm\mu/A` every
+      sample at rest. 5 mV is 3 noise standard deviations, so the dead zone is of the order
+      of the measurement noise itself. Scale it with kp if ``a`` changes.
+    - ``velocity_band`` = 0.1 rad/s, 4.6 % of the default reference's 2.19 rad/s peak. It
+      must exceed the noise of the velocity estimate at rest (about 3 standard deviations),
+      otherwise that noise flips the compensation; the price is a partial compensation while
+      :math:`|\dot\theta|` is inside it, i.e. during the first and last 0.1 s of the
+      default move (where the reference velocity is below 0.1 rad/s); it does not change the
+      steady-state error, which the command band sets.
+    """
+
+    a: float = 10.0
+    A0: float = 1.0
+    B0: float = 1.0
+    voltage_limit: float = 10.0
+    compensation: bool = True
+    velocity_band: float = 0.1
+    command_band: float = 0.005
+
+    def __post_init__(self) -> None:
+        """Validate every parameter (see the class docstring)."""
+        _check_finite('a', self.a, '1/s', 0.0)
+        _check_finite('A0', self.A0, 'rad/(V s^2)', 0.0)
+        _check_finite('B0', self.B0, '1/s')
+        if not self.a > self.B0 / 2.0:
+            raise ValueError(
+                f'a = {self.a!r} 1/s must be > B0/2 = {self.B0 / 2.0:g} 1/s so that the '
+                'initial derivative gain kv0 = (2a - B0)/A0 is > 0')
+        try:
+            pole_placement_gains(self.a, self.A0, self.B0)
+        except ValueError as error:
+            raise ValueError(f'initial gains from a, A0, B0: {error}') from error
+        _check_finite('voltage_limit', self.voltage_limit, 'V', 0.0)
+        if not isinstance(self.compensation, bool):
+            raise ValueError(f'compensation = {self.compensation!r} must be a bool')
+        _check_finite('velocity_band', self.velocity_band, 'rad/s', 0.0, strict=False)
+        _check_finite('command_band', self.command_band, 'V', 0.0, strict=False)
+
+    @property
+    def initial_gains(self) -> tuple[float, float]:
+        """``(kp0, kv0)`` from A0, B0, in V/rad and V s/rad (paper eq. 45)."""
+        return pole_placement_gains(self.a, self.A0, self.B0)
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """Snapshot of :class:`AdaptivePD` after the last :meth:`AdaptivePD.update`.
+
+    Before the first update the signal fields are NaN and the voltages 0.
+
+    Attributes
+    ----------
+    t : float
+        Time of the last update, s.
+    reference_position : float
+        theta*(t), rad.
+    reference_velocity : float
+        theta*'(t), rad/s.
+    position : float
+        Measured position theta used, rad.
+    velocity : float
+        Velocity estimate used, rad/s (0 when none was usable, see :class:`AdaptivePD`).
+    error : float
+        theta* - theta, rad.
+    kp : float
+        Active proportional gain, V/rad.
+    kv : float
+        Active derivative gain, V s/rad.
+    model_A : float
+        A from which kp, kv were designed (A0, or the latched identified A), rad/(V s^2).
+    model_B : float
+        B from which kp, kv were designed, 1/s.
+    model_mu : float
+        Latched mu used by the compensation, rad/s^2 (0 before identification).
+    pd_voltage : float
+        kp e + kv (theta*' - theta'), V.
+    compensation_voltage : float
+        Coulomb compensation added, V (0 when off).
+    compensation_on : bool
+        Compensation active (identified gains active and compensation enabled).
+    switched : bool
+        Identified gains active.
+    switch_count : int
+        Number of switches to identified gains since construction or reset.
+    reason : str
+        Why the last mode change (or refusal of a ready estimate) happened.
+    voltage_unsaturated : float
+        pd_voltage + compensation_voltage before the clamp, V.
+    voltage : float
+        Command returned, V, always finite and within +-voltage_limit.
+    saturated : bool
+        The clamp was active.
+    held : bool
+        The last update held the previous voltage instead of computing the law.
+    hold_reason : str
+        Why it was held ('' when not held).
+    """
+
+    t: float
+    reference_position: float
+    reference_velocity: float
+    position: float
+    velocity: float
+    error: float
+    kp: float
+    kv: float
+    model_A: float
+    model_B: float
+    model_mu: float
+    pd_voltage: float
+    compensation_voltage: float
+    compensation_on: bool
+    switched: bool
+    switch_count: int
+    reason: str
+    voltage_unsaturated: float
+    voltage: float
+    saturated: bool
+    held: bool
+    hold_reason: str
+
+
+class AdaptivePD:
+    r"""Adaptive PD position controller of Mamani, Becedas and Feliu-Batlle (section 3).
+
+    Parameters
+    ----------
+    a : float
+        Closed-loop double pole at -a, 1/s. Default 10.
+    A0 : float
+        Initial model input gain, rad/(V s^2). Default 1 (the paper's).
+    B0 : float
+        Initial model viscous coefficient, 1/s. Default 1 (the paper's).
+    reference : callable, optional
+        ``t`` in s -> ``(theta*, theta*')`` in rad and rad/s; default :class:`BezierReference`.
+    voltage_limit : float
+        Clamp of the command, V. Default 10.
+    compensation : bool
+        Add the Coulomb compensation with identified gains. Default True.
+    velocity_band : float
+        Velocity band of the compensation sign, rad/s. Default 0.1.
+    command_band : float
+        PD-command band of the compensation sign, V. Default 0.005.
+
+    Raises
+    ------
+    ValueError
+        If the parameters are invalid (see :class:`AdaptivePDParameters`).
+
+    Notes
+    -----
+    **Law.** :math:`V = \mathrm{clip}(k_p (\theta^* - \theta) + k_v (\dot\theta^* -
+    \hat{\dot\theta}) + \tilde V, -V_{max}, V_{max})` with the gains of
+    :func:`pole_placement_gains` (eqs. 45, 46) and :math:`\hat{\dot\theta}` the estimator's
+    velocity. A pure PD has no integrator, hence no windup: after saturation the command is
+    the memoryless law of the current inputs, with no surprise when the clamp releases.
+    There is no feedforward of :math:`\ddot\theta^* + B\dot\theta^*` (the paper has none),
+    so the error while the reference moves is not zero; it decays at the double pole -a once
+    the reference settles.
+
+    **Switch** (s1 in Fig. 2). Before identification the gains come from A0, B0 and the
+    compensation is off. The first update at which the estimate is *usable* (not None,
+    ``ready`` true, A, B, mu and velocity finite) while the initial gains are active computes
+    kp, kv once from that estimate's A, B, latches them together with mu and turns the
+    compensation on: the later wandering of A, B, mu while ``ready`` stays true is ignored.
+    If those A, B give no valid gains (:func:`pole_placement_gains` raises) the controller
+    keeps its gains, records ``'refused identified gains: ...'`` and tries again at the
+    next usable update. When the estimate stops being usable (ready falls, a field turns
+    non-finite, ``None`` is passed, or :meth:`mark_stale` is called) the controller falls
+    back to the initial gains with the compensation off, and switches again on the next
+    usable estimate (a new rising edge). The switch is bumpless in the only sense a
+    memoryless law allows: the command at the switch instant is the new law applied to the
+    same inputs, nothing of the old mode is carried over.
+
+    **Velocity.** The estimate's velocity is used whatever the mode (before identification
+    it is the estimator's velocity computed with A0, B0, as in the paper). If there is no
+    estimate or its velocity is non-finite the law uses 0 rad/s: the D term then acts on
+    the reference velocity only and the loop is damped by the plant's own B.
+
+    **Coulomb compensation.** To cancel :math:`-\mu\,\mathrm{sign}(\dot\theta)` in
+    :math:`\ddot\theta = A V - B\dot\theta - \mu\,\mathrm{sign}(\dot\theta)` the law adds
+    :math:`\tilde V = (\mu/A)\,\sigma` with :math:`\sigma` from :func:`compensation_sign`:
+    the sign of the velocity when moving, the sign of the PD command at standstill (the
+    direction of breakaway, eq. 48), blended continuously in between. At standstill the
+    motor then breaks away as soon as :math:`|V_{pd}|` leaves the command band, with net
+    acceleration :math:`A V_{pd}`, as if there were no friction. Departures from the paper:
+    eqs. 47, 48 write :math:`\tilde V = \mu J n/k \cdot (-\mathrm{sign}(\cdot))`. The scale
+    is the same, :math:`\mu J n / k = \mu/A` since :math:`A = k/(n J)`, and is computed from
+    the latched identified A and mu (J, n, k are not identifiable separately; mu < 0 is
+    clipped to 0). The sign is not: in the scaled model the cancelling voltage has the sign
+    of the motion, and the printed minus sign, taken literally, would double the friction.
+    The hard sign is replaced by the continuous :math:`\sigma` (the bands trade chattering
+    against a steady-state error of about ``command_band / kp``, see
+    :class:`AdaptivePDParameters`).
+
+    **Invalid inputs.** ``update`` never raises for bad values and always returns a finite
+    voltage within +-voltage_limit: a non-finite ``t`` or position, a non-finite reference,
+    or a NaN command hold the previous voltage (0 V before the first valid update), leave
+    the mode unchanged and set ``state.held`` and ``state.hold_reason``. Time may repeat or
+    go back: the law is memoryless and ``t`` only selects the reference sample. It never
+    reads a clock.
+    """
+
+    def __init__(
+        self,
+        *,
+        a: float = 10.0,
+        A0: float = 1.0,
+        B0: float = 1.0,
+        reference: Optional[ReferenceLike] = None,
+        voltage_limit: float = 10.0,
+        compensation: bool = True,
+        velocity_band: float = 0.1,
+        command_band: float = 0.005,
+    ) -> None:
+        self._parameters = AdaptivePDParameters(
+            a=a, A0=A0, B0=B0, voltage_limit=voltage_limit, compensation=compensation,
+            velocity_band=velocity_band, command_band=command_band)
+        self._reference: ReferenceLike = (
+            reference if reference is not None else BezierReference())
+        self._kp0, self._kv0 = self._parameters.initial_gains
+        self.reset()
+
+    @classmethod
+    def from_parameters(
+        cls, parameters: AdaptivePDParameters, reference: Optional[ReferenceLike] = None
+    ) -> 'AdaptivePD':
+        """Build a controller from a validated parameter set.
+
+        Parameters
+        ----------
+        parameters : AdaptivePDParameters
+            The parameters.
+        reference : callable, optional
+            As in the constructor.
+
+        Returns
+        -------
+        AdaptivePD
+            A controller in its initial state.
+        """
+        return cls(
+            a=parameters.a, A0=parameters.A0, B0=parameters.B0, reference=reference,
+            voltage_limit=parameters.voltage_limit, compensation=parameters.compensation,
+            velocity_band=parameters.velocity_band, command_band=parameters.command_band)
+
+    @property
+    def parameters(self) -> AdaptivePDParameters:
+        """The parameters the controller was built with."""
+        return self._parameters
+
+    @property
+    def reference(self) -> ReferenceLike:
+        """The position reference."""
+        return self._reference
+
+    @property
+    def state(self) -> ControllerState:
+        """Snapshot after the last update (read-only)."""
+        return self._state
+
+    def reset(self) -> None:
+        """Return to the state after construction: initial gains, no switch, 0 V held."""
+        self._switched = False
+        self._kp, self._kv = self._kp0, self._kv0
+        self._model_A, self._model_B, self._model_mu = (
+            self._parameters.A0, self._parameters.B0, 0.0)
+        self._compensation_scale = 0.0
+        self._switch_count = 0
+        self._reason = (
+            f'initial gains from A0, B0: A0 = {self._parameters.A0:g}, '
+            f'B0 = {self._parameters.B0:g}, kp0 = {self._kp0:g} V/rad, '
+            f'kv0 = {self._kv0:g} V s/rad')
+        nan = math.nan
+        self._state = ControllerState(
+            t=nan, reference_position=nan, reference_velocity=nan, position=nan,
+            velocity=nan, error=nan, kp=self._kp, kv=self._kv, model_A=self._model_A,
+            model_B=self._model_B, model_mu=self._model_mu, pd_voltage=0.0,
+            compensation_voltage=0.0, compensation_on=False, switched=False, switch_count=0,
+            reason=self._reason, voltage_unsaturated=0.0, voltage=0.0, saturated=False,
+            held=False, hold_reason='')
+
+    def mark_stale(self, reason: str) -> None:
+        """Declare the latest estimate stale: fall back to the initial gains now.
+
+        Parameters
+        ----------
+        reason : str
+            Why (e.g. 'no estimate for 0.05 s'), recorded as
+            ``'fallback: stale estimate (<reason>)'``.
+
+        Notes
+        -----
+        The controller cannot judge freshness itself: after this call pass ``estimate=None``
+        to :meth:`update` until a fresh estimate arrives; the next usable estimate passed is
+        a new rising edge and switches again. The voltage fields of :attr:`state` keep
+        describing the last command.
+        """
+        self._fall_back()
+        self._reason = f'fallback: stale estimate ({reason})'
+        self._state = self._with_mode(self._state)
+
+    def update(self, t: float, position: float, estimate: Optional[EstimateLike]) -> float:
+        """Compute the voltage to apply from ``t`` on.
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample, s.
+        position : float
+            Measured position theta(t), rad.
+        estimate : EstimateLike or None
+            Latest estimator output; None when there is none or it is stale.
+
+        Returns
+        -------
+        float
+            Voltage command, V, finite and within +-voltage_limit.
+        """
+        t = float(t)
+        position = float(position)
+        if not math.isfinite(t):
+            return self._hold(t, f't = {t!r} s is non-finite')
+        if not math.isfinite(position):
+            return self._hold(t, f'position = {position!r} rad is non-finite')
+        reference_position, reference_velocity = (float(x) for x in self._reference(t))
+        if not (math.isfinite(reference_position) and math.isfinite(reference_velocity)):
+            return self._hold(
+                t, f'reference ({reference_position!r} rad, {reference_velocity!r} rad/s) is '
+                'non-finite')
+
+        velocity = self._process_estimate(estimate)
+        error = reference_position - position
+        pd_voltage = self._kp * error + self._kv * (reference_velocity - velocity)
+        compensation_on = self._switched and self._parameters.compensation
+        compensation_voltage = 0.0
+        if compensation_on:
+            compensation_voltage = self._compensation_scale * compensation_sign(
+                velocity, pd_voltage, self._parameters.velocity_band,
+                self._parameters.command_band)
+        unsaturated = pd_voltage + compensation_voltage
+        if math.isnan(unsaturated):
+            return self._hold(t, 'command is NaN (overflow of the PD terms)')
+        limit = self._parameters.voltage_limit
+        voltage = min(max(unsaturated, -limit), limit)
+        self._state = self._with_mode(ControllerState(
+            t=t, reference_position=reference_position, reference_velocity=reference_velocity,
+            position=position, velocity=velocity, error=error, kp=self._kp, kv=self._kv,
+            model_A=self._model_A, model_B=self._model_B, model_mu=self._model_mu,
+            pd_voltage=pd_voltage, compensation_voltage=compensation_voltage,
+            compensation_on=compensation_on, switched=self._switched,
+            switch_count=self._switch_count, reason=self._reason,
+            voltage_unsaturated=unsaturated, voltage=voltage,
+            saturated=abs(unsaturated) > limit, held=False, hold_reason=''))
+        return voltage
+
+    def _process_estimate(self, estimate: Optional[EstimateLike]) -> float:
+        """Run the switching logic; return the velocity the law uses, rad/s."""
+        if estimate is None:
+            if self._fall_back():
+                self._reason = 'fallback: no estimate'
+            return 0.0
+        fields = (
+            ('A', float(estimate.A)), ('B', float(estimate.B)), ('mu', float(estimate.mu)),
+            ('velocity', float(estimate.velocity)))
+        velocity = fields[3][1]
+        if not math.isfinite(velocity):
+            velocity = 0.0
+        if not bool(estimate.ready):
+            if self._fall_back():
+                self._reason = 'fallback: estimator not ready'
+            return velocity
+        bad = next(((name, value) for name, value in fields if not math.isfinite(value)), None)
+        if bad is not None:
+            text = f'estimate non-finite ({bad[0]} = {bad[1]!r})'
+            self._reason = (
+                'fallback: ' if self._fall_back() else 'refused identified gains: ') + text
+            return velocity
+        if not self._switched:
+            self._switch(fields[0][1], fields[1][1], fields[2][1])
+        return velocity
+
+    def _switch(self, A: float, B: float, mu: float) -> None:
+        """Latch gains and compensation from an identified A, B, mu, or record a refusal."""
+        try:
+            kp, kv = pole_placement_gains(self._parameters.a, A, B)
+        except ValueError as error:
+            self._reason = f'refused identified gains: {error}'
+            return
+        model_mu = max(mu, 0.0)
+        scale = model_mu / A
+        if not math.isfinite(scale):
+            self._reason = (
+                f'refused identified gains: compensation mu/A = {scale!r} V is non-finite '
+                f'(mu = {mu!r}, A = {A!r})')
+            return
+        self._switched = True
+        self._kp, self._kv = kp, kv
+        self._model_A, self._model_B, self._model_mu = A, B, model_mu
+        self._compensation_scale = scale
+        self._switch_count += 1
+        clipped = ' (mu < 0 clipped to 0)' if mu < 0.0 else ''
+        self._reason = (
+            f'switched: estimator ready with A = {A:g}, B = {B:g}, mu = {mu:g}{clipped}: '
+            f'kp = {kp:g} V/rad, kv = {kv:g} V s/rad')
+
+    def _fall_back(self) -> bool:
+        """Restore the initial gains, compensation off; return True if the mode changed."""
+        if not self._switched:
+            return False
+        self._switched = False
+        self._kp, self._kv = self._kp0, self._kv0
+        self._model_A, self._model_B, self._model_mu = (
+            self._parameters.A0, self._parameters.B0, 0.0)
+        self._compensation_scale = 0.0
+        return True
+
+    def _with_mode(self, state: ControllerState) -> ControllerState:
+        """Copy of state with the mode fields of the controller."""
+        return replace(
+            state, kp=self._kp, kv=self._kv, model_A=self._model_A, model_B=self._model_B,
+            model_mu=self._model_mu, switched=self._switched,
+            compensation_on=self._switched and self._parameters.compensation,
+            switch_count=self._switch_count, reason=self._reason)
+
+    def _hold(self, t: float, why: str) -> float:
+        """Hold the previous voltage, mode unchanged; return it."""
+        previous = self._state
+        self._state = replace(
+            previous, t=t if math.isfinite(t) else previous.t, held=True, hold_reason=why)
+        return previous.voltage
