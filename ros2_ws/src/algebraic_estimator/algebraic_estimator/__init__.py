@@ -1,0 +1,24 @@
+"""On-line algebraic identification of a DC motor (Mamani, Becedas, Feliu-Batlle).
+
+The pure core (no ROS): :class:`AlgebraicEstimator` and its settings and estimates. The ROS
+node lives in :mod:`algebraic_estimator.node` and is not imported here.
+"""
+
+from .estimator import (
+    AlgebraicEstimator, Estimate, EstimatorSettings, INITIAL_STATE_MODELS, STATE_METHODS)
+from .identifier import IdentifierSolution, ParameterIdentifier
+from .numerical import NumericalDifferentiator
+from .states import design_filters, StateObserver
+
+__all__ = [
+    'AlgebraicEstimator',
+    'Estimate',
+    'EstimatorSettings',
+    'IdentifierSolution',
+    'INITIAL_STATE_MODELS',
+    'NumericalDifferentiator',
+    'ParameterIdentifier',
+    'STATE_METHODS',
+    'StateObserver',
+    'design_filters',
+]

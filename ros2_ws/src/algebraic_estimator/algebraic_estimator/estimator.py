@@ -1,0 +1,642 @@
+"""The on-line algebraic estimator of a DC motor: parameters, states, friction, readiness.
+
+Pure numpy; the ROS node in ``node.py`` only converts messages. One call of
+:meth:`AlgebraicEstimator.update` per sample, at a cost that does not depend on how long the
+estimator has run.
+
+The model is the paper's eq. (4) with Coulomb friction,
+
+    theta'' + B theta' + mu sign(theta') = A V,
+
+theta in rad (or whatever unit the position has: nothing here assumes radians), V in V.
+"""
+
+import math
+from collections import deque
+from dataclasses import dataclass, fields, replace
+from typing import Any, Deque, Dict, Optional, Tuple
+
+import numpy as np
+
+from .identifier import IdentifierSolution, ParameterIdentifier
+from .numerical import NumericalDifferentiator
+from .states import model_free_states, StateObserver
+
+STATE_METHODS = ('algebraic', 'numerical')
+INITIAL_STATE_MODELS = ('model-free', 'A0B0')
+#: Readiness: the rows' misfit may be at most this many times the noise variance (per degree
+#: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted.
+CHI2_READY = 9.0
+MODEL_VIOLATION = 100.0
+#: The misfit test never assumes less position error than this, rad: on exact data the rows
+#: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
+MISFIT_FLOOR = 1e-8
+#: Robust scale of the fourth difference of white noise: sqrt(1 + 16 + 36 + 16 + 1).
+_DIFF4_GAIN = math.sqrt(70.0)
+#: Median of |N(0, 1)|.
+_MAD_SCALE = 0.6744897501960817
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """Settings of :class:`AlgebraicEstimator`; every field is a ROS parameter of the node.
+
+    Attributes
+    ----------
+    sample_time : float
+        Sampling period h of the position and voltage samples, s. Samples are expected every
+        h; a gap of more than 1.5 h restarts the windows (the voltage over it is unknown).
+    A0 : float
+        Arbitrary initial gain, rad/(s^2 V), used by the state estimates until A is
+        identified (paper, note 1). Must be non-zero.
+    B0 : float
+        Arbitrary initial viscous coefficient, 1/s.
+    state_method : str
+        'algebraic' (this package) or 'numerical' (the paper's comparison: fifth-order
+        backward differences of the position for velocity and acceleration).
+    initial_state_model : str
+        What the state estimates use before A and B are identified: 'A0B0' (the paper's
+        note 1: the exact window filters for the arbitrary A0, B0) or 'model-free' (a fit
+        that is exact for any A and B to first order; the default, because with A0 = 1 the
+        paper's formula is biased whenever the voltage moves, and in closed loop that bias
+        times the initial velocity gain makes the voltage chatter between the rails).
+    state_window : float
+        Window of the velocity and acceleration estimates once A and B are identified, s.
+        Longer is less noisy (the noise gain falls like window^-1.5) but reacts later to a
+        reversal of the motion, where the friction changes sign inside the window.
+    initial_state_window : float
+        The same window while the model is still A0, B0, s. A wrong model biases the
+        estimate in proportion to how much the voltage varies over the window, so it is kept
+        short.
+    sign_window : int
+        Half-width D of the centered, model-free slope that decides the direction of motion,
+        samples. The identifier runs D samples behind the newest sample so that a reversal or a
+        stop is known before the samples around it are integrated.
+    ready_rel_std : float
+        Readiness: the predicted standard deviations of A and B, relative to their values,
+        must both be below this (dimensionless). 0.0025 puts 2 % at eight standard deviations.
+    consistency_window : int
+        Readiness: the estimates of the last this many samples must agree, samples.
+    consistency_tol : float
+        Readiness: their relative spread must be below this (dimensionless). This guards the
+        noise-free case, where the predicted deviation is zero but the quadrature is not.
+    min_identification_time : float
+        Readiness: the window must be at least this long, s.
+    max_window : float
+        An identification window is restarted after this long, s (a receding schedule that
+        bounds the moments and lets a slowly changing motor be followed).
+    change_tolerance : float
+        Relative difference between a new confident window and the published estimate above
+        which the motor is taken to have changed (dimensionless), provided it is also more
+        than five combined standard deviations and persists for ``change_confirm_time``.
+    change_confirm_time : float
+        How long a change must persist before the estimator re-identifies, s.
+    speed_threshold : float
+        Speeds below this are treated as standstill whatever the noise, rad/s.
+    noise_floor : float
+        Lower bound of the position noise used in the predicted deviations, rad: noise-free
+        data still carries rounding and quadrature errors.
+    time_restart_threshold : float
+        A sample older than the previous one by more than this is a restart of the time base
+        (a restarted simulator): identification restarts. A smaller step back is an
+        out-of-order sample and is dropped, s.
+    viscous_scale : float
+        Floor of |B| when its deviation is made relative, 1/s (a motor with B = 0 is legal).
+
+    """
+
+    sample_time: float = 0.001
+    A0: float = 1.0
+    B0: float = 1.0
+    state_method: str = 'algebraic'
+    initial_state_model: str = 'model-free'
+    state_window: float = 0.05
+    initial_state_window: float = 0.02
+    sign_window: int = 10
+    ready_rel_std: float = 0.0025
+    consistency_window: int = 10
+    consistency_tol: float = 0.002
+    min_identification_time: float = 0.004
+    max_window: float = 2.0
+    change_tolerance: float = 0.03
+    change_confirm_time: float = 0.05
+    speed_threshold: float = 1e-4
+    noise_floor: float = 1e-9
+    time_restart_threshold: float = 0.01
+    viscous_scale: float = 0.1
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise ValueError naming the first bad one."""
+        for field in fields(self):
+            value = getattr(self, field.name)
+            if field.type in (float, 'float'):
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(f'{field.name} must be a number, got {value!r}')
+                if not math.isfinite(value):
+                    raise ValueError(f'{field.name} must be finite, got {value!r}')
+        positive = ('sample_time', 'state_window', 'initial_state_window', 'ready_rel_std',
+                    'consistency_tol', 'max_window', 'change_tolerance', 'noise_floor',
+                    'time_restart_threshold', 'viscous_scale')
+        for name in positive:
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f'{name} must be > 0, got {getattr(self, name)!r}')
+        for name in ('min_identification_time', 'change_confirm_time', 'speed_threshold'):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f'{name} must be >= 0, got {getattr(self, name)!r}')
+        if self.A0 == 0.0:
+            raise ValueError('A0 must be non-zero (rad/(s^2 V)), got 0.0')
+        if self.initial_state_model not in INITIAL_STATE_MODELS:
+            raise ValueError(f'initial_state_model must be one of {INITIAL_STATE_MODELS}, '
+                             f'got {self.initial_state_model!r}')
+        if self.state_method not in STATE_METHODS:
+            raise ValueError(
+                f'state_method must be one of {STATE_METHODS}, got {self.state_method!r}')
+        for name in ('sign_window', 'consistency_window'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f'{name} must be an integer >= 1, got {value!r}')
+        if self.state_window < 2 * self.sample_time:
+            raise ValueError(
+                f'state_window must be >= 2 sample times ({2 * self.sample_time} s), '
+                f'got {self.state_window!r}')
+        if self.initial_state_window < 2 * self.sample_time:
+            raise ValueError(
+                f'initial_state_window must be >= 2 sample times ({2 * self.sample_time} s), '
+                f'got {self.initial_state_window!r}')
+        if self.max_window <= self.min_identification_time:
+            raise ValueError(
+                f'max_window must be > min_identification_time, got {self.max_window!r}')
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What the estimator says after a sample.
+
+    Attributes
+    ----------
+    t : float
+        Time of the sample, s.
+    A, B, mu : float
+        Gain rad/(s^2 V), viscous coefficient 1/s, Coulomb coefficient rad/s^2. Once ready,
+        the identified values; before, the current window's running values (or A0, B0, 0).
+    velocity, acceleration : float
+        Estimated states at t, rad/s and rad/s^2 (from the left: the acceleration under the
+        voltage held over the interval that ends at t).
+    ready : bool
+        True when A and B are known to be right (see :class:`EstimatorSettings`).
+    A_std, B_std : float
+        Predicted standard deviations of A and B, same units (nan when unknown).
+    noise_std : float
+        Estimated standard deviation of the position noise, rad.
+    identification_time : float
+        Length of the window the reported A, B come from, s.
+    status : str
+        A short human-readable state.
+    accepted : bool
+        False when the sample was rejected (the previous values are repeated).
+
+    """
+
+    t: float
+    A: float
+    B: float
+    mu: float
+    velocity: float
+    acceleration: float
+    ready: bool
+    A_std: float
+    B_std: float
+    noise_std: float
+    identification_time: float
+    status: str
+    accepted: bool = True
+
+
+@dataclass(frozen=True)
+class _Published:
+    """The latched identification that is reported once ready."""
+
+    A: float
+    B: float
+    mu: float
+    var: float
+    A_std: float
+    B_std: float
+    duration: float
+
+
+class _NoiseMonitor:
+    """Robust running estimate of the white position noise from fourth differences."""
+
+    def __init__(self, capacity: int = 256, every: int = 8, minimum: int = 4) -> None:
+        self._values: Deque[float] = deque(maxlen=capacity)
+        self._every = every
+        self._minimum = minimum
+        self._since = 0
+        self.std = float('nan')
+
+    def reset(self) -> None:
+        self._values.clear()
+        self._since = 0
+        self.std = float('nan')
+
+    def push(self, diff4: float) -> None:
+        self._values.append(abs(diff4))
+        self._since += 1
+        # Every sample while there are few values, then every ``every`` samples.
+        due = self._since >= self._every or len(self._values) < 4 * self._every
+        if len(self._values) >= self._minimum and due:
+            self._since = 0
+            self.std = float(np.median(np.fromiter(self._values, float))) / (
+                _MAD_SCALE * _DIFF4_GAIN)
+
+
+class AlgebraicEstimator:
+    """On-line algebraic estimation of A, B, mu, velocity and acceleration.
+
+    Parameters
+    ----------
+    settings : EstimatorSettings, optional
+        All settings; keyword arguments override its fields (or build it from the defaults).
+
+    Notes
+    -----
+    Per sample, in this order (``docs/derivation.md`` has the mathematics):
+
+    1. The sample is checked: non-finite values, duplicate and out-of-order times are
+       rejected; a large step back in time restarts everything; a gap restarts the windows.
+    2. The state estimates (velocity, acceleration, friction) come from exact sliding-window
+       filters designed for the current model: A0, B0 before identification and the
+       identified A, B after (paper, note 1). At standstill (the motor cannot move because
+       |A V| <= mu and the estimated speed is within the noise) they are exactly zero (paper,
+       eq. 40).
+    3. The identifier integrates the sample D = ``sign_window`` samples back, once a
+       centered slope has told the direction of motion there. A window holds one direction of
+       motion only: a reversal or a stop closes it and motion opens a new one, because the
+       identity assumes constant friction (the paper's eq. 4 with constant Gamma).
+    4. A, B come from the generalized least-squares solution of four rows of the identity,
+       with predicted standard deviations from the estimated noise. The estimator is ready when
+       both are within ``ready_rel_std``, the last estimates agree, and the window is long
+       enough; from then on the reported values only change for a more precise, consistent
+       estimate, or after a confirmed change of the motor (then ready falls and rises again).
+    5. mu is the friction of the same window: the weighted mean of A V - theta'' - B theta'
+       over it (eqs. 39-41 integrated against a weight, so that no derivative is taken).
+
+    Departures from the paper: rows without point evaluations of theta (the paper's first row
+    has t^3 theta(t)), a generalized least-squares solution of four rows instead of a 2x2
+    solve, an exact treatment of the held voltage in the quadrature, sliding windows for the
+    states, windows that never straddle a reversal, and a readiness rule instead of a fixed
+    switching time t1.
+
+    """
+
+    def __init__(self, settings: Optional[EstimatorSettings] = None, **overrides: Any) -> None:
+        if settings is None:
+            settings = EstimatorSettings(**overrides)
+        elif overrides:
+            settings = replace(settings, **overrides)
+        self._settings = settings
+        h = settings.sample_time
+        self._h = h
+        self._state_n = max(2, int(round(settings.state_window / h)))
+        self._initial_n = max(2, int(round(settings.initial_state_window / h)))
+        self._observer = StateObserver(h, max(self._state_n, self._initial_n))
+        self._numerical = NumericalDifferentiator(h)
+        self._identifier = ParameterIdentifier(h)
+        self._consistency_n = settings.consistency_window
+        self._change_n = max(1, int(round(settings.change_confirm_time / h)))
+        self.counters: Dict[str, int] = {}
+        self.last_rejection = ''
+        self._reset_counters()
+        self.reset()
+
+    @property
+    def settings(self) -> EstimatorSettings:
+        """The settings in use."""
+        return self._settings
+
+    def _reset_counters(self) -> None:
+        for key in ('samples', 'rejected_non_finite', 'rejected_duplicate',
+                    'rejected_out_of_order', 'time_reversals', 'gaps', 'identifications',
+                    'parameter_changes', 'windows', 'model_violations'):
+            self.counters[key] = 0
+
+    def reset(self) -> None:
+        """Restart identification from scratch (A0, B0 again); the counters are kept."""
+        s = self._settings
+        self._model: Tuple[float, float] = (s.A0, s.B0)
+        self._observer.set_model(s.A0, s.B0)
+        self._identified = False
+        self._published: Optional[_Published] = None
+        self._last: Optional[Estimate] = None
+        self._restart_windows()
+
+    def _restart_windows(self) -> None:
+        """Forget the samples (after a reset, a gap or a time reversal), not the results."""
+        self._last_t: Optional[float] = None
+        self._observer.reset()
+        self._numerical.reset()
+        self._noise = _NoiseMonitor()
+        # Recent samples for the delayed identifier: (theta, voltage, omega2), oldest first.
+        size = 2 * self._settings.sign_window + 1
+        self._recent: Deque[Tuple[float, float, float]] = deque(maxlen=size)
+        self._omega1 = 0.0
+        self._omega2 = 0.0
+        self._since_origin = 0
+        self._close_window()
+        self._solution: Optional[IdentifierSolution] = None
+
+    def _close_window(self) -> None:
+        self._window_sign = 0
+        self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)
+        self._change_count = 0
+        self._solution = None
+
+    # -- the sample ---------------------------------------------------------------------
+
+    def update(self, t: float, position: float, voltage: float) -> Estimate:
+        """Take one sample and return the estimate at its time.
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample, s.
+        position : float
+            Measured position at t, rad (or m: any unit, consistently).
+        voltage : float
+            Voltage applied over the interval that ends at t (zero-order hold), V.
+
+        Returns
+        -------
+        Estimate
+            With ``accepted`` False and the previous values when the sample is rejected.
+
+        """
+        if not (math.isfinite(t) and math.isfinite(position) and math.isfinite(voltage)):
+            return self._reject('rejected_non_finite', f'non-finite sample t={t!r} '
+                                f'position={position!r} voltage={voltage!r}')
+        s = self._settings
+        if self._last_t is not None:
+            step = t - self._last_t
+            if step <= -s.time_restart_threshold:
+                self.counters['time_reversals'] += 1
+                self.reset()
+            elif step == 0.0:
+                return self._reject('rejected_duplicate', f'duplicate sample at t={t!r}')
+            elif step < 0.5 * self._h:
+                return self._reject('rejected_out_of_order',
+                                    f'sample at t={t!r} is not after t={self._last_t!r}')
+            elif step > 1.5 * self._h:
+                self.counters['gaps'] += 1
+                self._restart_windows()
+        self.counters['samples'] += 1
+        first = self._last_t is None
+        self._last_t = t
+        self._push(position, voltage, first)
+        estimate = self._estimate(t, voltage)
+        self._last = estimate
+        return estimate
+
+    def _reject(self, counter: str, reason: str) -> Estimate:
+        self.counters[counter] += 1
+        self.last_rejection = reason
+        if self._last is None:
+            s = self._settings
+            return Estimate(t=0.0, A=s.A0, B=s.B0, mu=0.0,
+                            velocity=0.0, acceleration=0.0, ready=False, A_std=float('nan'),
+                            B_std=float('nan'), noise_std=0.0, identification_time=0.0,
+                            status=f'rejected: {reason}', accepted=False)
+        return replace(self._last, accepted=False)
+
+    def _push(self, position: float, voltage: float, first: bool) -> None:
+        h = self._h
+        if first:
+            voltage = 0.0  # nothing is known about the interval before the first sample
+            self._omega1 = 0.0
+            self._omega2 = 0.0
+        else:
+            self._omega2 += self._omega1 * h + voltage * h * h / 2.0
+            self._omega1 += voltage * h
+        self._observer.push(position, voltage)
+        self._numerical.push(position)
+        self._recent.append((position, voltage, self._omega2))
+        self._since_origin += 1
+        if len(self._recent) >= 5:
+            samples = list(self._recent)[-5:]
+            diff4 = (samples[4][0] - 4.0 * samples[3][0] + 6.0 * samples[2][0]
+                     - 4.0 * samples[1][0] + samples[0][0])
+            om = (samples[4][2] - 4.0 * samples[3][2] + 6.0 * samples[2][2]
+                  - 4.0 * samples[1][2] + samples[0][2])
+            # Remove the kinks the held voltage puts in theta'' (known up to A).
+            self._noise.push(diff4 - self._current_gain() * om)
+        self._identify_delayed()
+
+    def _current_gain(self) -> float:
+        if self._published is not None:
+            return self._published.A
+        if self._solution is not None:
+            return self._solution.A
+        return self._model[0]
+
+    def noise_std(self) -> float:
+        """The position noise used for the predicted deviations, rad."""
+        std = self._noise.std
+        return max(std, self._settings.noise_floor) if math.isfinite(std) else math.inf
+
+    # -- identification -----------------------------------------------------------------
+
+    def _centered_slope(self, center: int) -> Tuple[float, float]:
+        """Least-squares slope (rad/s) of the samples around ``center`` and its noise gain."""
+        d = self._settings.sign_window
+        samples = list(self._recent)
+        lo = max(0, center - d)
+        hi = min(len(samples) - 1, center + d)
+        idx = np.arange(lo, hi + 1, dtype=float)
+        theta = np.array([samples[i][0] for i in range(lo, hi + 1)])
+        dev = idx - idx.mean()
+        denom = float(dev @ dev)
+        if denom <= 0.0:
+            return 0.0, math.inf
+        slope = float(dev @ (theta - theta.mean())) / (denom * self._h)
+        return slope, 1.0 / (self._h * math.sqrt(denom))
+
+    def _identify_delayed(self) -> None:
+        s = self._settings
+        d = s.sign_window
+        # The sample D back from the newest, once D samples after it are known; right after
+        # an origin the first samples are decided with the samples there are.
+        count = len(self._recent)
+        if self._since_origin <= d:
+            return
+        center = count - 1 - d
+        slope, gain = self._centered_slope(center)
+        noise = self.noise_std()
+        threshold = max(s.speed_threshold, 5.0 * noise * gain) if math.isfinite(noise) \
+            else math.inf
+        direction = 0
+        if slope > threshold:
+            direction = 1
+        elif slope < -threshold:
+            direction = -1
+        theta, volt, _ = self._recent[center]
+        if self._window_sign != 0:
+            too_long = self._identifier.duration >= s.max_window - 0.5 * self._h
+            if direction != self._window_sign or too_long:
+                self._close_window()
+                self.counters['windows'] += 1
+            else:
+                self._identifier.add(theta, volt)
+                self._solve()
+                return
+        if direction != 0:
+            # Open a window with this sample as its origin.
+            self._identifier.restart(theta)
+            self._window_sign = direction
+
+    def _solve(self) -> None:
+        b_guess = self._solution.B if self._solution is not None else self._model[1]
+        solution = self._identifier.solve(b_guess)
+        if solution is None or not (math.isfinite(solution.A) and math.isfinite(solution.B)
+                                    and math.isfinite(solution.gamma)):
+            self._solution = None
+            return
+        self._solution = solution
+        self._history.append((solution.A, solution.B))
+        self._judge(solution)
+
+    def _judge(self, sol: IdentifierSolution) -> None:
+        """Readiness, latching of the best estimate, and detection of a changed motor."""
+        s = self._settings
+        noise = self.noise_std()
+        if not math.isfinite(noise):
+            return
+        a_std = noise * math.sqrt(max(sol.cov_unit[0, 0], 0.0))
+        b_std = noise * math.sqrt(max(sol.cov_unit[1, 1], 0.0))
+        misfit_noise = max(noise, MISFIT_FLOOR)
+        misfit = sol.chi2_unit / (sol.dof * misfit_noise ** 2) if sol.dof > 0 else 0.0
+        if misfit > MODEL_VIOLATION and sol.duration >= s.min_identification_time:
+            # The window holds something the model does not (a reversal the slope missed, a
+            # change of the motor): everything it would say from now on is biased.
+            self.counters['model_violations'] += 1
+            self.counters['windows'] += 1
+            self._close_window()
+            return
+        b_scale = max(abs(sol.B), s.viscous_scale)
+        rel_a = a_std / abs(sol.A) if sol.A != 0.0 else math.inf
+        rel_b = b_std / b_scale
+        confident = (sol.A * s.A0 > 0.0 and sol.duration >= s.min_identification_time
+                     and rel_a <= s.ready_rel_std and rel_b <= s.ready_rel_std
+                     and misfit <= CHI2_READY and self._consistent(sol))
+        if not confident:
+            self._change_count = 0
+            return
+        mu = max(sol.gamma * self._window_sign, 0.0)
+        var = rel_a ** 2 + rel_b ** 2
+        candidate = _Published(A=sol.A, B=sol.B, mu=mu, var=var, A_std=a_std, B_std=b_std,
+                               duration=sol.duration)
+        pub = self._published
+        if pub is None:
+            self._publish(candidate)
+            return
+        if self._differs(pub, candidate):
+            self._change_count += 1
+            if self._change_count >= self._change_n:
+                self.counters['parameter_changes'] += 1
+                self._published = None
+                self._identified = False
+                self._change_count = 0
+            return
+        self._change_count = 0
+        if var < pub.var:
+            self._published = candidate
+            self._observer.set_model(candidate.A, candidate.B)
+
+    def _consistent(self, sol: IdentifierSolution) -> bool:
+        s = self._settings
+        if len(self._history) < self._consistency_n:
+            return False
+        values = np.array(self._history)
+        spread = values.max(axis=0) - values.min(axis=0)
+        return bool(spread[0] <= s.consistency_tol * abs(sol.A)
+                    and spread[1] <= s.consistency_tol * max(abs(sol.B), s.viscous_scale))
+
+    def _differs(self, pub: _Published, new: _Published) -> bool:
+        s = self._settings
+        for old_v, new_v, old_sd, new_sd, scale in (
+                (pub.A, new.A, pub.A_std, new.A_std, abs(pub.A)),
+                (pub.B, new.B, pub.B_std, new.B_std, max(abs(pub.B), s.viscous_scale))):
+            diff = abs(new_v - old_v)
+            if diff > s.change_tolerance * scale and diff > 5.0 * math.hypot(old_sd, new_sd):
+                return True
+        return False
+
+    def _publish(self, candidate: _Published) -> None:
+        self._published = candidate
+        self._identified = True
+        self.counters['identifications'] += 1
+        self._model = (candidate.A, candidate.B)
+        self._observer.set_model(candidate.A, candidate.B)
+
+    # -- the estimate -------------------------------------------------------------------
+
+    def _estimate(self, t: float, voltage: float) -> Estimate:
+        s = self._settings
+        pub = self._published
+        sol = self._solution
+        noise = self.noise_std()
+        if pub is not None:
+            a_val, b_val, mu = pub.A, pub.B, pub.mu
+            a_std, b_std, duration = pub.A_std, pub.B_std, pub.duration
+            status = 'ready'
+        elif sol is not None:
+            a_val, b_val = sol.A, sol.B
+            mu = max(sol.gamma * self._window_sign, 0.0)
+            finite_noise = math.isfinite(noise)
+            a_std = noise * math.sqrt(max(sol.cov_unit[0, 0], 0.0)) if finite_noise \
+                else math.nan
+            b_std = noise * math.sqrt(max(sol.cov_unit[1, 1], 0.0)) if finite_noise \
+                else math.nan
+            duration = sol.duration
+            status = 'identifying'
+        else:
+            a_val, b_val = self._model
+            mu = 0.0
+            a_std = b_std = math.nan
+            duration = 0.0
+            status = 'identifying' if self._window_sign else 'waiting for motion'
+        velocity, acceleration = self._states(voltage, mu if pub is not None else None, noise)
+        values = (a_val, b_val, mu, velocity, acceleration)
+        if not all(math.isfinite(v) for v in values):
+            # Never report a non-finite number: fall back to the model and zero states.
+            a_val, b_val = self._model
+            mu, velocity, acceleration = 0.0, 0.0, 0.0
+            status = 'numerical failure'
+        return Estimate(t=t, A=a_val, B=b_val, mu=mu, velocity=velocity,
+                        acceleration=acceleration, ready=pub is not None, A_std=a_std,
+                        B_std=b_std, noise_std=noise if math.isfinite(noise) else 0.0,
+                        identification_time=duration, status=status)
+
+    def _states(self, voltage: float, mu: Optional[float],
+                noise: float) -> Tuple[float, float]:
+        s = self._settings
+        if s.state_method == 'numerical':
+            numerical = self._numerical.estimate()
+            return numerical if numerical is not None else (0.0, 0.0)
+        limit = self._state_n if self._identified else self._initial_n
+        if not self._identified and s.initial_state_model == 'model-free':
+            window = self._observer.window_samples(limit)
+            if window is None or window[1].size < 6:
+                return 0.0, 0.0
+            velocity, acceleration = model_free_states(window[0], window[1], self._h)
+            return velocity, acceleration
+        states = self._observer.estimate(limit)
+        if states is None:
+            return 0.0, 0.0
+        velocity, acceleration, _ = states
+        if mu is not None and math.isfinite(noise):
+            # Standstill (paper, eq. 40): the motor cannot move and the speed is within noise.
+            a_val = self._model[0]
+            threshold = max(s.speed_threshold, 4.0 * noise * self._observer.noise_gain(limit))
+            if abs(a_val * voltage) <= mu and abs(velocity) <= threshold:
+                return 0.0, 0.0
+        return velocity, acceleration

@@ -1,0 +1,338 @@
+"""Streaming expanding-window algebraic identification of A and B (and the friction Gamma).
+
+Pure numpy. One :class:`ParameterIdentifier` holds the running moments of one identification
+window; adding a sample costs the same at any window length (a few small matrix-vector
+products), and solving for the parameters costs a small generalized least-squares problem.
+The identity, its discretization and the error analysis are derived in ``docs/derivation.md``.
+"""
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Deque, Dict, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .kernels import (
+    binomial_matrix,
+    FloatArray,
+    homogeneous_degree,
+    kernel_gram,
+    lagrange_interval_weights,
+    weight_monomials,
+)
+
+#: Orders N of the weights w_N = tau^3 (t - tau)^(N - 1) used as rows (all free of point
+#: evaluations of theta); more than two rows in generalized least squares avoid the isolated
+#: instants at which any 2x2 choice is singular (ESTIMATOR-NOTES, section 3).
+DEFAULT_ROWS: Tuple[int, ...] = (4, 5, 6, 7)
+#: Order of the weight used for the friction Gamma (its integral does not vanish).
+GAMMA_ROW = 5
+#: Degree of the local Lagrange interpolation of theta between samples.
+DEFAULT_INTERPOLATION_ORDER = 5
+
+
+@dataclass(frozen=True)
+class IdentifierSolution:
+    """What one identification window says about the motor at its current end.
+
+    Attributes
+    ----------
+    A : float
+        Gain, rad/(s^2 V).
+    B : float
+        Viscous coefficient, 1/s.
+    gamma : float
+        Constant friction acceleration over the window, rad/s^2 (mu times the motion sign).
+    cov_unit : ndarray, shape (2, 2)
+        Covariance of (A, B) per unit variance (rad^2) of white position noise.
+    gamma_var_unit : float
+        Variance of gamma per unit variance of position noise, from theta alone.
+    duration : float
+        Length of the window, s.
+    condition : float
+        Condition number of the (normalized) normal equations.
+    chi2_unit : float
+        Weighted squared misfit of the rows per unit noise variance: divided by the noise
+        variance it is chi-square with ``dof`` degrees of freedom when the model holds, and
+        large when the window violates it (a reversal or a change of the motor inside it).
+    dof : int
+        Redundant rows: independent rows minus the two unknowns.
+
+    """
+
+    A: float
+    B: float
+    gamma: float
+    cov_unit: FloatArray
+    gamma_var_unit: float
+    duration: float
+    condition: float
+    chi2_unit: float = 0.0
+    dof: int = 0
+
+
+class ParameterIdentifier:
+    """Running moments of one expanding identification window.
+
+    Parameters
+    ----------
+    sample_time : float
+        Sampling period h, s. Samples are assumed uniformly spaced by h.
+    rows : sequence of int
+        Orders N >= 4 of the weights that give the rows of the linear system.
+    interpolation_order : int
+        Degree p of the Lagrange interpolation of theta on each interval (p + 1 samples).
+
+    Notes
+    -----
+    Between samples the voltage is held, so theta'' jumps by A dV at every sample: theta is not
+    smooth across samples and a polynomial quadrature of its moments is only first-order
+    accurate there. The signal theta - A Omega2 + A B Omega3, with Omega_n the exact n-fold
+    integral of the held voltage, is smooth up to its fourth derivative; interpolating that
+    signal instead adds to each moment of theta a correction A (E2 - B E3), where E_n is the
+    quadrature error of the moments of Omega_n, which is known exactly. This is what makes the
+    identifier exact to about 1e-6 on noise-free closed-loop data with a rail-to-rail voltage.
+
+    """
+
+    def __init__(
+        self,
+        sample_time: float,
+        rows: Sequence[int] = DEFAULT_ROWS,
+        interpolation_order: int = DEFAULT_INTERPOLATION_ORDER,
+    ) -> None:
+        if not sample_time > 0.0:
+            raise ValueError(f'sample_time must be > 0 s, got {sample_time!r}')
+        if min(rows) < 4:
+            raise ValueError(f'rows must all be >= 4 (no point terms), got {tuple(rows)!r}')
+        if interpolation_order < 1:
+            raise ValueError(f'interpolation_order must be >= 1, got {interpolation_order!r}')
+        self._h = float(sample_time)
+        self._rows = tuple(int(r) for r in rows)
+        self._order = int(interpolation_order)
+        self._degree = max(max(self._rows), GAMMA_ROW) + 2
+        deg = self._degree
+        self._binom = binomial_matrix(deg)
+        # Kernels as monomials at t = 1: phi = w', phi' = w'', phi'' = w'''.
+        self._k_phi = weight_monomials(self._rows, 1, deg)
+        self._k_d1 = weight_monomials(self._rows, 2, deg)
+        self._k_d2 = weight_monomials(self._rows, 3, deg)
+        self._exp_phi = self._exponents(self._rows, 1)
+        self._exp_d1 = self._exponents(self._rows, 2)
+        self._exp_d2 = self._exponents(self._rows, 3)
+        self._g22 = kernel_gram(self._rows, 2, 2)
+        self._g23 = kernel_gram(self._rows, 2, 3)
+        self._g33 = kernel_gram(self._rows, 3, 3)
+        n_rows = np.array(self._rows, dtype=float)
+        self._pow22 = (n_rows[:, None] + n_rows[None, :]) + 1.0
+        self._pow23 = (n_rows[:, None] + n_rows[None, :] - 1.0) + 1.0
+        self._pow33 = (n_rows[:, None] + n_rows[None, :] - 2.0) + 1.0
+        # The friction row: w itself (its integral does not vanish).
+        grow = (GAMMA_ROW,)
+        self._kg_w = weight_monomials(grow, 0, deg)[0]
+        self._kg_d1 = weight_monomials(grow, 1, deg)[0]
+        self._kg_d2 = weight_monomials(grow, 2, deg)[0]
+        self._expg_w = self._exponents(grow, 0)[0]
+        self._expg_d1 = self._exponents(grow, 1)[0]
+        self._expg_d2 = self._exponents(grow, 2)[0]
+        self._g_int_w = float(np.sum(self._kg_w / (np.arange(deg + 1) + 1.0)))
+        self._gram_g = (
+            kernel_gram(grow, 1, 1)[0, 0], kernel_gram(grow, 1, 2)[0, 0],
+            kernel_gram(grow, 2, 2)[0, 0])
+        self._weights_cache: Dict[Tuple[int, ...], FloatArray] = {}
+        self._steady_nodes = tuple(range(-(self._order - 1), 2))
+        self._inv_ip1 = 1.0 / (np.arange(deg + 1) + 1.0)
+        self._inv_ip2 = 1.0 / (np.arange(deg + 1) + 2.0)
+        self._inv_ip3 = 1.0 / (np.arange(deg + 1) + 3.0)
+        self._inv_ip4 = 1.0 / (np.arange(deg + 1) + 4.0)
+        self._hpow = self._h ** (np.arange(deg + 1) + 1.0)
+        self._index_diff = np.subtract.outer(np.arange(deg + 1), np.arange(deg + 1))
+        self.restart(0.0)
+
+    def _exponents(self, rows: Sequence[int], derivative: int) -> FloatArray:
+        out = np.zeros((len(rows), self._degree + 1))
+        for r, order in enumerate(rows):
+            out[r] = homogeneous_degree(order, derivative) - np.arange(self._degree + 1)
+        return np.maximum(out, 0.0)
+
+    @property
+    def sample_time(self) -> float:
+        """Sampling period, s."""
+        return self._h
+
+    @property
+    def duration(self) -> float:
+        """Length of the window accumulated so far, s."""
+        return self._n * self._h
+
+    @property
+    def samples(self) -> int:
+        """Number of intervals accumulated so far."""
+        return self._n
+
+    def restart(self, theta0: float) -> None:
+        """Start a new window whose origin is a sample with position ``theta0`` (rad)."""
+        deg = self._degree
+        self._theta_ref = float(theta0)
+        self._n = 0
+        self._m_theta = np.zeros(deg + 1)
+        self._m_volt = np.zeros(deg + 1)
+        self._c2 = np.zeros(deg + 1)
+        self._c3 = np.zeros(deg + 1)
+        self._omega = [0.0, 0.0, 0.0]
+        size = self._order + 1
+        self._theta_buf: Deque[float] = deque([0.0], maxlen=size)
+        self._om2_buf: Deque[float] = deque([0.0], maxlen=size)
+        self._om3_buf: Deque[float] = deque([0.0], maxlen=size)
+        self._intervals: Deque[Tuple[float, float, float, float]] = deque(maxlen=self._order)
+
+    def add(self, theta: float, voltage: float) -> None:
+        """Add the next sample: position at its time (rad), voltage held over the interval (V)."""
+        h = self._h
+        om1, om2, om3 = self._omega
+        self._intervals.append((om1, om2, om3, voltage))
+        om3 = om3 + om2 * h + om1 * h * h / 2.0 + voltage * h ** 3 / 6.0
+        om2 = om2 + om1 * h + voltage * h * h / 2.0
+        om1 = om1 + voltage * h
+        self._omega = [om1, om2, om3]
+        self._theta_buf.append(theta - self._theta_ref)
+        self._om2_buf.append(om2)
+        self._om3_buf.append(om3)
+        self._n += 1
+        p = self._order
+        if self._n < p:
+            return
+        theta_s = np.array(self._theta_buf)
+        om2_s = np.array(self._om2_buf)
+        om3_s = np.array(self._om3_buf)
+        if self._n == p:
+            # Delayed start: the first p intervals wait for p + 1 samples, then all use the
+            # stencil of samples 0..p, so that every interval is integrated to full order.
+            for i in range(1, p + 1):
+                nodes = tuple(m - (i - 1) for m in range(p + 1))
+                self._accumulate(i, nodes, theta_s, om2_s, om3_s, self._intervals[i - 1])
+        else:
+            self._accumulate(self._n, self._steady_nodes, theta_s, om2_s, om3_s,
+                             self._intervals[-1])
+
+    def _weights(self, nodes: Tuple[int, ...]) -> FloatArray:
+        weights = self._weights_cache.get(nodes)
+        if weights is None:
+            weights = lagrange_interval_weights([float(x) for x in nodes], self._degree)
+            self._weights_cache[nodes] = weights
+        return weights
+
+    def _accumulate(self, interval: int, nodes: Tuple[int, ...], theta_s: FloatArray,
+                    om2_s: FloatArray, om3_s: FloatArray,
+                    record: Tuple[float, float, float, float]) -> None:
+        h = self._h
+        weights = self._weights(nodes)
+        om1, om2, om3, volt = record
+        # Exact integrals of u^i Omega_n(t0 + h u) over u in [0, 1].
+        ex2 = om2 * self._inv_ip1 + om1 * h * self._inv_ip2 + volt * h * h / 2.0 * self._inv_ip3
+        ex3 = (om3 * self._inv_ip1 + om2 * h * self._inv_ip2
+               + om1 * h * h / 2.0 * self._inv_ip3 + volt * h ** 3 / 6.0 * self._inv_ip4)
+        q_theta = weights @ theta_s
+        e2 = ex2 - weights @ om2_s
+        e3 = ex3 - weights @ om3_s
+        # int_{t0}^{t0+h} tau^j f = sum_i binom(j, i) t0^(j-i) h^(i+1) int_0^1 u^i f.
+        t0 = (interval - 1) * h
+        t0_pow = np.where(self._index_diff >= 0,
+                          t0 ** np.maximum(self._index_diff, 0), 0.0)
+        shift = self._binom * t0_pow * self._hpow[None, :]
+        self._m_theta += shift @ q_theta
+        self._c2 += shift @ e2
+        self._c3 += shift @ e3
+        self._m_volt += volt * (shift @ self._inv_ip1)
+
+    def solve(self, b_guess: float, noise_unit: bool = True,
+              iterations: int = 1) -> Optional[IdentifierSolution]:
+        """Solve the rows for (A, B) by generalized least squares, then Gamma.
+
+        Parameters
+        ----------
+        b_guess : float
+            Starting value of B (1/s) for the small A*B correction term. That term is a
+            quadrature correction, so one iteration from the previous sample's B is enough
+            on line; offline callers can iterate more.
+        noise_unit : bool
+            Kept for symmetry; the covariance is always returned per unit noise variance.
+        iterations : int
+            Fixed-point iterations on B.
+
+        Returns
+        -------
+        IdentifierSolution or None
+            None until the first ``interpolation_order`` intervals are in, or when the normal
+            equations are singular (a window with no excitation).
+
+        """
+        del noise_unit
+        if self._n < self._order:
+            return None
+        t = self._n * self._h
+        c_phi = self._k_phi * t ** self._exp_phi
+        c_d1 = self._k_d1 * t ** self._exp_d1
+        c_d2 = self._k_d2 * t ** self._exp_d2
+        volt_term = c_phi @ self._m_volt
+        q_b = c_d1 @ self._m_theta
+        rhs = c_d2 @ self._m_theta
+        d1_c2, d1_c3 = c_d1 @ self._c2, c_d1 @ self._c3
+        d2_c2, d2_c3 = c_d2 @ self._c2, c_d2 @ self._c3
+        gram22 = self._g22 * t ** self._pow22
+        gram23 = self._g23 * t ** self._pow23
+        gram33 = self._g33 * t ** self._pow33
+        b_val = float(b_guess) if np.isfinite(b_guess) else 0.0
+        solution = None
+        for _ in range(max(1, iterations)):
+            col_a = volt_term + b_val * (d1_c2 - b_val * d1_c3) - (d2_c2 - b_val * d2_c3)
+            sigma = self._h * (gram33 - b_val * (gram23 + gram23.T) + b_val * b_val * gram22)
+            diag = np.sqrt(np.maximum(np.diagonal(sigma), 1e-300))
+            inv_diag = 1.0 / diag
+            scaled = np.empty((len(self._rows), 2))
+            scaled[:, 0] = col_a * inv_diag
+            scaled[:, 1] = q_b * inv_diag
+            rhs_s = rhs * inv_diag
+            # Pseudo-inverse of the rows' noise correlation: the kernels are nearly collinear,
+            # so directions below 1e-10 of the largest eigenvalue carry no information.
+            evals, evecs = np.linalg.eigh(sigma * np.outer(inv_diag, inv_diag))
+            keep = evals > 1e-10 * evals[-1]
+            proj = evecs[:, keep].T
+            white = (proj @ scaled) / np.sqrt(evals[keep])[:, None]
+            white_rhs = (proj @ rhs_s) / np.sqrt(evals[keep])
+            normal = white.T @ white
+            det = normal[0, 0] * normal[1, 1] - normal[0, 1] * normal[1, 0]
+            if not (np.isfinite(det) and det > 0.0):
+                return None
+            cov = np.array([[normal[1, 1], -normal[0, 1]], [-normal[1, 0], normal[0, 0]]]) / det
+            x = cov @ (white.T @ white_rhs)
+            trace = normal[0, 0] + normal[1, 1]
+            disc = np.sqrt(max(trace * trace / 4.0 - det, 0.0))
+            low = trace / 2.0 - disc
+            cond = (trace / 2.0 + disc) / low if low > 0.0 else float('inf')
+            residual = white_rhs - white @ x
+            solution = (float(x[0]), float(x[1]), cov, float(cond),
+                        float(residual @ residual), int(np.count_nonzero(keep)) - 2)
+            b_val = solution[1]
+        assert solution is not None
+        a_val, b_val, cov, cond, chi2, dof = solution
+        gamma, gamma_var = self._gamma(t, a_val, b_val)
+        return IdentifierSolution(A=a_val, B=b_val, gamma=gamma, cov_unit=cov,
+                                  gamma_var_unit=gamma_var, duration=t, condition=cond,
+                                  chi2_unit=chi2, dof=dof)
+
+    def _gamma(self, t: float, a_val: float, b_val: float) -> Tuple[float, float]:
+        """Gamma = (A int w V + B int w' theta - int w'' theta) / int w, all exact moments."""
+        c_w = self._kg_w * t ** self._expg_w
+        c_d1 = self._kg_d1 * t ** self._expg_d1
+        c_d2 = self._kg_d2 * t ** self._expg_d2
+        int_w = self._g_int_w * t ** (GAMMA_ROW + 3)
+        m_d1 = c_d1 @ self._m_theta + a_val * (c_d1 @ self._c2 - b_val * (c_d1 @ self._c3))
+        m_d2 = c_d2 @ self._m_theta + a_val * (c_d2 @ self._c2 - b_val * (c_d2 @ self._c3))
+        gamma = (a_val * (c_w @ self._m_volt) + b_val * m_d1 - m_d2) / int_w
+        g11, g12, g22 = self._gram_g
+        deg1 = GAMMA_ROW + 1
+        var = self._h * (b_val * b_val * g11 * t ** (2 * deg1 + 1)
+                         - 2.0 * b_val * g12 * t ** (2 * deg1)
+                         + g22 * t ** (2 * deg1 - 1)) / int_w ** 2
+        return float(gamma), float(max(var, 0.0))

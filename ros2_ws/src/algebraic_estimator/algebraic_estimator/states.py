@@ -1,0 +1,281 @@
+"""Sliding-window state estimation: velocity, acceleration and friction from a model.
+
+Pure numpy. The estimates are finite impulse responses on the last L + 1 position samples and
+the last L held voltages, designed from the exact zero-order-hold solution of
+
+    theta'' = A V - B theta' - Gamma,     Gamma constant over the window,
+
+so that they are exact, whatever the initial position, velocity and friction of the window
+and whatever the voltages, and have the least possible variance under white position noise
+among all such exact estimates (``docs/derivation.md``, section 4). This is the algebraic
+method's annihilation of the initial conditions and of the constant perturbation, carried out
+on the sampled signals instead of on their continuous-time idealization.
+"""
+
+import math
+from dataclasses import dataclass
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+from .kernels import FloatArray
+
+
+@dataclass(frozen=True)
+class StateFilters:
+    """Coefficients of the exact estimates for one model and one window length.
+
+    ``position`` weights apply to theta_{k-n}..theta_k (oldest first) and ``voltage`` weights
+    to the voltages held over the n intervals of the window (oldest first).
+    """
+
+    velocity: Tuple[FloatArray, FloatArray]
+    acceleration: Tuple[FloatArray, FloatArray]
+    gamma: Tuple[FloatArray, FloatArray]
+    velocity_noise_gain: float
+
+
+def _zoh_responses(a_gain: float, b_visc: float, h: float,
+                   n: int) -> Tuple[FloatArray, FloatArray, FloatArray]:
+    """Position samples, end velocity and end acceleration for each basis input.
+
+    Basis columns: theta(0), theta'(0), Gamma, then V_1..V_n. Returns (X, v_end, a_end) with
+    X of shape (n + 1, 3 + n).
+    """
+    if b_visc * h > 1e-9:
+        decay = math.exp(-b_visc * h)
+        gain_v = -math.expm1(-b_visc * h) / b_visc
+        gain_x = (h - gain_v) / b_visc
+    else:
+        decay = 1.0 - b_visc * h
+        gain_v = h - b_visc * h * h / 2.0
+        gain_x = h * h / 2.0 - b_visc * h ** 3 / 6.0
+    cols = 3 + n
+    pos = np.zeros((n + 1, cols))
+    vel = np.zeros(cols)
+    pos[0, 0] = 1.0
+    vel[1] = 1.0
+    # Input acceleration over interval k (1-based) per basis column.
+    inputs = np.zeros((n, cols))
+    inputs[:, 2] = -1.0
+    inputs[np.arange(n), 3 + np.arange(n)] = a_gain
+    x_row = pos[0].copy()
+    for k in range(1, n + 1):
+        u_row = inputs[k - 1]
+        x_row = x_row + gain_v * vel + gain_x * u_row
+        vel = decay * vel + gain_v * u_row
+        pos[k] = x_row
+    acc = -b_visc * vel + inputs[n - 1] if n > 0 else np.zeros(cols)
+    return pos, vel, acc
+
+
+def design_filters(a_gain: float, b_visc: float, sample_time: float, n: int) -> StateFilters:
+    """Design the exact minimum-variance window estimates for a window of n intervals.
+
+    Parameters
+    ----------
+    a_gain : float
+        A, rad/(s^2 V).
+    b_visc : float
+        B, 1/s.
+    sample_time : float
+        h, s.
+    n : int
+        Window length in intervals (n + 1 position samples), n >= 2.
+
+    Returns
+    -------
+    StateFilters
+
+    """
+    if n < 2:
+        raise ValueError(f'window must have at least 2 intervals, got {n}')
+    pos, vel_end, acc_end = _zoh_responses(a_gain, b_visc, sample_time, n)
+    nuisance = pos[:, :3]
+    gram = nuisance.T @ nuisance
+    # The nuisance columns are badly scaled (1, h, h^2): solve in scaled coordinates.
+    scale = 1.0 / np.sqrt(np.diag(gram))
+    gram_s = gram * np.outer(scale, scale)
+
+    def exact(target: FloatArray) -> Tuple[FloatArray, FloatArray]:
+        weights = np.linalg.solve(gram_s, target[:3] * scale)
+        pos_w = nuisance @ (weights * scale)
+        volt_w = target[3:] - pos[:, 3:].T @ pos_w
+        return pos_w, volt_w
+
+    gamma_target = np.zeros(3 + n)
+    gamma_target[2] = 1.0
+    velocity = exact(vel_end)
+    return StateFilters(
+        velocity=velocity,
+        acceleration=exact(acc_end),
+        gamma=exact(gamma_target),
+        velocity_noise_gain=float(np.linalg.norm(velocity[0])),
+    )
+
+
+class StateObserver:
+    """Velocity, acceleration and friction of the window that ends at the newest sample.
+
+    Parameters
+    ----------
+    sample_time : float
+        h, s.
+    window : int
+        Intervals in the full window; shorter windows are used while it fills after a reset.
+
+    """
+
+    MIN_WINDOW = 2
+
+    def __init__(self, sample_time: float, window: int) -> None:
+        if not sample_time > 0.0:
+            raise ValueError(f'sample_time must be > 0 s, got {sample_time!r}')
+        if window < self.MIN_WINDOW:
+            raise ValueError(f'window must be >= {self.MIN_WINDOW} intervals, got {window}')
+        self._h = float(sample_time)
+        self._window = int(window)
+        size = self._window + 1
+        # Double-length ring buffers: the window is always a contiguous slice.
+        self._theta = np.zeros(2 * size)
+        self._volt = np.zeros(2 * size)
+        self._pos = 0
+        self._count = 0
+        self._model: Optional[Tuple[float, float]] = None
+        self._filters: List[Optional[StateFilters]] = []
+
+    @property
+    def window(self) -> int:
+        """Intervals in the full window."""
+        return self._window
+
+    @property
+    def model(self) -> Optional[Tuple[float, float]]:
+        """(A, B) the filters are designed for."""
+        return self._model
+
+    def set_model(self, a_gain: float, b_visc: float) -> None:
+        """Use (A, B) from the next estimate on; the filters are redesigned lazily."""
+        if self._model == (a_gain, b_visc):
+            return
+        self._model = (float(a_gain), float(b_visc))
+        self._filters = [None] * (self._window + 1)
+
+    def reset(self) -> None:
+        """Forget the samples (the model is kept)."""
+        self._count = 0
+        self._pos = 0
+
+    @property
+    def filled(self) -> int:
+        """Intervals currently available (at most ``window``)."""
+        return max(0, min(self._count - 1, self._window))
+
+    def push(self, theta: float, voltage: float) -> None:
+        """Add a sample: position (rad) and voltage held over the interval ending at it (V)."""
+        size = self._window + 1
+        self._theta[self._pos] = theta
+        self._theta[self._pos + size] = theta
+        self._volt[self._pos] = voltage
+        self._volt[self._pos + size] = voltage
+        self._pos = (self._pos + 1) % size
+        self._count += 1
+
+    def _filters_for(self, n: int) -> StateFilters:
+        assert self._model is not None
+        filters = self._filters[n]
+        if filters is None:
+            filters = design_filters(self._model[0], self._model[1], self._h, n)
+            self._filters[n] = filters
+        return filters
+
+    def noise_gain(self, limit: Optional[int] = None) -> float:
+        """Velocity standard deviation per unit position noise for the current window."""
+        n = self.filled if limit is None else min(self.filled, limit)
+        if n < self.MIN_WINDOW or self._model is None:
+            return float('inf')
+        return self._filters_for(n).velocity_noise_gain
+
+    def window_samples(self, limit: Optional[int] = None) -> Optional[Tuple[FloatArray, FloatArray]]:
+        """Return (positions, voltages) of the current window, oldest first, or None."""
+        n = self.filled if limit is None else min(self.filled, limit)
+        if n < self.MIN_WINDOW:
+            return None
+        size = self._window + 1
+        end = self._pos + size
+        return self._theta[end - (n + 1):end].copy(), self._volt[end - n:end].copy()
+
+    def estimate(self, limit: Optional[int] = None) -> Optional[Tuple[float, float, float]]:
+        """Return (velocity rad/s, acceleration rad/s^2, Gamma rad/s^2), or None if filling.
+
+        ``limit`` caps the window at that many intervals (a shorter window while the model is
+        still the arbitrary A0, B0 limits the bias a wrong model causes).
+        """
+        n = self.filled if limit is None else min(self.filled, limit)
+        if n < self.MIN_WINDOW or self._model is None:
+            return None
+        filters = self._filters_for(n)
+        size = self._window + 1
+        end = self._pos + size
+        theta = self._theta[end - (n + 1):end]
+        # The voltage stored with sample j is the one held over the interval ending at j, so
+        # the n intervals of the window are those of its last n samples.
+        volt = self._volt[end - n:end]
+        # Positions relative to the newest sample: the filters annihilate constants, and this
+        # keeps the products small after a long run.
+        rel = theta - theta[-1]
+        vel = float(filters.velocity[0] @ rel + filters.velocity[1] @ volt)
+        acc = float(filters.acceleration[0] @ rel + filters.acceleration[1] @ volt)
+        gam = float(filters.gamma[0] @ rel + filters.gamma[1] @ volt)
+        return vel, acc, gam
+
+
+def model_free_states(theta: FloatArray, volt: FloatArray,
+                      sample_time: float) -> Tuple[float, float]:
+    """Velocity and acceleration at the last sample, exact for any A and B to first order.
+
+    Least-squares fit of the window to span{1, tau, tau^2, tau^3, Omega2, Omega3}, where
+    Omega_n are the n-fold integrals of the held voltage from the window start. The motor's
+    response on a window with constant friction is theta0 + v0 g(tau) - Gamma psi(tau)
+    + A (Omega2 - B Omega3 + ...), with g and psi smooth: the fit is exact up to terms of order
+    B^2 tau^4, whatever A and B are, and in particular it keeps the kinks the held voltage puts
+    in theta'' at every sample, which a polynomial fit alone smooths into a bias.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (n + 1,)
+        Positions, oldest first, rad.
+    volt : ndarray, shape (n,)
+        Voltages held over the n intervals, oldest first, V.
+    sample_time : float
+        h, s.
+
+    Returns
+    -------
+    (float, float)
+        Velocity rad/s and acceleration rad/s^2 at the last sample.
+
+    """
+    h = sample_time
+    n = volt.size
+    om1 = np.concatenate(([0.0], np.cumsum(volt) * h))
+    om2 = np.zeros(n + 1)
+    om3 = np.zeros(n + 1)
+    for k in range(1, n + 1):
+        v_k = volt[k - 1]
+        om3[k] = om3[k - 1] + om2[k - 1] * h + om1[k - 1] * h * h / 2.0 + v_k * h ** 3 / 6.0
+        om2[k] = om2[k - 1] + om1[k - 1] * h + v_k * h * h / 2.0
+    tau = np.arange(n + 1) * h
+    span = n * h
+    # Scaled columns keep the least-squares problem well conditioned.
+    basis = np.column_stack((np.ones(n + 1), tau / span, (tau / span) ** 2, (tau / span) ** 3,
+                             om2, om3))
+    scale = np.maximum(np.abs(basis).max(axis=0), 1e-300)
+    coef, *_ = np.linalg.lstsq(basis / scale, theta - theta[-1], rcond=1e-9)
+    coef = coef / scale
+    end = span
+    vel = (coef[1] / span + 2.0 * coef[2] * end / span ** 2 + 3.0 * coef[3] * end ** 2 / span ** 3
+           + coef[4] * om1[-1] + coef[5] * om2[-1])
+    acc = (2.0 * coef[2] / span ** 2 + 6.0 * coef[3] * end / span ** 3 + coef[4] * volt[-1]
+           + coef[5] * om1[-1])
+    return float(vel), float(acc)

@@ -1,0 +1,286 @@
+"""Tests of the pure estimator core against exact, noise-free data and known statistics."""
+
+import math
+from typing import Callable, List, Tuple
+
+from algebraic_estimator import (
+    AlgebraicEstimator,
+    design_filters,
+    EstimatorSettings,
+    NumericalDifferentiator,
+    ParameterIdentifier,
+)
+from algebraic_estimator.numerical import backward_difference_weights
+from algebraic_estimator.states import model_free_states
+from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+H = 1e-3
+PAPER = MotorParameters()
+OTHER = MotorParameters(A=12.0, B=3.0, mu=4.0)
+FAST = MotorParameters(A=250.0, B=40.0, mu=80.0)
+
+
+def exciting(t: float) -> float:
+    """The open-loop input of ESTIMATOR-NOTES: 5 + 2 sin(20 t) V."""
+    return 5.0 + 2.0 * math.sin(20.0 * t)
+
+
+def rails(t: float) -> float:
+    """A rail-to-rail square wave that keeps the motor turning one way (kinks in theta'')."""
+    return 10.0 if int(t / 0.003) % 2 == 0 else -3.0
+
+
+def simulate(params: MotorParameters, law: Callable[[float], float], samples: int,
+             noise: float = 0.0, seed: int = 0,
+             counts: int = 0) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return times, measured positions, applied voltages (held over the interval ending at
+    each sample; 0 for the first) and true velocities."""
+    motor = DCMotor(params)
+    encoder = Encoder(EncoderParameters(counts_per_revolution=counts, noise_std=noise,
+                                        seed=seed))
+    times, pos, volt, vel = [0.0], [encoder.measure(0.0)], [0.0], [0.0]
+    for k in range(1, samples + 1):
+        applied = motor.step(law((k - 1) * H), H)
+        times.append(k * H)
+        pos.append(encoder.measure(motor.position))
+        volt.append(applied)
+        vel.append(motor.velocity)
+    return np.array(times), np.array(pos), np.array(volt), np.array(vel)
+
+
+def run_estimator(estimator: AlgebraicEstimator, data: Tuple[np.ndarray, ...]) -> List:
+    times, pos, volt, _ = data
+    return [estimator.update(float(t), float(p), float(v)) for t, p, v in zip(times, pos, volt)]
+
+
+# -- the identity, proved on exact data -------------------------------------------------
+
+def iterated(values: np.ndarray, dt: float, times: int = 1) -> np.ndarray:
+    for _ in range(times):
+        values = np.concatenate(([0.0], np.cumsum((values[1:] + values[:-1]) / 2.0 * dt)))
+    return values
+
+
+def test_paper_eq_23_has_a_sign_error_and_row_2_holds() -> None:
+    """Eqs. (19), (20) and (23) on exact data: q1 needs +t^3 theta, not the printed -t^3."""
+    dt = 1e-5
+    t = np.arange(20001) * dt
+    motor = DCMotor(PAPER)
+    theta = np.zeros_like(t)
+    volt = 5.0 + 2.0 * np.sin(20.0 * t)
+    for k in range(t.size - 1):
+        motor.step(volt[k], dt)
+        theta[k + 1] = motor.position
+    p11 = (-iterated(t ** 3 * theta, dt) + 6 * iterated(t ** 2 * theta, dt, 2)
+           - 6 * iterated(t * theta, dt, 3))
+    p12 = iterated(t ** 3 * volt, dt, 2) - 3 * iterated(t ** 2 * volt, dt, 3)
+    tail = -9 * iterated(t ** 2 * theta, dt) + 18 * iterated(t * theta, dt, 2) \
+        - 6 * iterated(theta, dt, 3)
+    lhs = p11[-1] * PAPER.B + p12[-1] * PAPER.A
+    printed = -t[-1] ** 3 * theta[-1] + tail[-1]
+    corrected = t[-1] ** 3 * theta[-1] + tail[-1]
+    assert abs(lhs - corrected) < 1e-4 * abs(lhs)
+    assert abs(lhs - printed) > 10.0 * abs(lhs)
+    # Row 2 is the integral of row 1 (eqs. 24, 25, 28): it holds as printed.
+    q2 = (iterated(t ** 3 * theta, dt) - 9 * iterated(t ** 2 * theta, dt, 2)
+          + 18 * iterated(t * theta, dt, 3) - 6 * iterated(theta, dt, 4))
+    lhs2 = iterated(p11, dt)[-1] * PAPER.B + iterated(p12, dt)[-1] * PAPER.A
+    assert abs(lhs2 - q2[-1]) < 1e-4 * abs(q2[-1])
+
+
+@pytest.mark.parametrize('params', [PAPER, OTHER, FAST], ids=['paper', 'slow', 'fast'])
+@pytest.mark.parametrize('law', [exciting, rails], ids=['sine', 'rails'])
+def test_identifier_recovers_a_b_and_friction_exactly(params: MotorParameters,
+                                                      law: Callable[[float], float]) -> None:
+    times, pos, volt, _ = simulate(params, law, 300)
+    ident = ParameterIdentifier(H)
+    ident.restart(float(pos[0]))
+    b_guess = 1.0
+    for k in range(1, times.size):
+        ident.add(float(pos[k]), float(volt[k]))
+        if k in (20, 100, 300):
+            sol = ident.solve(b_guess, iterations=3)
+            assert sol is not None
+            b_guess = sol.B
+            # The quadrature keeps kinks of relative size (B h)^2 in theta'''' (1.6e-3 for
+            # the fast motor): a window of 20 samples is exact to about that times 0.2.
+            assert_allclose([sol.A, sol.B, sol.gamma], [params.A, params.B, params.mu],
+                            rtol=1e-3)
+    assert_allclose([sol.A, sol.B], [params.A, params.B], rtol=1e-6)
+
+
+def test_identifier_state_does_not_grow() -> None:
+    """Constant cost per sample: the identifier keeps fixed-size moments and buffers."""
+    ident = ParameterIdentifier(H)
+    ident.restart(0.0)
+    sizes = None
+    for k in range(3000):
+        ident.add(0.001 * k * k * H, 1.0 + math.sin(k * H))
+        if k == 100:
+            sizes = {key: np.size(val) if not hasattr(val, '__len__') else len(val)
+                     for key, val in vars(ident).items() if key.startswith(('_m_', '_c', '_theta_buf'))}
+    final = {key: np.size(val) if not hasattr(val, '__len__') else len(val)
+             for key, val in vars(ident).items() if key.startswith(('_m_', '_c', '_theta_buf'))}
+    assert sizes == final
+
+
+def test_constant_voltage_does_not_identify_a() -> None:
+    """With V constant the A column of every row vanishes (ESTIMATOR-NOTES section 5)."""
+    est = AlgebraicEstimator(sample_time=H)
+    results = run_estimator(est, simulate(PAPER, lambda t: 6.0, 1000))
+    assert not any(e.ready for e in results)
+
+
+# -- the state estimates --------------------------------------------------------------
+
+@pytest.mark.parametrize('params', [PAPER, OTHER], ids=['paper', 'slow'])
+def test_window_filters_are_exact_for_the_model(params: MotorParameters) -> None:
+    times, pos, volt, vel = simulate(params, rails, 80)
+    n = 40
+    filters = design_filters(params.A, params.B, H, n)
+    theta = pos[-(n + 1):]
+    rel = theta - theta[-1]
+    window_v = volt[-n:]
+    velocity = filters.velocity[0] @ rel + filters.velocity[1] @ window_v
+    acceleration = filters.acceleration[0] @ rel + filters.acceleration[1] @ window_v
+    gamma = filters.gamma[0] @ rel + filters.gamma[1] @ window_v
+    true_acc = params.A * volt[-1] - params.B * vel[-1] - params.mu
+    assert_allclose([velocity, acceleration, gamma], [vel[-1], true_acc, params.mu],
+                    rtol=1e-8, atol=1e-8)
+
+
+def test_model_free_states_do_not_need_a_or_b() -> None:
+    times, pos, volt, vel = simulate(PAPER, rails, 30)
+    velocity, _ = model_free_states(pos[-21:], volt[-20:], H)
+    # Exact for any A; what B does beyond Omega3 is of order (B tau)^2 / 12 = 7e-3 over the
+    # 20 ms window, and the fit leaves a tenth of it.
+    assert abs(velocity - vel[-1]) < 2e-3 * abs(vel[-1])
+
+
+@pytest.mark.parametrize('derivative', [1, 2])
+def test_backward_differences_are_exact_for_quintics(derivative: int) -> None:
+    weights = backward_difference_weights(derivative, 5)
+    offsets = -np.arange(weights.size) * H
+    coeffs = np.array([0.3, -2.0, 5.0, 1.5, -4.0, 2.5])
+    poly = np.polynomial.polynomial
+    values = poly.polyval(offsets, coeffs)
+    expected = poly.polyval(0.0, poly.polyder(coeffs, derivative))
+    assert_allclose(weights @ values / H ** derivative, expected, rtol=1e-6)
+
+
+def test_numerical_differentiator_velocity() -> None:
+    diff = NumericalDifferentiator(H)
+    for k in range(10):
+        diff.push(2.0 * k * H + 3.0 * (k * H) ** 2)
+    velocity, acceleration = diff.estimate()
+    assert_allclose([velocity, acceleration], [2.0 + 6.0 * 9 * H, 6.0], rtol=1e-6)
+
+
+# -- the estimator as a whole ---------------------------------------------------------
+
+@pytest.mark.parametrize('params', [PAPER, OTHER, FAST], ids=['paper', 'slow', 'fast'])
+def test_noise_free_open_loop_identifies_and_tracks_velocity(params: MotorParameters) -> None:
+    data = simulate(params, exciting, 400)
+    results = run_estimator(AlgebraicEstimator(sample_time=H), data)
+    at_20ms = results[20]
+    assert_allclose([at_20ms.A, at_20ms.B], [params.A, params.B], rtol=0.01)
+    ready = [e for e in results if e.ready]
+    assert ready, 'never ready on exact, exciting data'
+    final = results[-1]
+    assert_allclose([final.A, final.B, final.mu], [params.A, params.B, params.mu], rtol=1e-4)
+    vel_err = np.array([e.velocity for e in ready]) - data[3][-len(ready):]
+    assert math.sqrt(np.mean(vel_err ** 2)) < 1e-4
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_never_ready_while_more_than_2_percent_off(seed: int) -> None:
+    data = simulate(PAPER, exciting, 600, noise=1e-3, seed=seed)
+    results = run_estimator(AlgebraicEstimator(sample_time=H), data)
+    ready = [e for e in results if e.ready]
+    assert ready, 'never ready in 0.6 s at the paper noise'
+    for e in ready:
+        assert abs(e.A / PAPER.A - 1.0) < 0.02 and abs(e.B / PAPER.B - 1.0) < 0.02
+    # Once ready, the published values stay within 1 %.
+    for e in ready:
+        assert abs(e.A / PAPER.A - 1.0) < 0.01 and abs(e.B / PAPER.B - 1.0) < 0.01
+
+
+def test_reversal_closes_the_window_and_stays_right() -> None:
+    law = lambda t: 8.0 + 3.0 * math.sin(30 * t) if t < 0.3 else -8.0 - 3.0 * math.sin(30 * t)
+    data = simulate(PAPER, law, 700)
+    est = AlgebraicEstimator(sample_time=H)
+    results = run_estimator(est, data)
+    assert est.counters['windows'] >= 1
+    assert all(e.ready for e in results[100:])
+    assert_allclose([results[-1].A, results[-1].B], [PAPER.A, PAPER.B], rtol=1e-3)
+
+
+def test_bad_samples_are_rejected_and_counted() -> None:
+    est = AlgebraicEstimator(sample_time=H)
+    est.update(0.0, 0.0, 0.0)
+    good = est.update(H, 1e-5, 5.0)
+    assert good.accepted
+    for bad in ((2 * H, math.nan, 5.0), (2 * H, 0.0, math.inf), (math.nan, 0.0, 0.0)):
+        rejected = est.update(*bad)
+        assert not rejected.accepted and rejected.velocity == good.velocity
+    assert est.counters['rejected_non_finite'] == 3
+    assert not est.update(H, 1e-5, 5.0).accepted
+    assert est.counters['rejected_duplicate'] == 1
+    est.update(2 * H, 2e-5, 5.0)
+    assert not est.update(1.5 * H, 2e-5, 5.0).accepted
+    assert est.counters['rejected_out_of_order'] == 1
+    assert 'not after' in est.last_rejection
+
+
+def test_time_going_back_restarts_identification() -> None:
+    data = simulate(PAPER, exciting, 200)
+    est = AlgebraicEstimator(sample_time=H)
+    results = run_estimator(est, data)
+    assert results[-1].ready
+    restarted = est.update(0.0, 0.0, 0.0)
+    assert not restarted.ready
+    assert est.counters['time_reversals'] == 1
+
+
+def test_reset_and_keyword_construction() -> None:
+    est = AlgebraicEstimator(sample_time=H, A0=2.0, B0=3.0)
+    run_estimator(est, simulate(PAPER, exciting, 200))
+    est.reset()
+    first = est.update(0.0, 0.0, 0.0)
+    assert (first.A, first.B, first.ready) == (2.0, 3.0, False)
+
+
+def test_every_published_number_is_finite_under_garbage() -> None:
+    rng = np.random.default_rng(3)
+    est = AlgebraicEstimator(sample_time=H)
+    for k in range(400):
+        sample = (k * H, float(rng.normal(0.0, 1e3)), float(rng.uniform(-1e6, 1e6)))
+        e = est.update(*sample)
+        assert all(math.isfinite(v) for v in (e.A, e.B, e.mu, e.velocity, e.acceleration))
+
+
+@pytest.mark.parametrize(('field', 'value', 'match'), [
+    ('sample_time', 0.0, 'sample_time must be > 0'),
+    ('A0', 0.0, 'A0 must be non-zero'),
+    ('state_method', 'spline', 'state_method must be one of'),
+    ('ready_rel_std', -1.0, 'ready_rel_std must be > 0'),
+    ('sign_window', 0, 'sign_window must be an integer >= 1'),
+    ('B0', math.nan, 'B0 must be finite'),
+], ids=['sample_time', 'A0', 'method', 'ready', 'sign', 'B0'])
+def test_settings_are_validated(field: str, value: object, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        EstimatorSettings(**{field: value})
+
+
+def test_numerical_method_is_much_noisier() -> None:
+    data = simulate(PAPER, exciting, 500, noise=1e-3, seed=1)
+    algebraic = run_estimator(AlgebraicEstimator(sample_time=H), data)
+    numerical = run_estimator(AlgebraicEstimator(sample_time=H, state_method='numerical'),
+                              data)
+    true_v = data[3][300:]
+    err_a = np.sqrt(np.mean((np.array([e.velocity for e in algebraic[300:]]) - true_v) ** 2))
+    err_n = np.sqrt(np.mean((np.array([e.velocity for e in numerical[300:]]) - true_v) ** 2))
+    assert err_a * 10.0 < err_n
