@@ -1,0 +1,562 @@
+"""ROS 2 node that runs the DC motor core in lock-step with its controller or in real time.
+
+The node only adapts ``dc_motor_sim.motor`` (the model) and ``dc_motor_sim.settings`` (the
+parameters) to topics: callbacks convert and store, ``MotorSimNode._advance`` is the one
+place that steps the motor and publishes a sample.
+
+Topics (relative names; units rad, rad/s, V; every stamp is the sample time t_k):
+
+- publishes ``applied_voltage``, ``ground_truth``, ``/clock``, ``encoder`` (in that order for
+  each sample), ``ground_truth/parameters`` (latched) and ``/diagnostics`` (1 Hz wall time);
+- subscribes ``voltage_command`` (effort[0] in V, stamp = the encoder sample it answers).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import sys
+import time
+from typing import Any, Deque, List, Optional, Sequence
+
+from builtin_interfaces.msg import Time as TimeMsg
+from dc_motor_sim.motor import DCMotor, Encoder
+from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, ParameterSpec, SimSettings
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+__all__ = [
+    'CLOCK_QOS', 'DIAGNOSTICS_QOS', 'LATCHED_QOS', 'MotorSimNode', 'SAMPLE_QOS', 'main']
+
+# Samples (encoder, applied_voltage, ground_truth) and voltage_command. RELIABLE: lock-step
+# needs every sample answered and the recorder must not lose any. VOLATILE: a late joiner has
+# no use for old samples. KEEP_LAST 100: absorbs a real-time catch-up burst or a slow reader
+# without blocking the publisher. Subscribers must be RELIABLE too, or they never connect.
+SAMPLE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# ground_truth/parameters: latched state. TRANSIENT_LOCAL depth 1 hands the parameters in
+# effect to a subscriber that joins late (a recorder, a review tool); it must ask for
+# TRANSIENT_LOCAL as well to get them.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /clock: only the latest time matters. A RELIABLE writer also serves rclpy's TimeSource,
+# which subscribes BEST_EFFORT depth 1.
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# /diagnostics: the default profile, as diagnostic_updater and the aggregator use it.
+DIAGNOSTICS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+# Wall-clock periods [s] of the housekeeping timers (never in the lock-step hot path).
+_STARTUP_CHECK_PERIOD = 0.01
+_DIAGNOSTICS_PERIOD = 1.0
+# The resend check runs this many times per resend_period, so a resend comes between 1 and
+# 1.2 resend periods after the last publish.
+_RESEND_CHECKS_PER_PERIOD = 5
+# Publish times [ns, monotonic] kept for latency and lateness, per sample index modulo this.
+_PUBLISH_TIME_RING = 256
+# Latencies [ns] kept for one diagnostics window (1 s of 1 kHz, with a margin).
+_LATENCY_WINDOW = 10000
+_NS_PER_S = 1_000_000_000
+_PARAMETER_NAMES = ('A', 'B', 'mu', 'voltage_limit')
+
+
+def _time_msg(stamp_ns: int) -> TimeMsg:
+    """Stamp message for an integer time [ns] >= 0."""
+    return TimeMsg(sec=stamp_ns // _NS_PER_S, nanosec=stamp_ns % _NS_PER_S)
+
+
+def _descriptor(spec: ParameterSpec, default: object) -> ParameterDescriptor:
+    """Build the ParameterDescriptor of one entry of ``PARAMETERS``."""
+    descriptor = ParameterDescriptor(
+        name=spec.name, description=spec.description, read_only=spec.read_only,
+        additional_constraints=spec.constraints)
+    if spec.lower is not None and spec.upper is not None:
+        if isinstance(default, bool):
+            pass
+        elif isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(spec.lower), to_value=int(spec.upper), step=1)]
+        elif isinstance(default, float):
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.lower), to_value=float(spec.upper), step=0.0)]
+    return descriptor
+
+
+def _percentile(ordered: Sequence[int], fraction: float) -> int:
+    """Nearest-rank percentile of a sorted, non-empty sequence."""
+    rank = max(1, math.ceil(fraction * len(ordered)))
+    return ordered[rank - 1]
+
+
+class _Counters:
+    """Counts of command events since the start, published on /diagnostics."""
+
+    def __init__(self) -> None:
+        self.commands_received = 0
+        self.commands_rejected_nonfinite = 0
+        self.commands_clamped = 0
+        self.commands_stale = 0
+        self.late_commands = 0
+        self.missed_deadlines = 0
+        self.command_timeouts = 0
+        self.resends = 0
+
+    def problems(self) -> dict[str, int]:
+        """Counters whose increase deserves a warning."""
+        return {
+            'commands_rejected_nonfinite': self.commands_rejected_nonfinite,
+            'commands_stale': self.commands_stale,
+            'late_commands': self.late_commands,
+            'missed_deadlines': self.missed_deadlines,
+            'command_timeouts': self.command_timeouts,
+            'resends': self.resends,
+        }
+
+
+class MotorSimNode(Node):
+    """Simulated DC motor with amplifier and encoder, as a ROS 2 node.
+
+    Parameters
+    ----------
+    node_name : str
+        Name of the node.
+    **kwargs
+        Forwarded to ``rclpy.node.Node`` (``context``, ``namespace``,
+        ``parameter_overrides``, ``cli_args``, ...).
+
+    Raises
+    ------
+    ValueError
+        If a parameter value is invalid (the message names the parameter), or if
+        ``use_sim_time`` is true: this node is the clock source.
+    rclpy.exceptions.ParameterException
+        If a parameter override has the wrong type or is outside its descriptor range.
+
+    Notes
+    -----
+    Sample k holds the true state at t_k = k * sample_time, the voltage applied over
+    (t_{k-1}, t_k] (0 V for k = 0) and the encoder reading of the true position at t_k. The
+    command answering sample k is held (zero-order hold, clamped by the amplifier) over
+    (t_k, t_{k+1}]; in lock-step mode this makes the run independent of the wall clock.
+    """
+
+    def __init__(self, node_name: str = 'motor_sim', **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        try:
+            self._settings = self._declare_settings()
+        except Exception:
+            self.destroy_node()
+            raise
+        settings = self._settings
+        self._motor = DCMotor(settings.motor, settings.initial_position,
+                              settings.initial_velocity)
+        self._encoder = Encoder(settings.encoder)
+        self._lockstep = settings.mode == LOCKSTEP
+        self._final_sample = settings.final_sample
+        self._period_ns = settings.sample_period_ns
+
+        # State of the loop.
+        self._sample = 0  # k of the latest published sample
+        self._started = False
+        self._finished = False
+        self._applied_voltage = 0.0  # V applied over (t_{k-1}, t_k]
+        self._held_voltage = 0.0  # V, last valid command after clamping
+        self._start_ns = 0  # monotonic time [ns] of sample 0 (real-time deadlines)
+        self._last_publish_ns = 0  # monotonic time [ns] of the latest (re)publish
+        self._last_command_ns: Optional[int] = None  # monotonic [ns] of the last valid command
+        self._timed_out = False
+        self._publish_ns = [0] * _PUBLISH_TIME_RING
+        self._latencies_ns: Deque[int] = collections.deque(maxlen=_LATENCY_WINDOW)
+        self._sample_messages: List[object] = []
+        self._counters = _Counters()
+        self._reported_problems = self._counters.problems()
+        self._logged_rejection = False
+        self._logged_timeout = False
+
+        self._applied_publisher = self.create_publisher(
+            JointState, 'applied_voltage', SAMPLE_QOS)
+        self._truth_publisher = self.create_publisher(JointState, 'ground_truth', SAMPLE_QOS)
+        self._clock_publisher = (
+            self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+            if settings.publish_clock else None)
+        self._encoder_publisher = self.create_publisher(JointState, 'encoder', SAMPLE_QOS)
+        self._parameters_publisher = self.create_publisher(
+            JointState, 'ground_truth/parameters', LATCHED_QOS)
+        self._diagnostics_publisher = self.create_publisher(
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._command_subscription = self.create_subscription(
+            JointState, 'voltage_command', self._on_voltage_command, SAMPLE_QOS)
+
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diagnostics_timer = self.create_timer(
+            _DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=wall)
+        self._resend_timer = None
+        if self._lockstep:
+            self._loop_timer = self.create_timer(
+                _STARTUP_CHECK_PERIOD, self._on_startup_timer, clock=wall)
+            self._resend_timer = self.create_timer(
+                settings.resend_period / _RESEND_CHECKS_PER_PERIOD, self._on_resend_timer,
+                clock=wall, autostart=False)
+        else:
+            self._loop_timer = self.create_timer(
+                settings.sample_time, self._on_realtime_timer, clock=wall)
+
+        self._publish_parameters()
+        self.get_logger().info(
+            f'{settings.mode} at {1.0 / settings.sample_time:g} Hz, '
+            f'A={settings.motor.A:g} B={settings.motor.B:g} mu={settings.motor.mu:g}, '
+            + (f'duration {settings.duration:g} s' if settings.duration else 'no duration')
+            + (f'; waiting for {settings.wait_for_subscribers} encoder subscriber(s) and a '
+               'voltage_command publisher' if self._lockstep else ''))
+
+    # Parameters -------------------------------------------------------------------------
+
+    def _declare_settings(self) -> SimSettings:
+        """Declare every parameter with its descriptor and build the settings from them."""
+        if self.get_parameter('use_sim_time').value:
+            raise ValueError(
+                'use_sim_time = True is not allowed: motor_sim is the source of /clock and '
+                'runs on the wall clock')
+        defaults = SimSettings().parameter_values()
+        values = {}
+        for spec in PARAMETERS:
+            default = defaults[spec.name]
+            parameter = self.declare_parameter(
+                spec.name, default, _descriptor(spec, default))
+            values[spec.name] = parameter.value
+        return SimSettings.from_parameters(values)
+
+    def _validate_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
+        """Reject a runtime change that would give invalid settings, with the reason."""
+        values = {}
+        for parameter in parameters:
+            if parameter.name == 'use_sim_time' and parameter.value:
+                return SetParametersResult(
+                    successful=False,
+                    reason='use_sim_time cannot be enabled: motor_sim is the clock source')
+            values[parameter.name] = parameter.value
+        try:
+            SimSettings.from_parameters(values, base=self._settings)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: List[Parameter]) -> None:
+        """Adopt an accepted change; a new load takes effect at the next step."""
+        values = {parameter.name: parameter.value for parameter in parameters}
+        settings = SimSettings.from_parameters(values, base=self._settings)
+        old_motor = self._settings.motor
+        self._settings = settings
+        if settings.motor != old_motor:
+            self._motor.set_parameters(settings.motor)
+            self._publish_parameters()
+            self.get_logger().info(
+                f'load change at t={self._sample * self._period_ns / _NS_PER_S:.6f} s: '
+                f'A={settings.motor.A:g} B={settings.motor.B:g} mu={settings.motor.mu:g}')
+
+    # Commands ---------------------------------------------------------------------------
+
+    def _on_voltage_command(self, msg: JointState) -> None:
+        """Store or act on a command; in lock-step the answer of sample k steps the motor."""
+        now_ns = time.monotonic_ns()
+        counters = self._counters
+        counters.commands_received += 1
+        if self._finished:
+            return
+        stamp_ns = msg.header.stamp.sec * _NS_PER_S + msg.header.stamp.nanosec
+        answered, remainder = divmod(stamp_ns, self._period_ns)
+        if not self._started or remainder or answered > self._sample or (
+                self._lockstep and answered != self._sample):
+            counters.commands_stale += 1
+            return
+        if self._sample - answered < _PUBLISH_TIME_RING:
+            self._latencies_ns.append(now_ns - self._publish_ns[answered % _PUBLISH_TIME_RING])
+        voltage, valid = self._command_voltage(msg.effort)
+        if self._lockstep:
+            self._advance(voltage)
+            return
+        due_ns = self._start_ns + (answered + 1) * self._period_ns
+        if now_ns > due_ns:
+            counters.late_commands += 1
+        if valid:
+            self._last_command_ns = now_ns
+            self._timed_out = False
+
+    def _command_voltage(self, effort: Sequence[float]) -> tuple[float, bool]:
+        """Voltage to hold for a command: clamped if valid, else the last valid one [V]."""
+        if len(effort) == 0:
+            reason = 'effort is empty'
+        elif not math.isfinite(effort[0]):
+            reason = f'effort[0] = {effort[0]!r} is not finite'
+        else:
+            requested = float(effort[0])
+            self._held_voltage = self._motor.saturate(requested)
+            if self._held_voltage != requested:
+                self._counters.commands_clamped += 1
+            return self._held_voltage, True
+        self._counters.commands_rejected_nonfinite += 1
+        if not self._logged_rejection:
+            self._logged_rejection = True
+            self.get_logger().warning(
+                f'rejected voltage_command ({reason}); holding {self._held_voltage:g} V. '
+                'Later rejections are only counted on /diagnostics.')
+        return self._held_voltage, False
+
+    # The loop ---------------------------------------------------------------------------
+
+    def _advance(self, voltage_v: float) -> None:
+        """Hold ``voltage_v`` over one sample time, then publish the next sample."""
+        self._applied_voltage = self._motor.step(voltage_v, self._settings.sample_time)
+        self._sample += 1
+        self._publish_sample()
+        if self._sample == self._final_sample:
+            self._finish()
+
+    def _publish_sample(self) -> None:
+        """Publish sample k: applied_voltage, ground_truth, /clock, then encoder."""
+        stamp = _time_msg(self._sample * self._period_ns)
+        joint = [self._settings.joint_name]
+        applied = JointState(name=joint, effort=[self._applied_voltage])
+        applied.header.stamp = stamp
+        truth = JointState(
+            name=joint, position=[self._motor.position], velocity=[self._motor.velocity],
+            effort=[self._applied_voltage])
+        truth.header.stamp = stamp
+        encoder = JointState(name=joint, position=[self._encoder.measure(self._motor.position)])
+        encoder.header.stamp = stamp
+        self._sample_messages = [applied, truth, ClockMsg(clock=stamp), encoder]
+        now_ns = time.monotonic_ns()
+        self._publish_ns[self._sample % _PUBLISH_TIME_RING] = now_ns
+        self._publish_cached_sample(now_ns)
+
+    def _publish_cached_sample(self, now_ns: int) -> None:
+        """(Re)publish the messages of the current sample, unchanged."""
+        applied, truth, clock, encoder = self._sample_messages
+        self._applied_publisher.publish(applied)
+        self._truth_publisher.publish(truth)
+        if self._clock_publisher is not None:
+            self._clock_publisher.publish(clock)
+        self._encoder_publisher.publish(encoder)
+        self._last_publish_ns = now_ns
+
+    def _start(self, now_ns: int) -> None:
+        """Publish sample 0 and start counting deadlines from now."""
+        self._started = True
+        self._start_ns = now_ns
+        self._publish_sample()
+        if self._final_sample == 0:
+            self._finish()
+
+    def _finish(self) -> None:
+        """Stop stepping, report once, and keep idling until shut down."""
+        self._finished = True
+        self._loop_timer.cancel()
+        if self._resend_timer is not None:
+            self._resend_timer.cancel()
+        self.get_logger().info(
+            f'finished at t={self._sample * self._period_ns / _NS_PER_S:.6f} s after '
+            f'{self._sample + 1} samples (k = 0..{self._sample})')
+        self._publish_diagnostics()
+
+    def _on_startup_timer(self) -> None:
+        """Lock-step: start once the encoder has its subscribers and commands a publisher."""
+        if (self._encoder_publisher.get_subscription_count()
+                >= self._settings.wait_for_subscribers
+                and self._command_subscription.get_publisher_count() >= 1):
+            self._loop_timer.cancel()
+            self._start(time.monotonic_ns())
+            if not self._finished and self._resend_timer is not None:
+                self._resend_timer.reset()
+
+    def _on_resend_timer(self) -> None:
+        """Lock-step safety net: publish sample k again if its answer has not come."""
+        now_ns = time.monotonic_ns()
+        if now_ns - self._last_publish_ns >= self._settings.resend_period * _NS_PER_S:
+            self._counters.resends += 1
+            self._publish_cached_sample(now_ns)
+
+    def _on_realtime_timer(self) -> None:
+        self.realtime_tick(time.monotonic_ns())
+
+    def realtime_tick(self, now_ns: int) -> None:
+        """Real-time mode: step every sample that is due at ``now_ns`` [ns, monotonic].
+
+        Parameters
+        ----------
+        now_ns : int
+            Monotonic wall time [ns]. The first call publishes sample 0 and starts the
+            deadlines; sample k is due at start + k * sample_time.
+
+        Notes
+        -----
+        A timer that fires late steps all the samples that fell due meanwhile, with the
+        command held, and counts each sample that was not stepped at its own tick as a missed
+        deadline. The command timeout is checked at the deadline of each step, so a late timer
+        does not change which samples get 0 V.
+        """
+        if self._finished:
+            return
+        if not self._started:
+            self._start(now_ns)
+            return
+        due = (now_ns - self._start_ns) // self._period_ns
+        if self._final_sample is not None:
+            due = min(due, self._final_sample)
+        if due <= self._sample:
+            return
+        self._counters.missed_deadlines += due - self._sample - 1
+        while self._sample < due and not self._finished:
+            # The step to k + 1 belongs to the deadline of sample k + 1, however late it runs.
+            self._check_command_timeout(self._start_ns + (self._sample + 1) * self._period_ns)
+            self._advance(self._held_voltage)
+
+    def _check_command_timeout(self, now_ns: int) -> None:
+        """Drop the held voltage to 0 V if no valid command came for command_timeout.
+
+        Parameters
+        ----------
+        now_ns : int
+            Monotonic wall time [ns] at which the check is due. A command that arrived after
+            it (a late timer catching up) counts as in time.
+        """
+        timeout_s = self._settings.command_timeout
+        if timeout_s <= 0.0 or self._last_command_ns is None or self._timed_out:
+            return
+        if now_ns - self._last_command_ns > timeout_s * _NS_PER_S:
+            self._timed_out = True
+            self._held_voltage = 0.0
+            self._counters.command_timeouts += 1
+            if not self._logged_timeout:
+                self._logged_timeout = True
+                self.get_logger().warning(
+                    f'no valid voltage_command for {timeout_s:g} s: applying 0 V until the '
+                    'next one (later timeouts are only counted on /diagnostics)')
+
+    # Reporting --------------------------------------------------------------------------
+
+    def _publish_parameters(self) -> None:
+        """Latch the motor parameters in effect from the current sample time on."""
+        motor = self._settings.motor
+        msg = JointState(
+            name=list(_PARAMETER_NAMES),
+            position=[float(getattr(motor, name)) for name in _PARAMETER_NAMES])
+        msg.header.stamp = _time_msg(self._sample * self._period_ns)
+        self._parameters_publisher.publish(msg)
+
+    def _on_diagnostics_timer(self) -> None:
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        """Publish one DiagnosticStatus with the counters and the latency of the window."""
+        counters = self._counters
+        settings = self._settings
+        problems = counters.problems()
+        new = {key: value - self._reported_problems[key] for key, value in problems.items()
+               if value > self._reported_problems[key]}
+        self._reported_problems = problems
+        sim_time = self._sample * self._period_ns / _NS_PER_S
+        level = DiagnosticStatus.OK
+        if self._finished:
+            message = f'finished at t={sim_time:.6f} s after {self._sample + 1} samples'
+        elif not self._started:
+            message = 'waiting for encoder subscribers and a voltage_command publisher'
+        elif self._timed_out:
+            level = DiagnosticStatus.ERROR
+            message = 'no voltage_command: applying 0 V'
+        elif self._lockstep and 'resends' in new:
+            level = DiagnosticStatus.ERROR
+            message = f'stalled: no answer to sample {self._sample}'
+        else:
+            message = 'running'
+        if new:
+            if level == DiagnosticStatus.OK:
+                level = DiagnosticStatus.WARN
+            message += '; ' + ', '.join(f'{key} +{value}' for key, value in new.items())
+        latencies = sorted(self._latencies_ns)
+        self._latencies_ns.clear()
+        if latencies:
+            latency = {
+                'latency_median_ms': f'{_percentile(latencies, 0.5) / 1e6:.3f}',
+                'latency_p99_ms': f'{_percentile(latencies, 0.99) / 1e6:.3f}',
+                'latency_max_ms': f'{latencies[-1] / 1e6:.3f}',
+            }
+        else:
+            latency = dict.fromkeys(
+                ('latency_median_ms', 'latency_p99_ms', 'latency_max_ms'), 'nan')
+        values = {
+            'mode': settings.mode,
+            'sample': str(self._sample),
+            'sim_time': repr(sim_time),
+            'applied_voltage': repr(self._applied_voltage),
+            'commands_received': str(counters.commands_received),
+            'commands_rejected_nonfinite': str(counters.commands_rejected_nonfinite),
+            'commands_clamped': str(counters.commands_clamped),
+            'commands_stale': str(counters.commands_stale),
+            'late_commands': str(counters.late_commands),
+            'missed_deadlines': str(counters.missed_deadlines),
+            'command_timeouts': str(counters.command_timeouts),
+            'resends': str(counters.resends),
+            'latency_samples': str(len(latencies)),
+            **latency,
+            'A': repr(settings.motor.A),
+            'B': repr(settings.motor.B),
+            'mu': repr(settings.motor.mu),
+            'voltage_limit': repr(settings.motor.voltage_limit),
+        }
+        status = DiagnosticStatus(
+            level=level, name=self.get_fully_qualified_name(), message=message,
+            hardware_id='dc_motor_sim',
+            values=[KeyValue(key=key, value=value) for key, value in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_publisher.publish(array)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the motor_sim node until SIGINT.
+
+    Returns
+    -------
+    int
+        0 after SIGINT or an external shutdown, 2 if a parameter is invalid.
+    """
+    rclpy.init(args=args)
+    try:
+        node = MotorSimNode()
+    except (ValueError, ParameterException) as error:
+        print(f'motor_sim: invalid parameter: {error}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
