@@ -204,11 +204,16 @@ class AdaptivePDParameters:
         Add the Coulomb compensation once identified gains are active (switch s1 of the
         paper's Fig. 2). Default True.
     velocity_band : float
-        Velocity band of :func:`compensation_sign`, rad/s; >= 0 (0: plain sign, chatters).
-        Default 0.1 rad/s.
+        Least velocity band of :func:`compensation_sign`, rad/s; >= 0. Default 1e-3 rad/s;
+        widened to three deviations of the estimate's velocity noise (see Notes).
     command_band : float
-        PD-command band of :func:`compensation_sign`, V; >= 0 (0: plain sign, chatters).
-        Default 0.005 V.
+        Least PD-command band of :func:`compensation_sign`, V; >= 0. Default 1e-5 V;
+        widened to three deviations of the noise on the PD command (see Notes).
+    velocity_noise_budget : float
+        While the initial gains are active, the velocity gain is limited so that the noise of
+        the velocity estimate puts at most this much noise on the command:
+        ``kv = min(kv0, velocity_noise_budget / velocity_std)``, V; >= 0, 0 disables the
+        limit (the paper's kv0 always). Default 0.5 V. See Notes.
 
     Raises
     ------
@@ -226,25 +231,27 @@ class AdaptivePDParameters:
     0.024 s for a = 10 noise-free, while a = 20 kept the voltage on a rail (a constant
     voltage identifies nothing) until about 0.17 s.
 
-    Band defaults, for the paper's motor with a = 10 (kp = 1.64 V/rad, kv = 0.079 V s/rad,
-    mu/A = 0.568 V):
+    The velocity noise budget is a departure from the paper. With A0 = 1 the initial design
+    believes the motor 61 times weaker than it is, so the real velocity loop runs at
+    ``A kv0`` = 1160 rad/s, beyond what a 1 kHz loop can take from any estimate of the velocity
+    from 1e-3 rad noisy positions: the noise of the best model-free estimate (0.2-0.6 rad/s)
+    times kv0 = 19 V s/rad chattered the voltage between the rails and reversed the motor
+    100 times in a second, which breaks the identification's constant-friction assumption
+    (ESTIMATOR-NOTES, section 6). Limiting kv to the budget over the estimate's own predicted
+    deviation keeps the paper's kv0 where the velocity is known well (noise-free data) and
+    damps the loop enough where it is not (kv = 0.5 / 0.5 = 1 V s/rad gives the true loop a
+    damping of about 0.5), until the identified gains take over.
 
-    - ``command_band`` = 0.005 V. With stiction the motor at rest stays stuck while
-      :math:`|A V| \le \mu`; inside the band the compensation is only
-      :math:`(\mu/A)\, V_{pd}/V_b`, so the motor stays stuck while
-      :math:`|V_{pd}| \le V_b / (1 + A V_b/\mu)`: a steady-state error up to
-      :math:`V_b / (k_p (1 + A V_b/\mu))` = 3.0 mrad, and the noise-free closed loop does
-      settle at that edge (it approaches from the side of the move). A wider band costs
-      steady-state accuracy in proportion; a narrower one lets the 1e-3 rad encoder noise
-      (1.6 mV rms on the PD command) flip the compensation between :math:`\pm\mu/A` every
-      sample at rest. 5 mV is 3 noise standard deviations, so the dead zone is of the order
-      of the measurement noise itself. Scale it with kp if ``a`` changes.
-    - ``velocity_band`` = 0.1 rad/s, 4.6 % of the default reference's 2.19 rad/s peak. It
-      must exceed the noise of the velocity estimate at rest (about 3 standard deviations),
-      otherwise that noise flips the compensation; the price is a partial compensation while
-      :math:`|\dot\theta|` is inside it, i.e. during the first and last 0.1 s of the
-      default move (where the reference velocity is below 0.1 rad/s); it does not change the
-      steady-state error, which the command band sets.
+    Bands, for the paper's motor with a = 10 (kp = 1.64 V/rad, kv = 0.079 V s/rad,
+    mu/A = 0.568 V). With stiction the motor at rest stays stuck while :math:`|A V| \le \mu`;
+    inside the command band the compensation is only :math:`(\mu/A)\, V_{pd}/V_b`, so the
+    motor stays stuck while :math:`|V_{pd}| \le V_b / (1 + A V_b/\mu)`: a steady-state error
+    up to about :math:`V_b / k_p`. A narrower band lets the noise on the PD command flip the
+    compensation between :math:`\pm\mu/A` every sample at rest. So the bands are the
+    configured minima (``command_band`` = 1e-5 V, ``velocity_band`` = 1e-3 rad/s: a
+    steady-state error of 6e-6 rad on exact data), widened to three standard deviations of
+    the noise the estimate reports (``noise_std``, ``velocity_std``): with 1e-3 rad encoder
+    noise that is about 12 mV and 0.1 rad/s, a dead zone of the order of the noise itself.
     """
 
     a: float = 10.0
@@ -252,8 +259,9 @@ class AdaptivePDParameters:
     B0: float = 1.0
     voltage_limit: float = 10.0
     compensation: bool = True
-    velocity_band: float = 0.1
-    command_band: float = 0.005
+    velocity_band: float = 0.001
+    command_band: float = 1e-5
+    velocity_noise_budget: float = 0.5
 
     def __post_init__(self) -> None:
         """Validate every parameter (see the class docstring)."""
@@ -273,6 +281,8 @@ class AdaptivePDParameters:
             raise ValueError(f'compensation = {self.compensation!r} must be a bool')
         _check_finite('velocity_band', self.velocity_band, 'rad/s', 0.0, strict=False)
         _check_finite('command_band', self.command_band, 'V', 0.0, strict=False)
+        _check_finite('velocity_noise_budget', self.velocity_noise_budget, 'V', 0.0,
+                      strict=False)
 
     @property
     def initial_gains(self) -> tuple[float, float]:
@@ -376,9 +386,9 @@ class AdaptivePD:
     compensation : bool
         Add the Coulomb compensation with identified gains. Default True.
     velocity_band : float
-        Velocity band of the compensation sign, rad/s. Default 0.1.
+        Least velocity band of the compensation sign, rad/s. Default 1e-3.
     command_band : float
-        PD-command band of the compensation sign, V. Default 0.005.
+        Least PD-command band of the compensation sign, V. Default 1e-5.
 
     Raises
     ------
@@ -448,12 +458,14 @@ class AdaptivePD:
         reference: Optional[ReferenceLike] = None,
         voltage_limit: float = 10.0,
         compensation: bool = True,
-        velocity_band: float = 0.1,
-        command_band: float = 0.005,
+        velocity_band: float = 0.001,
+        command_band: float = 1e-5,
+        velocity_noise_budget: float = 0.5,
     ) -> None:
         self._parameters = AdaptivePDParameters(
             a=a, A0=A0, B0=B0, voltage_limit=voltage_limit, compensation=compensation,
-            velocity_band=velocity_band, command_band=command_band)
+            velocity_band=velocity_band, command_band=command_band,
+            velocity_noise_budget=velocity_noise_budget)
         self._reference: ReferenceLike = (
             reference if reference is not None else BezierReference())
         self._kp0, self._kv0 = self._parameters.initial_gains
@@ -480,7 +492,8 @@ class AdaptivePD:
         return cls(
             a=parameters.a, A0=parameters.A0, B0=parameters.B0, reference=reference,
             voltage_limit=parameters.voltage_limit, compensation=parameters.compensation,
-            velocity_band=parameters.velocity_band, command_band=parameters.command_band)
+            velocity_band=parameters.velocity_band, command_band=parameters.command_band,
+            velocity_noise_budget=parameters.velocity_noise_budget)
 
     @property
     def parameters(self) -> AdaptivePDParameters:
@@ -569,13 +582,22 @@ class AdaptivePD:
 
         velocity = self._process_estimate(estimate)
         error = reference_position - position
-        pd_voltage = self._kp * error + self._kv * (reference_velocity - velocity)
+        kv = self._kv
+        budget = self._parameters.velocity_noise_budget
+        if not self._switched and budget > 0.0:
+            velocity_std = float(getattr(estimate, 'velocity_std', 0.0)) if estimate is not None \
+                else math.inf
+            if not velocity_std >= 0.0:  # nan: nothing is known about the velocity
+                velocity_std = math.inf
+            if velocity_std * kv > budget:
+                kv = budget / velocity_std
+        pd_voltage = self._kp * error + kv * (reference_velocity - velocity)
         compensation_on = self._switched and self._parameters.compensation
         compensation_voltage = 0.0
         if compensation_on:
+            velocity_band, command_band = self._bands(estimate, kv)
             compensation_voltage = self._compensation_scale * compensation_sign(
-                velocity, pd_voltage, self._parameters.velocity_band,
-                self._parameters.command_band)
+                velocity, pd_voltage, velocity_band, command_band)
         unsaturated = pd_voltage + compensation_voltage
         if math.isnan(unsaturated):
             return self._hold(t, 'command is NaN (overflow of the PD terms)')
@@ -583,14 +605,35 @@ class AdaptivePD:
         voltage = min(max(unsaturated, -limit), limit)
         self._state = self._with_mode(ControllerState(
             t=t, reference_position=reference_position, reference_velocity=reference_velocity,
-            position=position, velocity=velocity, error=error, kp=self._kp, kv=self._kv,
+            position=position, velocity=velocity, error=error, kp=self._kp, kv=kv,
             model_A=self._model_A, model_B=self._model_B, model_mu=self._model_mu,
             pd_voltage=pd_voltage, compensation_voltage=compensation_voltage,
             compensation_on=compensation_on, switched=self._switched,
             switch_count=self._switch_count, reason=self._reason,
             voltage_unsaturated=unsaturated, voltage=voltage,
             saturated=abs(unsaturated) > limit, held=False, hold_reason=''))
+        # The velocity gain actually used (the noise budget may lower it before the switch).
+        self._state = replace(self._state, kv=kv)
         return voltage
+
+    def _bands(self, estimate: Optional[EstimateLike], kv: float) -> tuple[float, float]:
+        """Bands of the smooth sign: the configured ones, widened to three noise deviations.
+
+        The estimate's ``noise_std`` (rad) and ``velocity_std`` (rad/s), when it has them,
+        give the noise on the velocity and on the PD command; a band of three deviations keeps
+        that noise from flipping the compensation, and no wider, because the steady-state
+        error is about the command band over kp.
+        """
+        velocity_band = self._parameters.velocity_band
+        command_band = self._parameters.command_band
+        noise = float(getattr(estimate, 'noise_std', 0.0)) if estimate is not None else 0.0
+        velocity_std = float(getattr(estimate, 'velocity_std', 0.0)) \
+            if estimate is not None else 0.0
+        if math.isfinite(noise) and math.isfinite(velocity_std) and noise >= 0.0 \
+                and velocity_std >= 0.0:
+            velocity_band = max(velocity_band, 3.0 * velocity_std)
+            command_band = max(command_band, 3.0 * (self._kp * noise + kv * velocity_std))
+        return velocity_band, command_band
 
     def _process_estimate(self, estimate: Optional[EstimateLike]) -> float:
         """Run the switching logic; return the velocity the law uses, rad/s."""

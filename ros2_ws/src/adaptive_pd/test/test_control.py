@@ -259,7 +259,7 @@ def test_compensation_sign_and_scale_in_the_controller(
 
 
 def test_velocity_noise_at_rest_does_not_flip_the_compensation() -> None:
-    smooth = switched_controller()
+    smooth = switched_controller(velocity_band=0.1, command_band=0.005)
     hard = switched_controller(velocity_band=0.0, command_band=0.0)
     noise = 0.02 * np.resize([1.0, -1.0], 50)  # 0.2 velocity bands, alternating
     outputs = {}
@@ -344,7 +344,8 @@ FALLBACK_IDS = ['none', 'not-ready', 'A-nan', 'B-inf', 'mu-inf', 'velocity-nan',
 @pytest.mark.parametrize(('estimate', 'stale', 'match'), FALLBACKS, ids=FALLBACK_IDS)
 def test_fallback_and_switch_again(
         estimate: Optional[FakeEstimate], stale: Optional[str], match: str) -> None:
-    controller = AdaptivePD(reference=constant_reference(0.01))
+    # The paper's law exactly: no velocity noise budget (tested on its own below).
+    controller = AdaptivePD(reference=constant_reference(0.01), velocity_noise_budget=0.0)
     controller.update(0.0, 0.0, FakeEstimate())
     if stale is not None:
         controller.mark_stale(stale)
@@ -408,7 +409,7 @@ def test_no_bump_at_the_switch_instant() -> None:
 def test_missing_velocity_uses_zero() -> None:
     reference = constant_reference(0.01, 0.003)
     for estimate in (None, FakeEstimate(velocity=math.nan, ready=False)):
-        controller = AdaptivePD(reference=reference)
+        controller = AdaptivePD(reference=reference, velocity_noise_budget=0.0)
         voltage = controller.update(0.0, 0.0, estimate)
         assert voltage == 100.0 * 0.01 + 19.0 * 0.003
         assert controller.state.velocity == 0.0
@@ -574,7 +575,7 @@ def stuck_error_bound(command_band: float, a: float = 10.0) -> float:
 @pytest.mark.parametrize('command_band', [0.005, 0.0005], ids=['default-band', 'narrow-band'])
 def test_closed_loop_with_compensation_tracks_to_the_stiction_band(
         command_band: float) -> None:
-    controller = AdaptivePD(command_band=command_band)
+    controller = AdaptivePD(command_band=command_band, velocity_band=0.1)
     log = simulate(controller, true_estimate)
     assert not np.any(log['saturated']), 'true gains from t = 0 never need the rails'
     assert np.max(np.abs(log['voltage'])) < 0.2 * 10.0
@@ -622,3 +623,38 @@ def test_estimate_protocol_accepts_read_only_estimates() -> None:
     estimate: EstimateLike = FakeEstimate()
     assert AdaptivePD().update(0.0, 0.0, estimate) == pytest.approx(
         kp_kv()[0] * 0.2 + MU_TRUE / A_TRUE)
+
+
+@dataclass(frozen=True)
+class NoisyEstimate(FakeEstimate):
+    """An estimate that reports the noise of its velocity and of the position."""
+
+    velocity_std: float = 0.0
+    noise_std: float = 0.0
+
+
+@pytest.mark.parametrize(('velocity_std', 'expected_kv'), [
+    (0.0, 19.0), (0.01, 19.0), (0.5, 1.0), (1e9, 0.5e-9)],
+    ids=['exact', 'small-noise', 'paper-noise', 'unknown'])
+def test_velocity_noise_budget_limits_the_initial_velocity_gain(
+        velocity_std: float, expected_kv: float) -> None:
+    controller = AdaptivePD(reference=constant_reference(0.01, 0.5))
+    estimate = NoisyEstimate(ready=False, velocity=0.2, velocity_std=velocity_std)
+    voltage = controller.update(0.0, 0.0, estimate)
+    assert_allclose(controller.state.kv, expected_kv, rtol=1e-12)
+    assert_allclose(voltage, 100.0 * 0.01 + expected_kv * (0.5 - 0.2), rtol=1e-12)
+    # Once switched, the identified gains are used as designed, whatever the noise.
+    controller.update(0.001, 0.0, NoisyEstimate(velocity_std=velocity_std))
+    assert (controller.state.kp, controller.state.kv) == kp_kv()
+
+
+def test_bands_widen_to_three_noise_deviations() -> None:
+    controller = switched_controller()
+    kp, kv = kp_kv()
+    # At rest with an error whose PD command is half of the widened band: partial sign.
+    noise, velocity_std = 1e-3, 0.03
+    band = 3.0 * (kp * noise + kv * velocity_std)
+    error = 0.5 * band / kp
+    controller.update(2.0, 1.2 - error, NoisyEstimate(velocity=0.0, noise_std=noise,
+                                                     velocity_std=velocity_std))
+    assert_allclose(controller.state.compensation_voltage, 0.5 * MU_TRUE / A_TRUE, rtol=1e-9)

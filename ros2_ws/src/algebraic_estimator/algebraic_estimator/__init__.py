@@ -5,7 +5,8 @@ node lives in :mod:`algebraic_estimator.node` and is not imported here.
 """
 
 from .estimator import (
-    AlgebraicEstimator, Estimate, EstimatorSettings, INITIAL_STATE_MODELS, STATE_METHODS)
+    AlgebraicEstimator, Estimate, EstimatorSettings, INITIAL_STATE_MODELS, STATE_METHODS,
+    UNKNOWN_STD)
 from .identifier import IdentifierSolution, ParameterIdentifier
 from .numerical import NumericalDifferentiator
 from .states import design_filters, StateObserver
@@ -20,5 +21,6 @@ __all__ = [
     'ParameterIdentifier',
     'STATE_METHODS',
     'StateObserver',
+    'UNKNOWN_STD',
     'design_filters',
 ]

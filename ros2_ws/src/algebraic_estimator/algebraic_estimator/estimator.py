@@ -18,7 +18,8 @@ from typing import Any, Deque, Dict, Optional, Tuple
 
 import numpy as np
 
-from .identifier import IdentifierSolution, ParameterIdentifier
+from .identifier import (
+    gamma_from_terms, IdentifierSolution, ParameterIdentifier, solve_normal, WindowInformation)
 from .numerical import NumericalDifferentiator
 from .states import model_free_states, StateObserver
 
@@ -31,6 +32,10 @@ MODEL_VIOLATION = 100.0
 #: The misfit test never assumes less position error than this, rad: on exact data the rows
 #: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
 MISFIT_FLOOR = 1e-8
+#: Standard deviation reported while it is not known yet (the noise or the window is not
+#: estimated): large and finite, so that nothing non-finite is ever reported, and a consumer
+#: that divides by it gets a gain of about zero.
+UNKNOWN_STD = 1e9
 #: Robust scale of the fourth difference of white noise: sqrt(1 + 16 + 36 + 16 + 1).
 _DIFF4_GAIN = math.sqrt(70.0)
 #: Median of |N(0, 1)|.
@@ -111,7 +116,7 @@ class EstimatorSettings:
     state_method: str = 'algebraic'
     initial_state_model: str = 'model-free'
     state_window: float = 0.05
-    initial_state_window: float = 0.02
+    initial_state_window: float = 0.04
     sign_window: int = 10
     ready_rel_std: float = 0.0025
     consistency_window: int = 10
@@ -185,7 +190,11 @@ class Estimate:
     ready : bool
         True when A and B are known to be right (see :class:`EstimatorSettings`).
     A_std, B_std : float
-        Predicted standard deviations of A and B, same units (nan when unknown).
+        Predicted standard deviations of A and B, same units (``UNKNOWN_STD`` = 1e9 while
+        unknown).
+    velocity_std : float
+        Predicted standard deviation of ``velocity`` from the position noise, rad/s
+        (``UNKNOWN_STD`` while the noise or the window is not known yet).
     noise_std : float
         Estimated standard deviation of the position noise, rad.
     identification_time : float
@@ -210,6 +219,7 @@ class Estimate:
     identification_time: float
     status: str
     accepted: bool = True
+    velocity_std: float = UNKNOWN_STD
 
 
 @dataclass(frozen=True)
@@ -329,6 +339,11 @@ class AlgebraicEstimator:
         self._identified = False
         self._published: Optional[_Published] = None
         self._last: Optional[Estimate] = None
+        self._window_sign = 0
+        self._window_info = None
+        self._window_ok = False
+        self._solution: Optional[IdentifierSolution] = None
+        self._clear_archive()
         self._restart_windows()
 
     def _restart_windows(self) -> None:
@@ -343,13 +358,37 @@ class AlgebraicEstimator:
         self._omega1 = 0.0
         self._omega2 = 0.0
         self._since_origin = 0
-        self._close_window()
-        self._solution: Optional[IdentifierSolution] = None
+        self._close_window(archive=True)
 
-    def _close_window(self) -> None:
+    def _close_window(self, archive: bool = False) -> None:
+        """End the current identification window; keep its information if ``archive``."""
+        if archive and self._window_info is not None and self._window_ok:
+            info = self._window_info
+            self._archive_normal = self._archive_normal + info.normal
+            self._archive_moment = self._archive_moment + info.moment
+            self._archive_duration += info.duration
+            if self._solution is not None:
+                gamma, var = gamma_from_terms(info.gamma_terms, self._solution.A,
+                                              self._solution.B)
+                if var > 0.0 and math.isfinite(gamma):
+                    self._archive_mu += gamma * self._window_sign / var
+                    self._archive_mu_weight += 1.0 / var
+        if self._window_sign != 0:
+            self.counters['windows'] += 1
         self._window_sign = 0
-        self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)
+        self._window_info: Optional[WindowInformation] = None
+        self._window_ok = False
+        self._window_solution: Optional[IdentifierSolution] = None
         self._change_count = 0
+
+    def _clear_archive(self) -> None:
+        """Forget the information of closed windows (a reset or a changed motor)."""
+        self._archive_normal = np.zeros((2, 2))
+        self._archive_moment = np.zeros(2)
+        self._archive_duration = 0.0
+        self._archive_mu = 0.0
+        self._archive_mu_weight = 0.0
+        self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)
         self._solution = None
 
     # -- the sample ---------------------------------------------------------------------
@@ -403,8 +442,8 @@ class AlgebraicEstimator:
         if self._last is None:
             s = self._settings
             return Estimate(t=0.0, A=s.A0, B=s.B0, mu=0.0,
-                            velocity=0.0, acceleration=0.0, ready=False, A_std=float('nan'),
-                            B_std=float('nan'), noise_std=0.0, identification_time=0.0,
+                            velocity=0.0, acceleration=0.0, ready=False, A_std=UNKNOWN_STD,
+                            B_std=UNKNOWN_STD, noise_std=0.0, identification_time=0.0,
                             status=f'rejected: {reason}', accepted=False)
         return replace(self._last, accepted=False)
 
@@ -482,8 +521,7 @@ class AlgebraicEstimator:
         if self._window_sign != 0:
             too_long = self._identifier.duration >= s.max_window - 0.5 * self._h
             if direction != self._window_sign or too_long:
-                self._close_window()
-                self.counters['windows'] += 1
+                self._close_window(archive=True)
             else:
                 self._identifier.add(theta, volt)
                 self._solve()
@@ -494,62 +532,94 @@ class AlgebraicEstimator:
             self._window_sign = direction
 
     def _solve(self) -> None:
-        b_guess = self._solution.B if self._solution is not None else self._model[1]
-        solution = self._identifier.solve(b_guess)
-        if solution is None or not (math.isfinite(solution.A) and math.isfinite(solution.B)
-                                    and math.isfinite(solution.gamma)):
-            self._solution = None
-            return
-        self._solution = solution
-        self._history.append((solution.A, solution.B))
-        self._judge(solution)
-
-    def _judge(self, sol: IdentifierSolution) -> None:
-        """Readiness, latching of the best estimate, and detection of a changed motor."""
+        """Update the current window, combine it with the closed ones, and judge."""
         s = self._settings
+        b_guess = self._solution.B if self._solution is not None else self._model[1]
+        info = self._identifier.information(b_guess)
+        if info is None:
+            return
         noise = self.noise_std()
         if not math.isfinite(noise):
             return
+        misfit_noise = max(noise, MISFIT_FLOOR)
+        misfit = info.chi2 / (info.dof * misfit_noise ** 2) if info.dof > 0 else 0.0
+        if misfit > MODEL_VIOLATION and info.duration >= s.min_identification_time:
+            # The window holds something the model does not (a reversal the slope missed, a
+            # change of the motor): everything it would say from now on is biased, and so
+            # is its information. Drop it.
+            self.counters['model_violations'] += 1
+            self._close_window(archive=False)
+            return
+        self._window_info = info
+        self._window_ok = misfit <= CHI2_READY
+        self._window_solution = info.solve()
+        combined = solve_normal(self._archive_normal + info.normal,
+                                self._archive_moment + info.moment, info.chi2, info.dof,
+                                self._archive_duration + info.duration, info.gamma_terms)
+        if combined is None or not (math.isfinite(combined.A) and math.isfinite(combined.B)):
+            return
+        self._solution = combined
+        self._history.append((combined.A, combined.B))
+        self._judge(combined, misfit, noise)
+
+    def _mu(self, sol: IdentifierSolution) -> float:
+        """Coulomb coefficient: inverse-variance mean over the windows (eq. 41 averaged)."""
+        total, weight = self._archive_mu, self._archive_mu_weight
+        if self._window_info is not None and self._window_sign != 0:
+            gamma, var = gamma_from_terms(self._window_info.gamma_terms, sol.A, sol.B)
+            if var > 0.0 and math.isfinite(gamma):
+                total += gamma * self._window_sign / var
+                weight += 1.0 / var
+        return max(total / weight, 0.0) if weight > 0.0 else 0.0
+
+    def _relative_std(self, sol: IdentifierSolution, noise: float) -> Tuple[float, float,
+                                                                         float, float]:
+        s = self._settings
         a_std = noise * math.sqrt(max(sol.cov_unit[0, 0], 0.0))
         b_std = noise * math.sqrt(max(sol.cov_unit[1, 1], 0.0))
-        misfit_noise = max(noise, MISFIT_FLOOR)
-        misfit = sol.chi2_unit / (sol.dof * misfit_noise ** 2) if sol.dof > 0 else 0.0
-        if misfit > MODEL_VIOLATION and sol.duration >= s.min_identification_time:
-            # The window holds something the model does not (a reversal the slope missed, a
-            # change of the motor): everything it would say from now on is biased.
-            self.counters['model_violations'] += 1
-            self.counters['windows'] += 1
-            self._close_window()
-            return
-        b_scale = max(abs(sol.B), s.viscous_scale)
         rel_a = a_std / abs(sol.A) if sol.A != 0.0 else math.inf
-        rel_b = b_std / b_scale
+        rel_b = b_std / max(abs(sol.B), s.viscous_scale)
+        return a_std, b_std, rel_a, rel_b
+
+    def _judge(self, sol: IdentifierSolution, misfit: float, noise: float) -> None:
+        """Readiness, latching of the best estimate, and detection of a changed motor."""
+        s = self._settings
+        a_std, b_std, rel_a, rel_b = self._relative_std(sol, noise)
         confident = (sol.A * s.A0 > 0.0 and sol.duration >= s.min_identification_time
                      and rel_a <= s.ready_rel_std and rel_b <= s.ready_rel_std
                      and misfit <= CHI2_READY and self._consistent(sol))
-        if not confident:
-            self._change_count = 0
-            return
-        mu = max(sol.gamma * self._window_sign, 0.0)
-        var = rel_a ** 2 + rel_b ** 2
-        candidate = _Published(A=sol.A, B=sol.B, mu=mu, var=var, A_std=a_std, B_std=b_std,
-                               duration=sol.duration)
         pub = self._published
+        own = self._window_solution
+        if pub is not None and own is not None and own.A * s.A0 > 0.0:
+            # A change of the motor shows in the current window alone, once it is confident
+            # by itself; the combined estimate would average it away.
+            own_a, own_b, own_ra, own_rb = self._relative_std(own, noise)
+            if own_ra <= s.ready_rel_std and own_rb <= s.ready_rel_std and misfit <= CHI2_READY:
+                if self._differs(pub, own.A, own.B, own_a, own_b):
+                    self._change_count += 1
+                    if self._change_count >= self._change_n:
+                        self._parameter_change()
+                    return
+                self._change_count = 0
+        if not confident:
+            return
+        candidate = _Published(A=sol.A, B=sol.B, mu=self._mu(sol), var=rel_a ** 2 + rel_b ** 2,
+                               A_std=a_std, B_std=b_std, duration=sol.duration)
         if pub is None:
             self._publish(candidate)
-            return
-        if self._differs(pub, candidate):
-            self._change_count += 1
-            if self._change_count >= self._change_n:
-                self.counters['parameter_changes'] += 1
-                self._published = None
-                self._identified = False
-                self._change_count = 0
-            return
-        self._change_count = 0
-        if var < pub.var:
+        elif candidate.var < pub.var and not self._differs(pub, sol.A, sol.B, a_std, b_std):
             self._published = candidate
             self._observer.set_model(candidate.A, candidate.B)
+
+    def _parameter_change(self) -> None:
+        """The motor changed: forget everything but the current window, and re-identify."""
+        self.counters['parameter_changes'] += 1
+        self._published = None
+        self._identified = False
+        self._change_count = 0
+        info, ok, sign = self._window_info, self._window_ok, self._window_sign
+        self._clear_archive()
+        self._window_info, self._window_ok, self._window_sign = info, ok, sign
 
     def _consistent(self, sol: IdentifierSolution) -> bool:
         s = self._settings
@@ -560,11 +630,12 @@ class AlgebraicEstimator:
         return bool(spread[0] <= s.consistency_tol * abs(sol.A)
                     and spread[1] <= s.consistency_tol * max(abs(sol.B), s.viscous_scale))
 
-    def _differs(self, pub: _Published, new: _Published) -> bool:
+    def _differs(self, pub: _Published, a_val: float, b_val: float, a_std: float,
+                 b_std: float) -> bool:
         s = self._settings
         for old_v, new_v, old_sd, new_sd, scale in (
-                (pub.A, new.A, pub.A_std, new.A_std, abs(pub.A)),
-                (pub.B, new.B, pub.B_std, new.B_std, max(abs(pub.B), s.viscous_scale))):
+                (pub.A, a_val, pub.A_std, a_std, abs(pub.A)),
+                (pub.B, b_val, pub.B_std, b_std, max(abs(pub.B), s.viscous_scale))):
             diff = abs(new_v - old_v)
             if diff > s.change_tolerance * scale and diff > 5.0 * math.hypot(old_sd, new_sd):
                 return True
@@ -590,7 +661,7 @@ class AlgebraicEstimator:
             status = 'ready'
         elif sol is not None:
             a_val, b_val = sol.A, sol.B
-            mu = max(sol.gamma * self._window_sign, 0.0)
+            mu = self._mu(sol)
             finite_noise = math.isfinite(noise)
             a_std = noise * math.sqrt(max(sol.cov_unit[0, 0], 0.0)) if finite_noise \
                 else math.nan
@@ -604,7 +675,11 @@ class AlgebraicEstimator:
             a_std = b_std = math.nan
             duration = 0.0
             status = 'identifying' if self._window_sign else 'waiting for motion'
-        velocity, acceleration = self._states(voltage, mu if pub is not None else None, noise)
+        velocity, acceleration, gain = self._states(voltage, mu if pub is not None else None,
+                                                    noise)
+        velocity_std = noise * gain if math.isfinite(noise * gain) else UNKNOWN_STD
+        a_std = a_std if math.isfinite(a_std) else UNKNOWN_STD
+        b_std = b_std if math.isfinite(b_std) else UNKNOWN_STD
         values = (a_val, b_val, mu, velocity, acceleration)
         if not all(math.isfinite(v) for v in values):
             # Never report a non-finite number: fall back to the model and zero states.
@@ -614,29 +689,51 @@ class AlgebraicEstimator:
         return Estimate(t=t, A=a_val, B=b_val, mu=mu, velocity=velocity,
                         acceleration=acceleration, ready=pub is not None, A_std=a_std,
                         B_std=b_std, noise_std=noise if math.isfinite(noise) else 0.0,
-                        identification_time=duration, status=status)
+                        identification_time=duration, status=status,
+                        velocity_std=velocity_std)
 
     def _states(self, voltage: float, mu: Optional[float],
-                noise: float) -> Tuple[float, float]:
+                noise: float) -> Tuple[float, float, float]:
+        """Velocity, acceleration and the velocity's noise gain (1/s) at the newest sample."""
         s = self._settings
         if s.state_method == 'numerical':
             numerical = self._numerical.estimate()
-            return numerical if numerical is not None else (0.0, 0.0)
+            if numerical is None:
+                return 0.0, 0.0, math.inf
+            return numerical[0], numerical[1], self._numerical.velocity_noise_gain
         limit = self._state_n if self._identified else self._initial_n
         if not self._identified and s.initial_state_model == 'model-free':
             window = self._observer.window_samples(limit)
             if window is None or window[1].size < 6:
-                return 0.0, 0.0
-            velocity, acceleration = model_free_states(window[0], window[1], self._h)
-            return velocity, acceleration
+                return 0.0, 0.0, math.inf
+            return model_free_states(window[0], window[1], self._h)
         states = self._observer.estimate(limit)
         if states is None:
-            return 0.0, 0.0
+            return 0.0, 0.0, math.inf
         velocity, acceleration, _ = states
-        if mu is not None and math.isfinite(noise):
-            # Standstill (paper, eq. 40): the motor cannot move and the speed is within noise.
-            a_val = self._model[0]
-            threshold = max(s.speed_threshold, 4.0 * noise * self._observer.noise_gain(limit))
-            if abs(a_val * voltage) <= mu and abs(velocity) <= threshold:
-                return 0.0, 0.0
-        return velocity, acceleration
+        gain = self._observer.noise_gain(limit)
+        if mu is not None and math.isfinite(noise) and self._standstill(voltage, mu, noise):
+            return 0.0, 0.0, gain
+        return velocity, acceleration, gain
+
+    def _standstill(self, voltage: float, mu: float, noise: float) -> bool:
+        """Whether the motor is stuck (paper, eq. 40): it cannot move and does not.
+
+        It cannot move while |A V| <= mu. Whether it does is read from the positions alone
+        (the slope of the last ``sign_window`` + 1 samples within its noise): the window
+        filters assume a constant friction, and a stuck motor's friction follows the voltage,
+        so they would report a motion whenever the voltage changes at rest.
+        """
+        if abs(self._model[0] * voltage) > mu:
+            return False
+        count = min(len(self._recent), self._settings.sign_window + 1)
+        if count < 3:
+            return False
+        samples = list(self._recent)[-count:]
+        theta = np.array([x[0] for x in samples])
+        idx = np.arange(count, dtype=float)
+        dev = idx - idx.mean()
+        denom = float(dev @ dev)
+        slope = float(dev @ (theta - theta.mean())) / (denom * self._h)
+        gain = 1.0 / (self._h * math.sqrt(denom))
+        return abs(slope) <= max(self._settings.speed_threshold, 4.0 * noise * gain)

@@ -245,8 +245,62 @@ class ParameterIdentifier:
         self._c3 += shift @ e3
         self._m_volt += volt * (shift @ self._inv_ip1)
 
-    def solve(self, b_guess: float, noise_unit: bool = True,
-              iterations: int = 1) -> Optional[IdentifierSolution]:
+    def information(self, b_guess: float) -> Optional['WindowInformation']:
+        """Return the window's normal equations (per unit noise variance) at ``b_guess``.
+
+        Parameters
+        ----------
+        b_guess : float
+            Value of B (1/s) used in the small A*B correction term and in the rows' noise
+            covariance.
+
+        Returns
+        -------
+        WindowInformation or None
+            None until the first ``interpolation_order`` intervals are in.
+
+        """
+        if self._n < self._order:
+            return None
+        t = self._n * self._h
+        c_phi = self._k_phi * t ** self._exp_phi
+        c_d1 = self._k_d1 * t ** self._exp_d1
+        c_d2 = self._k_d2 * t ** self._exp_d2
+        b_val = float(b_guess) if np.isfinite(b_guess) else 0.0
+        col_a = (c_phi @ self._m_volt + b_val * (c_d1 @ self._c2 - b_val * (c_d1 @ self._c3))
+                 - (c_d2 @ self._c2 - b_val * (c_d2 @ self._c3)))
+        q_b = c_d1 @ self._m_theta
+        rhs = c_d2 @ self._m_theta
+        sigma = self._h * (self._g33 * t ** self._pow33
+                           - b_val * (self._g23 * t ** self._pow23
+                                      + (self._g23 * t ** self._pow23).T)
+                           + b_val * b_val * self._g22 * t ** self._pow22)
+        diag = np.sqrt(np.maximum(np.diagonal(sigma), 1e-300))
+        inv_diag = 1.0 / diag
+        scaled = np.empty((len(self._rows), 2))
+        scaled[:, 0] = col_a * inv_diag
+        scaled[:, 1] = q_b * inv_diag
+        rhs_s = rhs * inv_diag
+        # Pseudo-inverse of the rows' noise correlation: the kernels are nearly collinear, so
+        # directions below 1e-10 of the largest eigenvalue carry no information.
+        evals, evecs = np.linalg.eigh(sigma * np.outer(inv_diag, inv_diag))
+        keep = evals > 1e-10 * evals[-1]
+        root = np.sqrt(evals[keep])
+        proj = evecs[:, keep].T
+        white = (proj @ scaled) / root[:, None]
+        white_rhs = (proj @ rhs_s) / root
+        if not (np.all(np.isfinite(white)) and np.all(np.isfinite(white_rhs))):
+            return None
+        # The misfit of the window's own solution, from the residual itself (not from
+        # |y|^2 - x'Nx, which cancels catastrophically on exact data).
+        x_own, *_ = np.linalg.lstsq(white, white_rhs, rcond=None)
+        residual = white_rhs - white @ x_own
+        return WindowInformation(
+            normal=white.T @ white, moment=white.T @ white_rhs,
+            chi2=float(residual @ residual), dof=int(np.count_nonzero(keep)) - 2,
+            duration=t, gamma_terms=self._gamma_terms(t))
+
+    def solve(self, b_guess: float, iterations: int = 1) -> Optional[IdentifierSolution]:
         """Solve the rows for (A, B) by generalized least squares, then Gamma.
 
         Parameters
@@ -255,8 +309,6 @@ class ParameterIdentifier:
             Starting value of B (1/s) for the small A*B correction term. That term is a
             quadrature correction, so one iteration from the previous sample's B is enough
             on line; offline callers can iterate more.
-        noise_unit : bool
-            Kept for symmetry; the covariance is always returned per unit noise variance.
         iterations : int
             Fixed-point iterations on B.
 
@@ -267,72 +319,89 @@ class ParameterIdentifier:
             equations are singular (a window with no excitation).
 
         """
-        del noise_unit
-        if self._n < self._order:
-            return None
-        t = self._n * self._h
-        c_phi = self._k_phi * t ** self._exp_phi
-        c_d1 = self._k_d1 * t ** self._exp_d1
-        c_d2 = self._k_d2 * t ** self._exp_d2
-        volt_term = c_phi @ self._m_volt
-        q_b = c_d1 @ self._m_theta
-        rhs = c_d2 @ self._m_theta
-        d1_c2, d1_c3 = c_d1 @ self._c2, c_d1 @ self._c3
-        d2_c2, d2_c3 = c_d2 @ self._c2, c_d2 @ self._c3
-        gram22 = self._g22 * t ** self._pow22
-        gram23 = self._g23 * t ** self._pow23
-        gram33 = self._g33 * t ** self._pow33
-        b_val = float(b_guess) if np.isfinite(b_guess) else 0.0
+        b_val = b_guess
         solution = None
         for _ in range(max(1, iterations)):
-            col_a = volt_term + b_val * (d1_c2 - b_val * d1_c3) - (d2_c2 - b_val * d2_c3)
-            sigma = self._h * (gram33 - b_val * (gram23 + gram23.T) + b_val * b_val * gram22)
-            diag = np.sqrt(np.maximum(np.diagonal(sigma), 1e-300))
-            inv_diag = 1.0 / diag
-            scaled = np.empty((len(self._rows), 2))
-            scaled[:, 0] = col_a * inv_diag
-            scaled[:, 1] = q_b * inv_diag
-            rhs_s = rhs * inv_diag
-            # Pseudo-inverse of the rows' noise correlation: the kernels are nearly collinear,
-            # so directions below 1e-10 of the largest eigenvalue carry no information.
-            evals, evecs = np.linalg.eigh(sigma * np.outer(inv_diag, inv_diag))
-            keep = evals > 1e-10 * evals[-1]
-            proj = evecs[:, keep].T
-            white = (proj @ scaled) / np.sqrt(evals[keep])[:, None]
-            white_rhs = (proj @ rhs_s) / np.sqrt(evals[keep])
-            normal = white.T @ white
-            det = normal[0, 0] * normal[1, 1] - normal[0, 1] * normal[1, 0]
-            if not (np.isfinite(det) and det > 0.0):
+            info = self.information(b_val)
+            if info is None:
                 return None
-            cov = np.array([[normal[1, 1], -normal[0, 1]], [-normal[1, 0], normal[0, 0]]]) / det
-            x = cov @ (white.T @ white_rhs)
-            trace = normal[0, 0] + normal[1, 1]
-            disc = np.sqrt(max(trace * trace / 4.0 - det, 0.0))
-            low = trace / 2.0 - disc
-            cond = (trace / 2.0 + disc) / low if low > 0.0 else float('inf')
-            residual = white_rhs - white @ x
-            solution = (float(x[0]), float(x[1]), cov, float(cond),
-                        float(residual @ residual), int(np.count_nonzero(keep)) - 2)
-            b_val = solution[1]
-        assert solution is not None
-        a_val, b_val, cov, cond, chi2, dof = solution
-        gamma, gamma_var = self._gamma(t, a_val, b_val)
-        return IdentifierSolution(A=a_val, B=b_val, gamma=gamma, cov_unit=cov,
-                                  gamma_var_unit=gamma_var, duration=t, condition=cond,
-                                  chi2_unit=chi2, dof=dof)
+            solution = info.solve()
+            if solution is None:
+                return None
+            b_val = solution.B
+        return solution
 
-    def _gamma(self, t: float, a_val: float, b_val: float) -> Tuple[float, float]:
-        """Gamma = (A int w V + B int w' theta - int w'' theta) / int w, all exact moments."""
+    def _gamma_terms(self, t: float) -> Tuple[float, ...]:
         c_w = self._kg_w * t ** self._expg_w
         c_d1 = self._kg_d1 * t ** self._expg_d1
         c_d2 = self._kg_d2 * t ** self._expg_d2
-        int_w = self._g_int_w * t ** (GAMMA_ROW + 3)
-        m_d1 = c_d1 @ self._m_theta + a_val * (c_d1 @ self._c2 - b_val * (c_d1 @ self._c3))
-        m_d2 = c_d2 @ self._m_theta + a_val * (c_d2 @ self._c2 - b_val * (c_d2 @ self._c3))
-        gamma = (a_val * (c_w @ self._m_volt) + b_val * m_d1 - m_d2) / int_w
         g11, g12, g22 = self._gram_g
         deg1 = GAMMA_ROW + 1
-        var = self._h * (b_val * b_val * g11 * t ** (2 * deg1 + 1)
-                         - 2.0 * b_val * g12 * t ** (2 * deg1)
-                         + g22 * t ** (2 * deg1 - 1)) / int_w ** 2
-        return float(gamma), float(max(var, 0.0))
+        return (float(c_w @ self._m_volt), float(c_d1 @ self._m_theta),
+                float(c_d1 @ self._c2), float(c_d1 @ self._c3),
+                float(c_d2 @ self._m_theta), float(c_d2 @ self._c2), float(c_d2 @ self._c3),
+                self._g_int_w * t ** (GAMMA_ROW + 3),
+                self._h * g11 * t ** (2 * deg1 + 1), self._h * g12 * t ** (2 * deg1),
+                self._h * g22 * t ** (2 * deg1 - 1))
+
+
+def gamma_from_terms(terms: Tuple[float, ...], a_val: float,
+                     b_val: float) -> Tuple[float, float]:
+    """Gamma (rad/s^2) and its variance per unit noise variance, for given A and B.
+
+    Gamma = (A int w V + B int w' theta - int w'' theta) / int w, with the moments of theta
+    corrected for the held voltage as in the rows.
+    """
+    w_v, d1_t, d1_c2, d1_c3, d2_t, d2_c2, d2_c3, int_w, g11, g12, g22 = terms
+    m_d1 = d1_t + a_val * (d1_c2 - b_val * d1_c3)
+    m_d2 = d2_t + a_val * (d2_c2 - b_val * d2_c3)
+    gamma = (a_val * w_v + b_val * m_d1 - m_d2) / int_w
+    var = (b_val * b_val * g11 - 2.0 * b_val * g12 + g22) / int_w ** 2
+    return float(gamma), float(max(var, 0.0))
+
+
+@dataclass(frozen=True)
+class WindowInformation:
+    """The normal equations of one window, per unit variance of white position noise.
+
+    Information from disjoint windows adds: the sum of their ``normal`` and ``moment`` is the
+    generalized least-squares problem of all of them together. That is how identification
+    goes on through reversals, where each window must end.
+    """
+
+    normal: FloatArray
+    moment: FloatArray
+    chi2: float
+    dof: int
+    duration: float
+    gamma_terms: Tuple[float, ...]
+
+    def solve(self) -> Optional[IdentifierSolution]:
+        """Solve these normal equations alone."""
+        return solve_normal(self.normal, self.moment, self.chi2, self.dof, self.duration,
+                            self.gamma_terms)
+
+
+def solve_normal(normal: FloatArray, moment: FloatArray, chi2: float, dof: int,
+                 duration: float, gamma_terms: Tuple[float, ...]) -> Optional[IdentifierSolution]:
+    """Solve 2x2 normal equations for (A, B); None when they are singular.
+
+    ``chi2`` and ``dof`` are passed through: the misfit of the rows (per unit noise variance)
+    and their redundancy.
+    """
+    det = normal[0, 0] * normal[1, 1] - normal[0, 1] * normal[1, 0]
+    if not (np.isfinite(det) and det > 0.0):
+        return None
+    cov = np.array([[normal[1, 1], -normal[0, 1]], [-normal[1, 0], normal[0, 0]]]) / det
+    x = cov @ moment
+    trace = normal[0, 0] + normal[1, 1]
+    disc = np.sqrt(max(trace * trace / 4.0 - det, 0.0))
+    low = trace / 2.0 - disc
+    cond = (trace / 2.0 + disc) / low if low > 0.0 else float('inf')
+    a_val, b_val = float(x[0]), float(x[1])
+    gamma, gamma_var = gamma_from_terms(gamma_terms, a_val, b_val)
+    return IdentifierSolution(A=a_val, B=b_val, gamma=gamma, cov_unit=cov,
+                              gamma_var_unit=gamma_var, duration=duration, condition=float(cond),
+                              chi2_unit=chi2, dof=dof)
+
+

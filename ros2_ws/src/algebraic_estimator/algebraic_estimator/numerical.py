@@ -64,6 +64,11 @@ class NumericalDifferentiator:
         """Forget the samples."""
         self._buf.clear()
 
+    @property
+    def velocity_noise_gain(self) -> float:
+        """Velocity standard deviation per unit white position noise, 1/s."""
+        return float(np.linalg.norm(self._w1))
+
     def push(self, theta: float) -> None:
         """Add the newest position sample (rad)."""
         self._buf.appendleft(theta)

@@ -231,7 +231,7 @@ class StateObserver:
 
 
 def model_free_states(theta: FloatArray, volt: FloatArray,
-                      sample_time: float) -> Tuple[float, float]:
+                      sample_time: float) -> Tuple[float, float, float]:
     """Velocity and acceleration at the last sample, exact for any A and B to first order.
 
     Least-squares fit of the window to span{1, tau, tau^2, tau^3, Omega2, Omega3}, where
@@ -252,8 +252,9 @@ def model_free_states(theta: FloatArray, volt: FloatArray,
 
     Returns
     -------
-    (float, float)
-        Velocity rad/s and acceleration rad/s^2 at the last sample.
+    (float, float, float)
+        Velocity rad/s and acceleration rad/s^2 at the last sample, and the velocity's
+        standard deviation per unit white position noise, 1/s.
 
     """
     h = sample_time
@@ -271,11 +272,11 @@ def model_free_states(theta: FloatArray, volt: FloatArray,
     basis = np.column_stack((np.ones(n + 1), tau / span, (tau / span) ** 2, (tau / span) ** 3,
                              om2, om3))
     scale = np.maximum(np.abs(basis).max(axis=0), 1e-300)
-    coef, *_ = np.linalg.lstsq(basis / scale, theta - theta[-1], rcond=1e-9)
-    coef = coef / scale
-    end = span
-    vel = (coef[1] / span + 2.0 * coef[2] * end / span ** 2 + 3.0 * coef[3] * end ** 2 / span ** 3
-           + coef[4] * om1[-1] + coef[5] * om2[-1])
-    acc = (2.0 * coef[2] / span ** 2 + 6.0 * coef[3] * end / span ** 3 + coef[4] * volt[-1]
-           + coef[5] * om1[-1])
-    return float(vel), float(acc)
+    inverse = np.linalg.pinv(basis / scale, rcond=1e-9) / scale[:, None]
+    # Derivatives of the basis at the window's end, per coefficient.
+    vel_row = np.array([0.0, 1.0 / span, 2.0 / span, 3.0 / span, om1[-1], om2[-1]])
+    acc_row = np.array([0.0, 0.0, 2.0 / span ** 2, 6.0 / span ** 2, volt[-1], om1[-1]])
+    vel_weights = vel_row @ inverse
+    rel = theta - theta[-1]
+    return (float(vel_weights @ rel), float(acc_row @ (inverse @ rel)),
+            float(np.linalg.norm(vel_weights)))

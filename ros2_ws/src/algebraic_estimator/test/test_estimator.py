@@ -154,7 +154,8 @@ def test_window_filters_are_exact_for_the_model(params: MotorParameters) -> None
 
 def test_model_free_states_do_not_need_a_or_b() -> None:
     times, pos, volt, vel = simulate(PAPER, rails, 30)
-    velocity, _ = model_free_states(pos[-21:], volt[-20:], H)
+    velocity, _, gain = model_free_states(pos[-21:], volt[-20:], H)
+    assert 0.0 < gain < 1e4
     # Exact for any A; what B does beyond Omega3 is of order (B tau)^2 / 12 = 7e-3 over the
     # 20 ms window, and the fit leaves a tenth of it.
     assert abs(velocity - vel[-1]) < 2e-3 * abs(vel[-1])
@@ -259,7 +260,8 @@ def test_every_published_number_is_finite_under_garbage() -> None:
     for k in range(400):
         sample = (k * H, float(rng.normal(0.0, 1e3)), float(rng.uniform(-1e6, 1e6)))
         e = est.update(*sample)
-        assert all(math.isfinite(v) for v in (e.A, e.B, e.mu, e.velocity, e.acceleration))
+        assert all(math.isfinite(v) for v in (e.A, e.B, e.mu, e.velocity, e.acceleration,
+                                              e.A_std, e.B_std, e.velocity_std, e.noise_std))
 
 
 @pytest.mark.parametrize(('field', 'value', 'match'), [
