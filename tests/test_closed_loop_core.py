@@ -1,0 +1,76 @@
+"""The pure cores in a plain Python loop (no ROS): the paper's closed-loop scenarios.
+
+Motor (dc_motor_sim), estimator (algebraic_estimator) and controller (adaptive_pd) exchange
+samples exactly as the lock-step graph does: the controller's voltage is held over the next
+sample period, and the estimator is told the voltage that was applied over the interval that
+ends at each sample.
+"""
+
+import math
+from typing import Dict, List
+
+from adaptive_pd import AdaptivePD
+from algebraic_estimator import AlgebraicEstimator
+from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
+import numpy as np
+import pytest
+
+H = 1e-3
+TRUE = MotorParameters()
+
+
+def closed_loop(duration: float, noise: float = 0.0, seed: int = 0) -> Dict[str, object]:
+    motor = DCMotor(TRUE)
+    encoder = Encoder(EncoderParameters(noise_std=noise, seed=seed))
+    estimator = AlgebraicEstimator(sample_time=H)
+    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    applied = 0.0
+    log: Dict[str, List[float]] = {key: [] for key in ('t', 'voltage', 'error', 'switched')}
+    at_switch = None
+    for k in range(int(round(duration / H)) + 1):
+        t = k * H
+        measured = encoder.measure(motor.position)
+        estimate = estimator.update(t, measured, applied)
+        voltage = controller.update(t, measured, estimate)
+        state = controller.state
+        if state.switched and at_switch is None:
+            at_switch = (t, estimate)
+        assert math.isfinite(voltage) and abs(voltage) <= 10.0
+        log['t'].append(t)
+        log['voltage'].append(voltage)
+        log['error'].append(state.reference_position - motor.position)
+        log['switched'].append(float(state.switched))
+        applied = motor.step(voltage, H)
+    arrays = {key: np.array(val) for key, val in log.items()}
+    return {'log': arrays, 'at_switch': at_switch, 'controller': controller}
+
+
+def relative(value: float, truth: float) -> float:
+    return abs(value / truth - 1.0)
+
+
+def test_noise_free_switches_in_tens_of_ms_and_tracks_to_zero_error() -> None:
+    run = closed_loop(2.5)
+    t_switch, estimate = run['at_switch']
+    assert t_switch <= 0.04
+    assert relative(estimate.A, TRUE.A) < 1e-4 and relative(estimate.B, TRUE.B) < 1e-4
+    assert relative(estimate.mu, TRUE.mu) < 1e-3
+    log = run['log']
+    after = log['t'] >= t_switch
+    # The voltage saturates before the switch (A0 = 1 makes kp0 = 100 V/rad) and never after.
+    assert np.any(np.abs(log['voltage'][~after]) >= 10.0)
+    assert np.all(np.abs(log['voltage'][after]) < 10.0)
+    assert run['controller'].state.switch_count == 1
+    # Exact encoder: the steady-state error is the compensation band over kp (6e-6 rad).
+    assert abs(log['error'][-1]) < 2e-5
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_paper_noise_identifies_in_closed_loop_and_switches(seed: int) -> None:
+    run = closed_loop(1.2, noise=1e-3, seed=seed)
+    assert run['at_switch'] is not None, 'no switch within 1.2 s'
+    t_switch, estimate = run['at_switch']
+    assert relative(estimate.A, TRUE.A) < 0.01 and relative(estimate.B, TRUE.B) < 0.01
+    assert relative(estimate.mu, TRUE.mu) < 0.05
+    log = run['log']
+    assert np.all(np.abs(log['voltage'][log['t'] > t_switch]) < 10.0)
