@@ -1,0 +1,623 @@
+"""ROS 2 node that runs the adaptive PD law on encoder samples and the estimator's output.
+
+The node only adapts ``adaptive_pd.control`` (the law) and ``adaptive_pd.settings`` (the
+parameters) to topics. Callbacks convert and store; ``ControllerNode._compute`` is the one
+place that runs the law and publishes an answer. ``process_timeouts`` is the one place where
+waiting samples give up on their estimate; a test can call it with a synthetic wall time.
+
+Topics (relative names; units rad, rad/s, V, s; every stamp is the sample time t_k):
+
+- subscribes ``encoder`` (JointState, position[0] in rad) and ``estimator/estimate``
+  (JointState named channels A, B, mu, velocity, acceleration, ready, ... in position[]); the
+  relative name meets the estimator's private ``~/estimate`` in the same namespace;
+- publishes ``voltage_command`` (JointState name=[joint_name], effort=[V], exactly one per
+  encoder stamp, stamped with it), ``~/state`` (JointState named channels, see
+  ``STATE_CHANNELS``), ``~/events`` (std_msgs/String, latched history of the mode changes)
+  and ``/diagnostics`` (1 Hz wall time).
+
+Pairing. Encoder sample k is answered with the estimate stamped t_k: at once if it is already
+here, else when it arrives. If it has not come within ``estimate_timeout`` wall seconds the
+sample is answered without it: the law falls back to the initial gains, no compensation
+(``AdaptivePD.mark_stale``), and the next usable estimate switches again. A sample the law
+cannot use (no position, non-finite position) is answered at once with the held command, so
+that a lock-step simulator never stalls; the mode is left alone. A repeated encoder sample
+(a lock-step resend) is answered again with the very same command, never recomputed.
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass
+import math
+import sys
+import time
+from typing import Any, Dict, List, Optional, OrderedDict, Tuple
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange, ParameterDescriptor, SetParametersResult)
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from .control import ControllerState
+from .settings import ControllerSettings, PARAMETERS, ParameterSpec
+
+__all__ = [
+    'DIAGNOSTICS_QOS', 'EVENTS_QOS', 'ESTIMATE_CHANNELS', 'EstimateSample', 'SAMPLE_QOS',
+    'STATE_CHANNELS', 'ControllerNode', 'estimate_from_message', 'main']
+
+# encoder, estimator/estimate, voltage_command and ~/state: the same profile as the motor
+# sim's samples. RELIABLE: lock-step needs every sample answered and the recorder must not
+# lose any (a RELIABLE subscriber never connects to a BEST_EFFORT publisher). VOLATILE: old
+# samples are of no use to a late joiner. KEEP_LAST 100: absorbs a real-time catch-up burst.
+SAMPLE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# ~/events: the history of mode changes is latched. TRANSIENT_LOCAL depth 20 hands a
+# subscriber that joins late (a recorder, a review tool) the last 20 changes; it must ask
+# for TRANSIENT_LOCAL as well to get them.
+EVENTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=20,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /diagnostics: the default profile, as diagnostic_updater and the aggregator use it.
+DIAGNOSTICS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: Channels of the estimate the law reads (the estimator publishes more).
+ESTIMATE_CHANNELS = (
+    'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'noise_std', 'velocity_std')
+#: Channels of ~/state, in order; booleans as 1.0 / 0.0.
+STATE_CHANNELS = (
+    'reference_position', 'reference_velocity', 'error', 'kp', 'kv', 'compensation_voltage',
+    'compensation_on', 'switched', 'switch_count', 'pd_voltage', 'voltage_unsaturated',
+    'voltage', 'saturated', 'velocity_used', 'held', 'estimate_used')
+
+# Wall-clock periods [s] of the housekeeping timers.
+_TIMEOUT_CHECK_PERIOD = 0.005
+_DIAGNOSTICS_PERIOD = 1.0
+# Bounds [entries] of the pairing buffers: estimates that came before their encoder sample,
+# samples waiting for their estimate, and answers kept to repeat them for a resent sample.
+# 100, the depth of SAMPLE_QOS: more cannot be in flight.
+_MAX_BUFFERED = 100
+_NS_PER_S = 1_000_000_000
+
+
+def _stamp_ns(stamp: TimeMsg) -> int:
+    """Integer time [ns] of a stamp message."""
+    return stamp.sec * _NS_PER_S + stamp.nanosec
+
+
+def _time_msg(stamp_ns: int) -> TimeMsg:
+    """Stamp message for an integer time [ns] >= 0."""
+    return TimeMsg(sec=stamp_ns // _NS_PER_S, nanosec=stamp_ns % _NS_PER_S)
+
+
+def _stamp_text(stamp_ns: int) -> str:
+    """Exact decimal seconds of a stamp [ns], e.g. '0.024000000'."""
+    seconds, nanoseconds = divmod(stamp_ns, _NS_PER_S)
+    return f'{seconds}.{nanoseconds:09d}'
+
+
+@dataclass(frozen=True)
+class EstimateSample:
+    """The estimator's output for one sample, as the law reads it (an ``EstimateLike``).
+
+    Attributes
+    ----------
+    A : float
+        Gain [rad/(V s^2)]; NaN when the message lacks it.
+    B : float
+        Viscous coefficient [1/s]; NaN when missing.
+    mu : float
+        Coulomb friction over inertia [rad/s^2]; NaN when missing.
+    velocity : float
+        Velocity [rad/s]; NaN when missing.
+    acceleration : float
+        Acceleration [rad/s^2]; NaN when missing (not used by the law).
+    ready : bool
+        True when the ``ready`` channel is finite and >= 0.5; False when missing.
+    noise_std : float
+        Estimated position noise [rad]; NaN when missing.
+    velocity_std : float
+        Predicted deviation of ``velocity`` [rad/s]; NaN when missing.
+
+    Notes
+    -----
+    Missing or non-finite values are passed through as they are: the law falls back to the
+    initial gains for a ready estimate with a non-finite field, uses 0 rad/s for a
+    non-finite velocity, treats a NaN ``velocity_std`` as an unknown velocity (the velocity
+    gain before the switch drops to 0) and does not widen its bands on a NaN deviation, so
+    its command stays finite and bounded.
+    """
+
+    A: float
+    B: float
+    mu: float
+    velocity: float
+    acceleration: float
+    ready: bool
+    noise_std: float = math.nan
+    velocity_std: float = math.nan
+
+
+def estimate_from_message(msg: JointState) -> EstimateSample:
+    """Read the named channels of an estimate message.
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.JointState
+        ``name[i]`` is the channel of ``position[i]``; extra channels are ignored, and names
+        without a value (``position`` shorter than ``name``) count as missing.
+
+    Returns
+    -------
+    EstimateSample
+        With NaN for each missing channel and ``ready`` False if it is missing or
+        non-finite.
+    """
+    values: Dict[str, float] = {}
+    for name, value in zip(msg.name, msg.position):
+        values.setdefault(name, float(value))
+    ready = values.get('ready', math.nan)
+    return EstimateSample(
+        A=values.get('A', math.nan), B=values.get('B', math.nan),
+        mu=values.get('mu', math.nan), velocity=values.get('velocity', math.nan),
+        acceleration=values.get('acceleration', math.nan),
+        ready=math.isfinite(ready) and ready >= 0.5,
+        noise_std=values.get('noise_std', math.nan),
+        velocity_std=values.get('velocity_std', math.nan))
+
+
+def _descriptor(spec: ParameterSpec, default: object) -> ParameterDescriptor:
+    """ParameterDescriptor of one entry of ``PARAMETERS``."""
+    descriptor = ParameterDescriptor(
+        name=spec.name, description=spec.description, read_only=spec.read_only,
+        additional_constraints=spec.constraints)
+    if (spec.lower is not None and spec.upper is not None and isinstance(default, float)):
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.lower), to_value=float(spec.upper), step=0.0)]
+    return descriptor
+
+
+def _mode(switched: bool) -> str:
+    """Name of the mode for events and diagnostics."""
+    return 'identified' if switched else 'initial'
+
+
+class _Counters:
+    """Counts since the start, published on /diagnostics."""
+
+    def __init__(self) -> None:
+        self.samples = 0  # encoder messages received
+        self.commands = 0  # voltage_command messages published (repeats included)
+        self.estimates = 0  # estimate messages received
+        self.estimate_timeouts = 0
+        self.late_estimates = 0
+        self.unmatched_estimates = 0
+        self.rejected_non_finite = 0
+        self.rejected_malformed = 0
+        self.duplicates = 0
+        self.out_of_order = 0
+        self.time_reversals = 0
+        self.core_errors = 0
+
+    def as_dict(self) -> Dict[str, int]:
+        return dict(vars(self))
+
+    def problems(self) -> Dict[str, int]:
+        """Counters whose increase deserves a warning."""
+        return {key: value for key, value in vars(self).items()
+                if key not in ('samples', 'commands', 'estimates', 'duplicates')}
+
+
+class ControllerNode(Node):
+    """Adaptive pole-placement PD position controller (``AdaptivePD``) as a ROS 2 node.
+
+    Parameters
+    ----------
+    node_name : str
+        Name of the node.
+    **kwargs
+        Forwarded to ``rclpy.node.Node`` (``context``, ``namespace``,
+        ``parameter_overrides``, ``cli_args``, ...).
+
+    Raises
+    ------
+    ValueError
+        If a parameter value is invalid (the message names the parameter).
+    rclpy.exceptions.ParameterException
+        If a parameter override has the wrong type or is outside its descriptor range.
+
+    Notes
+    -----
+    The law is evaluated at t = stamp_ns / 1e9 s; nothing here reads the node's clock for
+    control, so it works alike with and without ``use_sim_time``. Only the estimate timeout
+    and the diagnostics use wall (steady) time.
+
+    A stamp older than the newest encoder stamp by at least ``time_restart_threshold`` is a
+    restarted simulator: the law is reset (initial gains, 0 V held, switch count 0), the
+    buffers are cleared and the sample is answered as a new one. A smaller step back is an
+    out-of-order sample: answered once with the held command, the law untouched.
+    """
+
+    def __init__(self, node_name: str = 'controller', **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        try:
+            self._settings = self._declare_settings()
+        except Exception:
+            self.destroy_node()
+            raise
+        self._controller = self._settings.make_controller()
+        self._counters = _Counters()
+        self._reported_problems = self._counters.problems()
+        self._logged: set[str] = set()
+
+        # Pairing state; every key is a stamp [ns].
+        self._newest_encoder_ns: Optional[int] = None
+        # Samples waiting for their estimate: position [rad], monotonic arrival time [ns].
+        self._pending: OrderedDict[int, Tuple[float, int]] = collections.OrderedDict()
+        # Estimates that came before their sample: estimate, monotonic arrival time [ns].
+        self._estimates: OrderedDict[int, Tuple[EstimateSample, int]] = (
+            collections.OrderedDict())
+        # Answers [V] already sent, to repeat for a resent sample.
+        self._answered: OrderedDict[int, float] = collections.OrderedDict()
+        self._last_answer_timed_out = False
+
+        self._command_publisher = self.create_publisher(
+            JointState, 'voltage_command', SAMPLE_QOS)
+        self._state_publisher = self.create_publisher(JointState, '~/state', SAMPLE_QOS)
+        self._events_publisher = self.create_publisher(String, '~/events', EVENTS_QOS)
+        self._diagnostics_publisher = self.create_publisher(
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._encoder_subscription = self.create_subscription(
+            JointState, 'encoder', self._on_encoder, SAMPLE_QOS)
+        self._estimate_subscription = self.create_subscription(
+            JointState, 'estimator/estimate', self._on_estimate, SAMPLE_QOS)
+
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timeout_timer = self.create_timer(
+            _TIMEOUT_CHECK_PERIOD, self._on_timeout_timer, clock=wall)
+        self._diagnostics_timer = self.create_timer(
+            _DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=wall)
+
+        self._publish_event(None, 'start')
+        law = self._settings.law
+        kp0, kv0 = law.initial_gains
+        self.get_logger().info(
+            f'a={law.a:g} 1/s, A0={law.A0:g}, B0={law.B0:g}: kp0={kp0:g} V/rad, '
+            f'kv0={kv0:g} V s/rad; limit {law.voltage_limit:g} V; estimate timeout '
+            f'{self._settings.estimate_timeout:g} s')
+
+    # Parameters -------------------------------------------------------------------------
+
+    def _declare_settings(self) -> ControllerSettings:
+        """Declare every parameter with its descriptor and build the settings from them."""
+        defaults = ControllerSettings().parameter_values()
+        values = {}
+        for spec in PARAMETERS:
+            default = defaults[spec.name]
+            parameter = self.declare_parameter(spec.name, default, _descriptor(spec, default))
+            values[spec.name] = parameter.value
+        return ControllerSettings.from_parameters(values)
+
+    def _validate_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
+        """Reject a runtime change that would give invalid settings, with the reason."""
+        values = {parameter.name: parameter.value for parameter in parameters}
+        try:
+            ControllerSettings.from_parameters(values, base=self._settings)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: List[Parameter]) -> None:
+        """Adopt an accepted change (only estimate_timeout is writable)."""
+        values = {parameter.name: parameter.value for parameter in parameters}
+        self._settings = ControllerSettings.from_parameters(values, base=self._settings)
+
+    @property
+    def settings(self) -> ControllerSettings:
+        """The settings in effect."""
+        return self._settings
+
+    @property
+    def controller_state(self) -> ControllerState:
+        """The law's state after the latest answered sample."""
+        return self._controller.state
+
+    @property
+    def counters(self) -> Dict[str, int]:
+        """Copy of the counters published on /diagnostics."""
+        return self._counters.as_dict()
+
+    # Input ------------------------------------------------------------------------------
+
+    def _log_once(self, kind: str, text: str) -> None:
+        """Warn about the first occurrence of a kind of problem; count the others only."""
+        if kind not in self._logged:
+            self._logged.add(kind)
+            self.get_logger().warning(f'{text} (later ones are only counted on /diagnostics)')
+
+    def _on_encoder(self, msg: JointState) -> None:
+        """Store an encoder sample, or answer it at once if it can be answered now."""
+        counters = self._counters
+        counters.samples += 1
+        stamp = _stamp_ns(msg.header.stamp)
+        newest = self._newest_encoder_ns
+        threshold_ns = round(self._settings.time_restart_threshold * _NS_PER_S)
+        if newest is not None and stamp <= newest - threshold_ns:
+            counters.time_reversals += 1
+            self._log_once('time_reversal', (
+                f'encoder time went back from {_stamp_text(newest)} s to '
+                f'{_stamp_text(stamp)} s: restarted the controller'))
+            self._restart(stamp, newest, threshold_ns)
+            newest = None
+        elif stamp in self._answered:
+            counters.duplicates += 1
+            self._publish_command(stamp, self._answered[stamp])
+            return
+        elif stamp in self._pending:
+            counters.duplicates += 1  # answered once its estimate comes
+            return
+        elif newest is not None and stamp < newest:
+            counters.out_of_order += 1
+            self._log_once('out_of_order', (
+                f'encoder sample at {_stamp_text(stamp)} s came after {_stamp_text(newest)} s: '
+                'answered with the held command'))
+            self._answer(stamp, self._controller.state.voltage)
+            return
+        self._newest_encoder_ns = stamp
+        # Estimates of earlier stamps can no longer meet their sample.
+        for old in [key for key in self._estimates if key < stamp]:
+            del self._estimates[old]
+            counters.unmatched_estimates += 1
+
+        if len(msg.position) == 0:
+            counters.rejected_malformed += 1
+            self._log_once('malformed', f'encoder sample at {_stamp_text(stamp)} s has no '
+                           'position: answered with the held command')
+            self._compute(stamp, math.nan, None, used_estimate=False)
+            return
+        position = float(msg.position[0])
+        if not math.isfinite(position):
+            counters.rejected_non_finite += 1
+            self._log_once('non_finite', f'encoder sample at {_stamp_text(stamp)} s has '
+                           f'position {position!r}: answered with the held command')
+            self._compute(stamp, position, None, used_estimate=False)
+            return
+        buffered = self._estimates.pop(stamp, None)
+        if buffered is not None:
+            self._compute(stamp, position, buffered[0], used_estimate=True)
+            return
+        self._pending[stamp] = (position, time.monotonic_ns())
+        while len(self._pending) > _MAX_BUFFERED:
+            # Cannot happen with a live estimator; bounds the memory without one.
+            oldest, (old_position, _) = self._pending.popitem(last=False)
+            self._answer_without_estimate(oldest, old_position)
+
+    def _on_estimate(self, msg: JointState) -> None:
+        """Answer the sample waiting for this estimate, or keep it for its sample."""
+        counters = self._counters
+        counters.estimates += 1
+        stamp = _stamp_ns(msg.header.stamp)
+        estimate = estimate_from_message(msg)
+        waiting = self._pending.pop(stamp, None)
+        if waiting is not None:
+            self._compute(stamp, waiting[0], estimate, used_estimate=True)
+            return
+        newest = self._newest_encoder_ns
+        threshold_ns = round(self._settings.time_restart_threshold * _NS_PER_S)
+        if newest is not None and newest - threshold_ns < stamp <= newest:
+            counters.late_estimates += 1  # its sample is answered (or was never received)
+            return
+        # Kept: a future sample's, or (far behind the newest sample) the first of a restarted
+        # time base that reached the estimator before it reached this node.
+        self._estimates[stamp] = (estimate, time.monotonic_ns())
+        while len(self._estimates) > _MAX_BUFFERED:
+            self._estimates.popitem(last=False)
+            counters.unmatched_estimates += 1
+
+    def _on_timeout_timer(self) -> None:
+        self.process_timeouts(time.monotonic_ns())
+
+    def process_timeouts(self, now_ns: int) -> None:
+        """Answer the samples that waited ``estimate_timeout`` for their estimate.
+
+        Parameters
+        ----------
+        now_ns : int
+            Monotonic wall time [ns]. Samples that arrived ``estimate_timeout`` or more before
+            it are answered without an estimate, oldest first; buffered estimates that waited
+            as long for their sample are dropped.
+        """
+        timeout_ns = round(self._settings.estimate_timeout * _NS_PER_S)
+        expired = [stamp for stamp, (_, arrival) in self._pending.items()
+                   if now_ns - arrival >= timeout_ns]
+        for stamp in sorted(expired):
+            position, _ = self._pending.pop(stamp)
+            self._answer_without_estimate(stamp, position)
+        for stamp in [key for key, (_, arrival) in self._estimates.items()
+                      if now_ns - arrival >= timeout_ns]:
+            del self._estimates[stamp]
+            self._counters.unmatched_estimates += 1
+
+    def _answer_without_estimate(self, stamp: int, position: float) -> None:
+        """Answer a sample whose estimate never came: the law falls back to initial gains."""
+        self._counters.estimate_timeouts += 1
+        timeout = self._settings.estimate_timeout
+        self._log_once('timeout', f'no estimate for the sample at {_stamp_text(stamp)} s '
+                       f'within {timeout:g} s: answered with the initial gains')
+        self._compute(stamp, position, None, used_estimate=False,
+                      stale_reason=f'no estimate within {timeout:g} s')
+
+    def _restart(self, stamp: int, newest: int, threshold_ns: int) -> None:
+        """Start over for a new time base that begins at ``stamp``.
+
+        The law is reset and the samples of the old time base are forgotten. Of the buffered
+        estimates only those far behind the old newest sample are kept: they belong to the
+        new time base (the estimator saw its samples first); the others were ahead of the old
+        one.
+        """
+        switched = self._controller.state.switched
+        self._controller.reset()
+        self._pending.clear()
+        self._answered.clear()
+        for old in [key for key in self._estimates if key > newest - threshold_ns]:
+            del self._estimates[old]
+            self._counters.unmatched_estimates += 1
+        if switched:
+            self._publish_event(stamp, 'restart')
+
+    # The one place that runs the law ------------------------------------------------------
+
+    def _compute(self, stamp: int, position: float, estimate: Optional[EstimateSample], *,
+                 used_estimate: bool, stale_reason: str = '') -> None:
+        """Run the law for sample ``stamp`` and publish its command, state and mode change.
+
+        A non-empty ``stale_reason`` (the estimate timed out) first makes the law fall back
+        to the initial gains with that reason.
+        """
+        before = self._controller.state
+        if stale_reason:
+            self._controller.mark_stale(stale_reason)
+        try:
+            voltage = self._controller.update(stamp / _NS_PER_S, position, estimate)
+        except Exception as error:  # noqa: B902 - a bug in the law must not stall the loop
+            self._counters.core_errors += 1
+            self._log_once('core_error', f'the control law raised {error!r} at '
+                           f'{_stamp_text(stamp)} s: held the previous command')
+            voltage = before.voltage
+        if not math.isfinite(voltage):
+            self._counters.core_errors += 1
+            self._log_once('core_non_finite', f'the control law returned {voltage!r} at '
+                           f'{_stamp_text(stamp)} s: held the previous command')
+            voltage = before.voltage if math.isfinite(before.voltage) else 0.0
+        self._last_answer_timed_out = bool(stale_reason)
+        self._answer(stamp, voltage)
+        state = self._controller.state
+        self._publish_state(stamp, state, used_estimate)
+        if (state.switched != before.switched or state.switch_count != before.switch_count):
+            self._publish_event(stamp, 'change')
+
+    def _answer(self, stamp: int, voltage: float) -> None:
+        """Publish the one command of sample ``stamp`` and remember it for a resend."""
+        self._answered[stamp] = voltage
+        while len(self._answered) > _MAX_BUFFERED:
+            self._answered.popitem(last=False)
+        self._publish_command(stamp, voltage)
+
+    # Output -----------------------------------------------------------------------------
+
+    def _publish_command(self, stamp: int, voltage: float) -> None:
+        msg = JointState(name=[self._settings.joint_name], effort=[voltage])
+        msg.header.stamp = _time_msg(stamp)
+        self._command_publisher.publish(msg)
+        self._counters.commands += 1
+
+    def _publish_state(self, stamp: int, state: ControllerState, used_estimate: bool) -> None:
+        """Publish ~/state; skipped while the law has no finite state (before any update)."""
+        values = (
+            state.reference_position, state.reference_velocity, state.error, state.kp,
+            state.kv, state.compensation_voltage, float(state.compensation_on),
+            float(state.switched), float(state.switch_count), state.pd_voltage,
+            state.voltage_unsaturated, state.voltage, float(state.saturated), state.velocity,
+            float(state.held), float(used_estimate))
+        if not all(math.isfinite(value) for value in values):
+            return
+        msg = JointState(name=list(STATE_CHANNELS), position=[float(v) for v in values])
+        msg.header.stamp = _time_msg(stamp)
+        self._state_publisher.publish(msg)
+
+    def _publish_event(self, stamp: Optional[int], cause: str) -> None:
+        """Publish the mode after a change (or at start) with the law's reason."""
+        state = self._controller.state
+        when = 'start' if stamp is None else _stamp_text(stamp)
+        text = (f'stamp={when} mode={_mode(state.switched)} switch_count={state.switch_count}'
+                f' cause={cause}: {state.reason}')
+        self._events_publisher.publish(String(data=text))
+        self.get_logger().info(text)
+
+    def _on_diagnostics_timer(self) -> None:
+        self.publish_diagnostics()
+
+    def publish_diagnostics(self) -> None:
+        """Publish one DiagnosticStatus with the counters and the mode of the law."""
+        counters = self._counters
+        problems = counters.problems()
+        new = {key: value - self._reported_problems[key] for key, value in problems.items()
+               if value > self._reported_problems[key]}
+        self._reported_problems = problems
+        state = self._controller.state
+        level = DiagnosticStatus.OK
+        if counters.samples == 0:
+            message = 'waiting for encoder samples'
+        elif self._last_answer_timed_out:
+            level = DiagnosticStatus.ERROR
+            message = 'no estimate: answering with the initial gains after the timeout'
+        else:
+            message = f'{_mode(state.switched)} gains'
+        if new:
+            if level == DiagnosticStatus.OK:
+                level = DiagnosticStatus.WARN
+            message += '; ' + ', '.join(f'{key} +{value}' for key, value in new.items())
+        values = {key: str(value) for key, value in counters.as_dict().items()}
+        values.update({
+            'switch_count': str(state.switch_count),
+            'mode': _mode(state.switched),
+            'reason': state.reason,
+            'kp': repr(state.kp),
+            'kv': repr(state.kv),
+            'voltage': repr(state.voltage),
+            'estimate_timeout': repr(self._settings.estimate_timeout),
+            'waiting_samples': str(len(self._pending)),
+        })
+        status = DiagnosticStatus(
+            level=level, name=self.get_fully_qualified_name(), message=message,
+            hardware_id='adaptive_pd',
+            values=[KeyValue(key=key, value=value) for key, value in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_publisher.publish(array)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the controller node until SIGINT.
+
+    Returns
+    -------
+    int
+        0 after SIGINT or an external shutdown, 2 if a parameter is invalid.
+    """
+    rclpy.init(args=args)
+    try:
+        node = ControllerNode()
+    except (ValueError, ParameterException) as error:
+        print(f'controller: invalid parameter: {error}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

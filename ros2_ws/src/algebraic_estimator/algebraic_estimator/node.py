@@ -1,0 +1,619 @@
+"""ROS 2 node that runs the algebraic estimator on the motor's encoder and applied voltage.
+
+The node only adapts ``algebraic_estimator.estimator`` (the core) to topics: the callbacks
+store the two halves of a sample in a small buffer keyed by stamp, and
+``EstimatorNode.process`` is the one place that runs the core and publishes.
+
+Topics (relative names; units rad, rad/s, rad/s^2, V, s; every stamp is the sample time t_k):
+
+- subscribes ``encoder`` (JointState, position[0] in rad) and ``applied_voltage``
+  (JointState, effort[0] in V, the voltage held over the interval that ends at the stamp);
+- publishes ``~/estimate`` (JointState named channels, see ``ESTIMATE_CHANNELS``, one message
+  per accepted sample, stamped with it), ``~/ready`` (std_msgs/Bool, latched: False at start,
+  then every change) and ``/diagnostics`` (1 Hz wall time);
+- serves ``~/restart`` (std_srvs/Trigger): identification starts over from A0, B0.
+
+Every value published is finite: an unknown predicted deviation is the core's
+``UNKNOWN_STD`` (1e9), and a non-finite one, which the core should never return, is published
+as that too. Samples the core rejects (non-finite, duplicate, out-of-order) publish
+nothing; they are counted on /diagnostics and the first of each kind is logged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, Field, fields, replace
+import inspect
+import math
+import sys
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from .estimator import AlgebraicEstimator, Estimate, EstimatorSettings, UNKNOWN_STD
+
+__all__ = [
+    'DIAGNOSTICS_QOS', 'ESTIMATE_CHANNELS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD',
+    'EstimatorNode', 'NodeSettings', 'estimate_values', 'main', 'settings_parameters']
+
+# encoder, applied_voltage and ~/estimate: the same profile as the motor sim's samples.
+# RELIABLE: lock-step needs every sample answered and the controller waits for the estimate
+# of each one (a RELIABLE subscriber never connects to a BEST_EFFORT publisher). VOLATILE:
+# old samples are of no use to a late joiner. KEEP_LAST 100: absorbs a real-time burst.
+SAMPLE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# ~/ready: latched state. TRANSIENT_LOCAL depth 1 hands the current readiness to a subscriber
+# that joins late; it must ask for TRANSIENT_LOCAL as well to get it.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /diagnostics: the default profile, as diagnostic_updater and the aggregator use it.
+DIAGNOSTICS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: Channels of ~/estimate, in order (name[i] labels position[i]); ready as 1.0 / 0.0.
+#: Units: rad/(s^2 V), 1/s, rad/s^2, rad/s, rad/s^2, -, rad/(s^2 V), 1/s, rad, rad/s.
+#: ``velocity_std`` (the predicted deviation of ``velocity``) is read by the controller.
+ESTIMATE_CHANNELS = (
+    'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'A_std', 'B_std', 'noise_std',
+    'velocity_std')
+_DIAGNOSTICS_PERIOD = 1.0  # s, wall
+_NS_PER_S = 1_000_000_000
+_INF = math.inf
+
+ParameterValue = Union[bool, int, float, str]
+
+# Unit, descriptor range (inclusive; the core checks strict bounds itself) and constraints of
+# each EstimatorSettings field. The descriptions come from the core's docstring.
+_FIELD_SPECS: Dict[str, Tuple[str, Optional[Tuple[float, float]], str]] = {
+    'sample_time': ('s', (0.0, _INF), '> 0'),
+    'A0': ('rad/(s^2 V)', (-_INF, _INF), 'finite, non-zero'),
+    'B0': ('1/s', (-_INF, _INF), 'finite'),
+    'state_method': ('', None, "one of 'algebraic', 'numerical'"),
+    'initial_state_model': ('', None, "one of 'model-free', 'A0B0'"),
+    'state_window': ('s', (0.0, _INF), '>= 2 sample_time'),
+    'initial_state_window': ('s', (0.0, _INF), '>= 2 sample_time'),
+    'sign_window': ('samples', (1, 1_000_000), 'integer >= 1'),
+    'ready_rel_std': ('dimensionless', (0.0, _INF), '> 0'),
+    'consistency_window': ('samples', (1, 1_000_000), 'integer >= 1'),
+    'consistency_tol': ('dimensionless', (0.0, _INF), '> 0'),
+    'min_identification_time': ('s', (0.0, _INF), '>= 0'),
+    'max_window': ('s', (0.0, _INF), '> min_identification_time'),
+    'change_tolerance': ('dimensionless', (0.0, _INF), '> 0'),
+    'change_confirm_time': ('s', (0.0, _INF), '>= 0'),
+    'speed_threshold': ('rad/s', (0.0, _INF), '>= 0'),
+    'noise_floor': ('rad', (0.0, _INF), '> 0'),
+    'time_restart_threshold': ('s', (0.0, _INF), '> 0'),
+    'viscous_scale': ('1/s', (0.0, _INF), '> 0'),
+}
+
+
+def _attribute_docs(cls: type) -> Dict[str, str]:
+    """Text of each entry of the numpy 'Attributes' section of a class docstring."""
+    docs: Dict[str, List[str]] = {}
+    current: Optional[str] = None
+    in_section = False
+    lines = inspect.cleandoc(cls.__doc__ or '').splitlines()
+    for index, line in enumerate(lines):
+        following = lines[index + 1] if index + 1 < len(lines) else ''
+        if line.strip() == 'Attributes' and following.strip().startswith('---'):
+            in_section = True
+            continue
+        if not in_section or line.strip().startswith('---'):
+            continue
+        if line and not line[0].isspace():
+            if following.strip().startswith('---'):
+                break  # the next section
+            current = line.split(':', 1)[0].strip()
+            docs[current] = []
+        elif current is not None and line.strip():
+            docs[current].append(line.strip())
+    return {name: ' '.join(text) for name, text in docs.items()}
+
+
+def settings_parameters() -> List[Tuple[str, ParameterValue, ParameterDescriptor]]:
+    """(name, default, descriptor) of the ROS parameter of each EstimatorSettings field.
+
+    Returns
+    -------
+    list
+        In the order of the fields. All read-only: the estimator is built once; change a
+        setting by restarting the node (``~/restart`` only restarts identification).
+    """
+    docs = _attribute_docs(EstimatorSettings)
+    declared = []
+    for field in fields(EstimatorSettings):
+        default = _default(field)
+        unit, bounds, constraints = _FIELD_SPECS.get(field.name, ('', None, ''))
+        description = docs.get(field.name, f'EstimatorSettings.{field.name}')
+        if unit:
+            description += f' [{unit}]'
+        descriptor = ParameterDescriptor(
+            name=field.name, description=description, read_only=True,
+            additional_constraints=constraints)
+        if bounds is not None and not isinstance(default, bool):
+            if isinstance(default, int):
+                descriptor.integer_range = [IntegerRange(
+                    from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
+            elif isinstance(default, float):
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(bounds[0]), to_value=float(bounds[1]), step=0.0)]
+        declared.append((field.name, default, descriptor))
+    return declared
+
+
+def _default(field: 'Field[Any]') -> ParameterValue:
+    """Default of a settings field (a plain default: every field is a float/int/str/bool)."""
+    value = field.default
+    if not isinstance(value, (bool, int, float, str)):
+        raise TypeError(f'EstimatorSettings.{field.name} has no scalar default')
+    return value
+
+
+def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
+    """The values of ``ESTIMATE_CHANNELS`` that the node publishes for an estimate.
+
+    Parameters
+    ----------
+    estimate : Estimate
+        Output of the core.
+
+    Returns
+    -------
+    tuple of float
+        A, B, mu, velocity, acceleration, ready (1.0 / 0.0), A_std, B_std, noise_std and
+        velocity_std, as floats; a deviation that is not finite (or that the core does not
+        give) is the core's ``UNKNOWN_STD``.
+    """
+    def std(value: float) -> float:
+        return float(value) if math.isfinite(value) else UNKNOWN_STD
+
+    return (float(estimate.A), float(estimate.B), float(estimate.mu),
+            float(estimate.velocity), float(estimate.acceleration),
+            1.0 if estimate.ready else 0.0, std(estimate.A_std), std(estimate.B_std),
+            float(estimate.noise_std), std(getattr(estimate, 'velocity_std', UNKNOWN_STD)))
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """Parameters of the node itself (the core's are EstimatorSettings).
+
+    Parameters
+    ----------
+    pairing_horizon : int
+        A half of a sample (encoder or applied_voltage) whose other half has not come when
+        the newest stamp is this many sample times later is discarded [samples], >= 1.
+    ready_warn_time : float
+        /diagnostics warns when identification has run this long in sample time without
+        the estimator becoming ready [s], > 0.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter, its value and the allowed range.
+    """
+
+    pairing_horizon: int = 50
+    ready_warn_time: float = 1.0
+
+    def __post_init__(self) -> None:
+        """Validate the fields (see the class docstring)."""
+        if (isinstance(self.pairing_horizon, bool) or not isinstance(self.pairing_horizon, int)
+                or not 1 <= self.pairing_horizon <= 100_000):
+            raise ValueError(
+                f'pairing_horizon = {self.pairing_horizon!r} is out of range: must be an '
+                'integer in [1, 100000] [samples]')
+        if (isinstance(self.ready_warn_time, bool) or not isinstance(self.ready_warn_time, float)
+                or not (math.isfinite(self.ready_warn_time) and self.ready_warn_time > 0.0)):
+            raise ValueError(
+                f'ready_warn_time = {self.ready_warn_time!r} is out of range: must be finite '
+                'and > 0 [s]')
+
+
+_NODE_PARAMETERS: Tuple[Tuple[str, str, Tuple[float, float]], ...] = (
+    ('pairing_horizon', 'A half of a sample whose other half has not come when the newest '
+     'stamp is this many sample times later is discarded and counted [samples].',
+     (1, 100_000)),
+    ('ready_warn_time', '/diagnostics warns when identification has run this long in sample '
+     'time without becoming ready [s].', (0.0, 3600.0)),
+)
+
+
+def _stamp_ns(stamp: TimeMsg) -> int:
+    """Integer time [ns] of a stamp message."""
+    return stamp.sec * _NS_PER_S + stamp.nanosec
+
+
+def _time_msg(stamp_ns: int) -> TimeMsg:
+    """Stamp message for an integer time [ns] >= 0."""
+    return TimeMsg(sec=stamp_ns // _NS_PER_S, nanosec=stamp_ns % _NS_PER_S)
+
+
+def _stamp_text(stamp_ns: int) -> str:
+    """Exact decimal seconds of a stamp [ns], e.g. '0.024000000'."""
+    seconds, nanoseconds = divmod(stamp_ns, _NS_PER_S)
+    return f'{seconds}.{nanoseconds:09d}'
+
+
+class EstimatorNode(Node):
+    """The on-line algebraic estimator (``AlgebraicEstimator``) as a ROS 2 node.
+
+    Parameters
+    ----------
+    node_name : str
+        Name of the node.
+    **kwargs
+        Forwarded to ``rclpy.node.Node`` (``context``, ``namespace``,
+        ``parameter_overrides``, ``cli_args``, ...).
+
+    Raises
+    ------
+    ValueError
+        If a parameter value is invalid (the message names the parameter).
+    rclpy.exceptions.ParameterException
+        If a parameter override has the wrong type or is outside its descriptor range.
+
+    Notes
+    -----
+    The core is fed t = stamp_ns / 1e9 s, the position of ``encoder`` and the voltage of
+    ``applied_voltage`` with the same stamp; all timing comes from the stamps, so the node
+    works alike with and without ``use_sim_time``.
+
+    A half stamped ``time_restart_threshold`` or more before the newest stamp seen is the
+    first of a restarted time base (a restarted simulator): the pairing buffer is cleared
+    (its halves counted as unpaired) and the core, which restarts identification on such a
+    sample, is fed the new samples; ``~/ready`` is then published False again.
+    """
+
+    def __init__(self, node_name: str = 'estimator', **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        try:
+            self._core_settings, self._node_settings = self._declare_settings()
+        except Exception:
+            self.destroy_node()
+            raise
+        self._estimator = AlgebraicEstimator(self._core_settings)
+        self._period_ns = round(self._core_settings.sample_time * _NS_PER_S)
+        self._restart_ns = round(self._core_settings.time_restart_threshold * _NS_PER_S)
+
+        # Pairing buffer: stamp [ns] -> position [rad] / voltage [V], and the newest stamp.
+        self._positions: Dict[int, float] = {}
+        self._voltages: Dict[int, float] = {}
+        self._newest_ns: Optional[int] = None
+
+        self._node_counters = {
+            'rejected_malformed': 0, 'unpaired': 0, 'duplicate_halves': 0,
+            'suppressed_non_finite': 0, 'core_errors': 0, 'restarts': 0}
+        self._reported_problems = self._problems()
+        self._logged: set[str] = set()
+        self._ready = False
+        self._last_estimate: Optional[Estimate] = None
+        self._last_t: Optional[float] = None  # s, time of the newest accepted sample
+        self._not_ready_since: Optional[float] = None  # s, sample time
+
+        self._estimate_publisher = self.create_publisher(JointState, '~/estimate', SAMPLE_QOS)
+        self._ready_publisher = self.create_publisher(Bool, '~/ready', LATCHED_QOS)
+        self._diagnostics_publisher = self.create_publisher(
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._encoder_subscription = self.create_subscription(
+            JointState, 'encoder', self._on_encoder, SAMPLE_QOS)
+        self._applied_subscription = self.create_subscription(
+            JointState, 'applied_voltage', self._on_applied_voltage, SAMPLE_QOS)
+        self._restart_service = self.create_service(Trigger, '~/restart', self._on_restart)
+
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diagnostics_timer = self.create_timer(
+            _DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=wall)
+
+        self._publish_ready(False)
+        settings = self._core_settings
+        self.get_logger().info(
+            f'{1.0 / settings.sample_time:g} Hz, A0={settings.A0:g} B0={settings.B0:g}, '
+            f'states {settings.state_method}; pairing horizon '
+            f'{self._node_settings.pairing_horizon} samples')
+
+    # Parameters -------------------------------------------------------------------------
+
+    def _declare_settings(self) -> Tuple[EstimatorSettings, NodeSettings]:
+        """Declare every parameter with its descriptor and build both settings from them."""
+        core_values = {}
+        for name, default, descriptor in settings_parameters():
+            core_values[name] = self.declare_parameter(name, default, descriptor).value
+        defaults = NodeSettings()
+        node_values = {}
+        for name, description, (lower, upper) in _NODE_PARAMETERS:
+            default = getattr(defaults, name)
+            descriptor = ParameterDescriptor(name=name, description=description)
+            if isinstance(default, int):
+                descriptor.integer_range = [
+                    IntegerRange(from_value=int(lower), to_value=int(upper), step=1)]
+            else:
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(lower), to_value=float(upper), step=0.0)]
+            node_values[name] = self.declare_parameter(name, default, descriptor).value
+        return EstimatorSettings(**core_values), NodeSettings(**node_values)
+
+    def _node_values(self, parameters: List[Parameter]) -> Dict[str, Any]:
+        names = {name for name, _, _ in _NODE_PARAMETERS}
+        return {p.name: p.value for p in parameters if p.name in names}
+
+    def _validate_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
+        """Reject a runtime change that would give invalid settings, with the reason."""
+        try:
+            replace(self._node_settings, **self._node_values(parameters))
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: List[Parameter]) -> None:
+        """Adopt an accepted change of pairing_horizon or ready_warn_time."""
+        self._node_settings = replace(self._node_settings, **self._node_values(parameters))
+
+    # Access for tests and tools -----------------------------------------------------------
+
+    @property
+    def estimator(self) -> AlgebraicEstimator:
+        """The core (read its counters; do not feed it directly while the node runs)."""
+        return self._estimator
+
+    @property
+    def counters(self) -> Dict[str, int]:
+        """The core's counters and the node's, as published on /diagnostics."""
+        return {**self._estimator.counters, **self._node_counters}
+
+    # Input ------------------------------------------------------------------------------
+
+    def _log_once(self, kind: str, text: str) -> None:
+        """Warn about the first occurrence of a kind of problem; count the others only."""
+        if kind not in self._logged:
+            self._logged.add(kind)
+            self.get_logger().warning(f'{text} (later ones are only counted on /diagnostics)')
+
+    def _on_encoder(self, msg: JointState) -> None:
+        self._store(self._positions, 'encoder', 'position', msg, msg.position)
+
+    def _on_applied_voltage(self, msg: JointState) -> None:
+        self._store(self._voltages, 'applied_voltage', 'effort', msg, msg.effort)
+
+    def _store(self, buffer: Dict[int, float], topic: str, array: str, msg: JointState,
+               values: Sequence[float]) -> None:
+        """Keep one half of a sample under its stamp, then process the sample if complete."""
+        stamp = _stamp_ns(msg.header.stamp)
+        if len(values) == 0:
+            self._node_counters['rejected_malformed'] += 1
+            self._log_once(f'malformed_{topic}', f'{topic} sample at {_stamp_text(stamp)} s '
+                           f'has an empty {array}: dropped')
+            return
+        newest = self._newest_ns
+        if newest is not None and stamp <= newest - self._restart_ns:
+            # A restarted time base: nothing buffered can meet its other half any more.
+            self._discard(list(self._positions) + list(self._voltages))
+            self._positions.clear()
+            self._voltages.clear()
+            newest = None
+        if newest is None or stamp > newest:
+            self._newest_ns = newest = stamp
+        if stamp < newest - self._node_settings.pairing_horizon * self._period_ns:
+            self._discard([stamp])
+            return
+        if stamp in buffer:
+            self._node_counters['duplicate_halves'] += 1
+            self._log_once(f'duplicate_{topic}', f'{topic} sample at {_stamp_text(stamp)} s '
+                           'came twice before its other half: the second copy is dropped')
+        else:
+            buffer[stamp] = float(values[0])
+        self._expire(newest)
+        self.process(stamp)
+
+    def _expire(self, newest: int) -> None:
+        """Discard the halves older than the pairing horizon, and bound the buffer."""
+        horizon = self._node_settings.pairing_horizon
+        oldest = newest - horizon * self._period_ns
+        for buffer in (self._positions, self._voltages):
+            stale = sorted(stamp for stamp in buffer if stamp < oldest)
+            # Stamps off the sample grid could pile up inside the horizon: bound the count.
+            fresh = sorted(stamp for stamp in buffer if stamp >= oldest)
+            stale += fresh[:max(0, len(fresh) - 2 * horizon)]
+            for stamp in stale:
+                del buffer[stamp]
+            self._discard(stale)
+
+    def _discard(self, stamps: Sequence[int]) -> None:
+        if stamps:
+            self._node_counters['unpaired'] += len(stamps)
+            self._log_once('unpaired', f'{len(stamps)} sample half(s) never met the other '
+                           f'half (first at {_stamp_text(min(stamps))} s): discarded')
+
+    # The one place that runs the core ---------------------------------------------------
+
+    def process(self, stamp_ns: int) -> Optional[Estimate]:
+        """Run the core on sample ``stamp_ns`` if both of its halves are here, and publish.
+
+        Parameters
+        ----------
+        stamp_ns : int
+            Stamp of the sample [ns].
+
+        Returns
+        -------
+        Estimate or None
+            The core's output (``accepted`` False for a rejected sample), or None if a half
+            is missing (nothing happens then) or the core raised.
+        """
+        if stamp_ns not in self._positions or stamp_ns not in self._voltages:
+            return None
+        position = self._positions.pop(stamp_ns)
+        voltage = self._voltages.pop(stamp_ns)
+        counters = self._estimator.counters
+        before = dict(counters)
+        t = stamp_ns / _NS_PER_S
+        try:
+            estimate = self._estimator.update(t, position, voltage)
+        except Exception as error:  # noqa: B902 - a bug in the core must not stop the node
+            self._node_counters['core_errors'] += 1
+            self._log_once('core_error', f'the estimator raised {error!r} at '
+                           f'{_stamp_text(stamp_ns)} s: sample dropped')
+            return None
+        if counters.get('time_reversals', 0) > before.get('time_reversals', 0):
+            self._log_once('time_reversal', f'time went back to {_stamp_text(stamp_ns)} s: '
+                           'identification restarted')
+            self._restart_identification(force_ready=True)
+        if not estimate.accepted:
+            kinds = [key for key, value in counters.items()
+                     if key.startswith('rejected') and value > before.get(key, 0)]
+            for kind in kinds or ['rejected']:
+                self._log_once(kind, f'sample at {_stamp_text(stamp_ns)} s rejected: '
+                               f'{self._estimator.last_rejection}')
+            return estimate
+        values = estimate_values(estimate)
+        if not all(math.isfinite(value) for value in values):
+            self._node_counters['suppressed_non_finite'] += 1
+            self._log_once('suppressed', f'the estimator returned a non-finite value at '
+                           f'{_stamp_text(stamp_ns)} s: {values}; not published')
+            return estimate
+        msg = JointState(name=list(ESTIMATE_CHANNELS), position=list(values))
+        msg.header.stamp = _time_msg(stamp_ns)
+        self._estimate_publisher.publish(msg)
+        self._last_estimate = estimate
+        self._last_t = t
+        if estimate.ready != self._ready:
+            self._publish_ready(estimate.ready)
+            self.get_logger().info(
+                f'ready at {_stamp_text(stamp_ns)} s: A={estimate.A:g} B={estimate.B:g} '
+                f'mu={estimate.mu:g}' if estimate.ready
+                else f'not ready any more at {_stamp_text(stamp_ns)} s: {estimate.status}')
+        if estimate.ready:
+            self._not_ready_since = None
+        elif self._not_ready_since is None:
+            self._not_ready_since = t
+        return estimate
+
+    def _restart_identification(self, force_ready: bool) -> None:
+        """After a reset of the core: publish ready False and restart the readiness clock."""
+        self._not_ready_since = None
+        self._last_estimate = None
+        if force_ready or self._ready:
+            self._publish_ready(False)
+
+    def _on_restart(self, request: Trigger.Request,
+                    response: Trigger.Response) -> Trigger.Response:
+        """~/restart: identification starts over from A0, B0 (counters are kept)."""
+        self._estimator.reset()
+        self._node_counters['restarts'] += 1
+        self._restart_identification(force_ready=True)
+        when = 'before any sample' if self._last_t is None else f'after t={self._last_t:.9f} s'
+        response.success = True
+        response.message = f'identification restarted {when}: A0, B0 again, ready False'
+        self.get_logger().info(response.message)
+        return response
+
+    # Output -----------------------------------------------------------------------------
+
+    def _publish_ready(self, ready: bool) -> None:
+        self._ready = ready
+        self._ready_publisher.publish(Bool(data=ready))
+
+    def _problems(self) -> Dict[str, int]:
+        """Counters whose increase deserves a warning."""
+        counters = self.counters
+        return {key: counters[key] for key in sorted(counters) if key.startswith('rejected')
+                or key in ('unpaired', 'duplicate_halves', 'suppressed_non_finite',
+                           'core_errors', 'time_reversals')}
+
+    def _on_diagnostics_timer(self) -> None:
+        self.publish_diagnostics()
+
+    def publish_diagnostics(self) -> None:
+        """Publish one DiagnosticStatus with every counter and the latest estimate."""
+        problems = self._problems()
+        new = {key: value - self._reported_problems.get(key, 0)
+               for key, value in problems.items() if value > self._reported_problems.get(key, 0)}
+        self._reported_problems = problems
+        estimate = self._last_estimate
+        level = DiagnosticStatus.OK
+        if estimate is None:
+            message = 'waiting for samples'
+        else:
+            message = estimate.status
+        if 'core_errors' in new or (
+                estimate is not None and estimate.status == 'numerical failure'):
+            level = DiagnosticStatus.ERROR
+        elif (not self._ready and self._not_ready_since is not None and self._last_t is not None
+              and self._last_t - self._not_ready_since > self._node_settings.ready_warn_time):
+            level = DiagnosticStatus.WARN
+            message += f'; not ready after {self._last_t - self._not_ready_since:.3f} s'
+        if new:
+            if level == DiagnosticStatus.OK:
+                level = DiagnosticStatus.WARN
+            message += '; ' + ', '.join(f'{key} +{value}' for key, value in new.items())
+        values = {key: str(value) for key, value in self.counters.items()}
+
+        def number(name: str) -> str:
+            return 'nan' if estimate is None else repr(float(getattr(estimate, name)))
+
+        values.update({
+            'ready': str(self._ready),
+            'status': message if estimate is None else estimate.status,
+            'A': number('A'),
+            'B': number('B'),
+            'mu': number('mu'),
+            'noise_std': number('noise_std'),
+            'identification_time': number('identification_time'),
+            'last_rejection': self._estimator.last_rejection,
+            'last_sample_time': 'nan' if self._last_t is None else repr(self._last_t),
+        })
+        status = DiagnosticStatus(
+            level=level, name=self.get_fully_qualified_name(), message=message,
+            hardware_id='algebraic_estimator',
+            values=[KeyValue(key=key, value=value) for key, value in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_publisher.publish(array)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the estimator node until SIGINT.
+
+    Returns
+    -------
+    int
+        0 after SIGINT or an external shutdown, 2 if a parameter is invalid.
+    """
+    rclpy.init(args=args)
+    try:
+        node = EstimatorNode()
+    except (ValueError, ParameterException) as error:
+        print(f'estimator: invalid parameter: {error}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
