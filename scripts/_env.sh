@@ -41,8 +41,29 @@ _install_venv() {
     else
         _log "using the sourced ROS 2 $ROS_DISTRO; creating $VENV for the non-ROS tools"
         [[ -x "$VENV/bin/python" ]] || "$PYTHON" -m venv --system-site-packages "$VENV"
-        grep -v -E '^(ros-jazzy-|colcon-)' "$ROOT/scripts/requirements.txt" \
+        # Keep what the ROS install already provides (its numpy, scipy, yaml, matplotlib, pytest,
+        # setuptools and colcon from the Ubuntu packages: ROS's compiled modules are built
+        # against them); add only what is missing.
+        "$VENV/bin/python" - "$ROOT/scripts/requirements.txt" <<'PY' \
             | "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r /dev/stdin
+import importlib.util
+import re
+import sys
+modules = {'pyyaml': 'yaml', 'ros-jazzy-rclpy[fastrtps]': 'rclpy',
+           'ros-jazzy-common-interfaces': 'std_msgs', 'colcon-common-extensions': 'colcon',
+           'mcap-ros2-support': 'mcap_ros2', 'pytest-timeout': 'pytest_timeout',
+           'flake8-quotes': 'flake8_quotes', 'flake8-import-order': 'flake8_import_order',
+           'flake8-docstrings': 'flake8_docstrings', 'flake8-builtins': 'flake8_builtins',
+           'flake8-comprehensions': 'flake8_comprehensions'}
+for line in open(sys.argv[1]):
+    req = line.split('#')[0].strip()
+    if not req:
+        continue
+    name = re.split('[=<>]', req)[0]
+    module = modules.get(name, name.replace('-', '_'))
+    if importlib.util.find_spec(module) is None:
+        print(req)
+PY
     fi
     echo "$want" > "$stamp"
 }
