@@ -17,13 +17,13 @@ V = 5 + 2 sin(20 t) V at 1 kHz, on the paper's motor and on two others:
 """
 
 import argparse
+from dataclasses import dataclass
 import json
 import math
+from pathlib import Path
 import platform
 import sys
 import time
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
 
 from algebraic_estimator import AlgebraicEstimator
@@ -40,7 +40,7 @@ CHECK_TIMES = (0.02, 0.1, 0.4, 1.0)
 
 
 def exciting(t: float) -> float:
-    """The open-loop input, V."""
+    """Return the open-loop input, V."""
     return 5.0 + 2.0 * math.sin(20.0 * t)
 
 
@@ -56,7 +56,7 @@ class Case:
 
 def simulate(case: Case, duration: float,
              law: Callable[[float], float] = exciting) -> Dict[str, np.ndarray]:
-    """Samples of one open-loop run: t, measured position, applied voltage, true velocity."""
+    """Return one open-loop run: t, measured position, applied voltage, true velocity."""
     motor = DCMotor(MOTORS[case.motor])
     encoder = Encoder(EncoderParameters(counts_per_revolution=case.counts,
                                         noise_std=case.noise, seed=case.seed))

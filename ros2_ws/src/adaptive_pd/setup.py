@@ -21,7 +21,8 @@ setup(
     zip_safe=True,
     maintainer='DC motor adaptive control maintainers',
     maintainer_email='maintainers@dc-motor-adaptive.dev',
-    description='Adaptive pole-placement PD position controller with Coulomb friction compensation, switched to identified gains.',
+    description=('Adaptive pole-placement PD position controller with Coulomb friction '
+                 'compensation, switched to identified gains.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -21,7 +21,8 @@ setup(
     zip_safe=True,
     maintainer='DC motor adaptive control maintainers',
     maintainer_email='maintainers@dc-motor-adaptive.dev',
-    description='On-line algebraic, non-asymptotic identification of a DC motor: A, B, Coulomb friction, velocity and acceleration.',
+    description=('On-line algebraic, non-asymptotic identification of a DC motor: A, B, '
+                 'Coulomb friction, velocity and acceleration.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -178,7 +178,7 @@ def estimate_from_message(msg: JointState) -> EstimateSample:
 
 
 def _descriptor(spec: ParameterSpec, default: object) -> ParameterDescriptor:
-    """ParameterDescriptor of one entry of ``PARAMETERS``."""
+    """Return the ParameterDescriptor of one entry of ``PARAMETERS``."""
     descriptor = ParameterDescriptor(
         name=spec.name, description=spec.description, read_only=spec.read_only,
         additional_constraints=spec.constraints)

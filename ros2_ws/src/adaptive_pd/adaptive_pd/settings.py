@@ -97,7 +97,7 @@ class ControllerSettings:
             raise ValueError(f'joint_name = {self.joint_name!r} is invalid: must not be empty')
 
     def make_controller(self) -> AdaptivePD:
-        """A controller core in its initial state, built from these settings."""
+        """Build a controller core in its initial state from these settings."""
         return AdaptivePD.from_parameters(self.law, reference=self.reference)
 
     def parameter_values(self) -> dict[str, ParameterValue]:
@@ -232,7 +232,7 @@ _LAW_SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in (
 
 
 def _law_spec(name: str) -> ParameterSpec:
-    """The spec of a law field: from _LAW_SPECS, else from the core's docstring."""
+    """Return the spec of a law field: from _LAW_SPECS, else from the core's docstring."""
     if name in _LAW_SPECS:
         return _LAW_SPECS[name]
     lines = inspect.cleandoc(AdaptivePDParameters.__doc__ or '').splitlines()

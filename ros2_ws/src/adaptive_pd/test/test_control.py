@@ -656,5 +656,5 @@ def test_bands_widen_to_three_noise_deviations() -> None:
     band = 3.0 * (kp * noise + kv * velocity_std)
     error = 0.5 * band / kp
     controller.update(2.0, 1.2 - error, NoisyEstimate(velocity=0.0, noise_std=noise,
-                                                     velocity_std=velocity_std))
+                                                      velocity_std=velocity_std))
     assert_allclose(controller.state.compensation_voltage, 0.5 * MU_TRUE / A_TRUE, rtol=1e-9)

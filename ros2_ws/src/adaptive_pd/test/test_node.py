@@ -260,7 +260,7 @@ class Probe(Node):
                 self.diagnostics_future = None
 
     def voltages(self) -> Dict[int, float]:
-        """The voltage of each stamp; asserts that repeats of a stamp are identical."""
+        """Return the voltage of each stamp; assert that repeats of a stamp are identical."""
         answers: Dict[int, float] = {}
         for stamp, _, effort in self.commands:
             assert len(effort) == 1
@@ -292,7 +292,7 @@ def diagnostics_of(controller: ControllerNode, probe: Probe, spin_until) -> Tupl
 def test_one_parameter_per_field_of_the_law() -> None:
     names = [spec.name for spec in PARAMETERS]
     assert len(names) == len(set(names))
-    assert {f for f in AdaptivePDParameters.__dataclass_fields__} <= set(names)
+    assert set(AdaptivePDParameters.__dataclass_fields__) <= set(names)
     numbers = ControllerSettings().parameter_values()
     for spec in PARAMETERS:
         assert spec.description, spec.name
@@ -585,7 +585,7 @@ class Injector(Node):
 
 @pytest.fixture
 def injected(ros_context, add_node, wait_until, spin_until):
-    """A controller, an injector and a probe in a fresh namespace, all matched."""
+    """Make a controller, an injector and a probe in a fresh namespace, all matched."""
 
     def make(values: Optional[Dict[str, object]] = None):
         namespace = unique_namespace('inject')
@@ -609,8 +609,9 @@ def injected(ros_context, add_node, wait_until, spin_until):
     return make
 
 
-IDENTIFIED = dict(A=61.13, B=15.15, mu=34.74, velocity=0.1, acceleration=0.0, ready=1.0)
-NOT_READY = dict(A=1.0, B=1.0, mu=0.0, velocity=0.0, acceleration=0.0, ready=0.0)
+IDENTIFIED = {'A': 61.13, 'B': 15.15, 'mu': 34.74, 'velocity': 0.1, 'acceleration': 0.0,
+              'ready': 1.0}
+NOT_READY = {'A': 1.0, 'B': 1.0, 'mu': 0.0, 'velocity': 0.0, 'acceleration': 0.0, 'ready': 0.0}
 
 
 def test_bad_encoder_samples_are_answered_at_once_with_the_held_command(

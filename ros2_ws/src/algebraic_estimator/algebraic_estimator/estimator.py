@@ -11,15 +11,16 @@ The model is the paper's eq. (4) with Coulomb friction,
 theta in rad (or whatever unit the position has: nothing here assumes radians), V in V.
 """
 
-import math
 from collections import deque
 from dataclasses import dataclass, fields, replace
+import math
 from typing import Any, Deque, Dict, Optional, Tuple
 
 import numpy as np
 
 from .identifier import (
     gamma_from_terms, IdentifierSolution, ParameterIdentifier, solve_normal, WindowInformation)
+from .kernels import FloatArray
 from .numerical import NumericalDifferentiator
 from .states import model_free_states, StateObserver
 
@@ -317,6 +318,14 @@ class AlgebraicEstimator:
         self._change_n = max(1, int(round(settings.change_confirm_time / h)))
         self.counters: Dict[str, int] = {}
         self.last_rejection = ''
+        # Identification state (set by reset()).
+        self._window_info: Optional[WindowInformation] = None
+        self._window_solution: Optional[IdentifierSolution] = None
+        self._archive_normal: FloatArray = np.zeros((2, 2))
+        self._archive_moment: FloatArray = np.zeros(2)
+        self._archive_duration = 0.0
+        self._archive_mu = 0.0
+        self._archive_mu_weight = 0.0
         self._reset_counters()
         self.reset()
 
@@ -376,9 +385,9 @@ class AlgebraicEstimator:
         if self._window_sign != 0:
             self.counters['windows'] += 1
         self._window_sign = 0
-        self._window_info: Optional[WindowInformation] = None
+        self._window_info = None
         self._window_ok = False
-        self._window_solution: Optional[IdentifierSolution] = None
+        self._window_solution = None
         self._change_count = 0
 
     def _clear_archive(self) -> None:
@@ -413,7 +422,7 @@ class AlgebraicEstimator:
         """
         if not (math.isfinite(t) and math.isfinite(position) and math.isfinite(voltage)):
             return self._reject('rejected_non_finite', f'non-finite sample t={t!r} '
-                                f'position={position!r} voltage={voltage!r}')
+                                f'position={position!r} voltage={voltage!r}', t)
         s = self._settings
         if self._last_t is not None:
             step = t - self._last_t
@@ -421,10 +430,10 @@ class AlgebraicEstimator:
                 self.counters['time_reversals'] += 1
                 self.reset()
             elif step == 0.0:
-                return self._reject('rejected_duplicate', f'duplicate sample at t={t!r}')
+                return self._reject('rejected_duplicate', f'duplicate sample at t={t!r}', t)
             elif step < 0.5 * self._h:
                 return self._reject('rejected_out_of_order',
-                                    f'sample at t={t!r} is not after t={self._last_t!r}')
+                                    f'sample at t={t!r} is not after t={self._last_t!r}', t)
             elif step > 1.5 * self._h:
                 self.counters['gaps'] += 1
                 self._restart_windows()
@@ -436,12 +445,12 @@ class AlgebraicEstimator:
         self._last = estimate
         return estimate
 
-    def _reject(self, counter: str, reason: str) -> Estimate:
+    def _reject(self, counter: str, reason: str, t: float) -> Estimate:
         self.counters[counter] += 1
         self.last_rejection = reason
         if self._last is None:
             s = self._settings
-            return Estimate(t=0.0, A=s.A0, B=s.B0, mu=0.0,
+            return Estimate(t=t if math.isfinite(t) else 0.0, A=s.A0, B=s.B0, mu=0.0,
                             velocity=0.0, acceleration=0.0, ready=False, A_std=UNKNOWN_STD,
                             B_std=UNKNOWN_STD, noise_std=0.0, identification_time=0.0,
                             status=f'rejected: {reason}', accepted=False)
@@ -478,7 +487,7 @@ class AlgebraicEstimator:
         return self._model[0]
 
     def noise_std(self) -> float:
-        """The position noise used for the predicted deviations, rad."""
+        """Return the position noise used for the predicted deviations, rad."""
         std = self._noise.std
         return max(std, self._settings.noise_floor) if math.isfinite(std) else math.inf
 
@@ -572,8 +581,8 @@ class AlgebraicEstimator:
                 weight += 1.0 / var
         return max(total / weight, 0.0) if weight > 0.0 else 0.0
 
-    def _relative_std(self, sol: IdentifierSolution, noise: float) -> Tuple[float, float,
-                                                                         float, float]:
+    def _relative_std(self, sol: IdentifierSolution,
+                      noise: float) -> Tuple[float, float, float, float]:
         s = self._settings
         a_std = noise * math.sqrt(max(sol.cov_unit[0, 0], 0.0))
         b_std = noise * math.sqrt(max(sol.cov_unit[1, 1], 0.0))
@@ -612,7 +621,7 @@ class AlgebraicEstimator:
             self._observer.set_model(candidate.A, candidate.B)
 
     def _parameter_change(self) -> None:
-        """The motor changed: forget everything but the current window, and re-identify."""
+        """Handle a change of the motor: forget all but the current window, and re-identify."""
         self.counters['parameter_changes'] += 1
         self._published = None
         self._identified = False
@@ -651,7 +660,6 @@ class AlgebraicEstimator:
     # -- the estimate -------------------------------------------------------------------
 
     def _estimate(self, t: float, voltage: float) -> Estimate:
-        s = self._settings
         pub = self._published
         sol = self._solution
         noise = self.noise_std()

@@ -403,5 +403,3 @@ def solve_normal(normal: FloatArray, moment: FloatArray, chi2: float, dof: int,
     return IdentifierSolution(A=a_val, B=b_val, gamma=gamma, cov_unit=cov,
                               gamma_var_unit=gamma_var, duration=duration, condition=float(cond),
                               chi2_unit=chi2, dof=dof)
-
-

@@ -157,7 +157,7 @@ def settings_parameters() -> List[Tuple[str, ParameterValue, ParameterDescriptor
 
 
 def _default(field: 'Field[Any]') -> ParameterValue:
-    """Default of a settings field (a plain default: every field is a float/int/str/bool)."""
+    """Return the default of a settings field (a plain float/int/str/bool default)."""
     value = field.default
     if not isinstance(value, (bool, int, float, str)):
         raise TypeError(f'EstimatorSettings.{field.name} has no scalar default')
@@ -165,7 +165,7 @@ def _default(field: 'Field[Any]') -> ParameterValue:
 
 
 def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
-    """The values of ``ESTIMATE_CHANNELS`` that the node publishes for an estimate.
+    """Return the values of ``ESTIMATE_CHANNELS`` that the node publishes for an estimate.
 
     Parameters
     ----------

@@ -12,8 +12,8 @@ method's annihilation of the initial conditions and of the constant perturbation
 on the sampled signals instead of on their continuous-time idealization.
 """
 
-import math
 from dataclasses import dataclass
+import math
 from typing import List, Optional, Tuple
 
 import numpy as np
@@ -196,7 +196,8 @@ class StateObserver:
             return float('inf')
         return self._filters_for(n).velocity_noise_gain
 
-    def window_samples(self, limit: Optional[int] = None) -> Optional[Tuple[FloatArray, FloatArray]]:
+    def window_samples(
+            self, limit: Optional[int] = None) -> Optional[Tuple[FloatArray, FloatArray]]:
         """Return (positions, voltages) of the current window, oldest first, or None."""
         n = self.filled if limit is None else min(self.filled, limit)
         if n < self.MIN_WINDOW:

@@ -24,20 +24,23 @@ FAST = MotorParameters(A=250.0, B=40.0, mu=80.0)
 
 
 def exciting(t: float) -> float:
-    """The open-loop input of ESTIMATOR-NOTES: 5 + 2 sin(20 t) V."""
+    """Return the open-loop input of ESTIMATOR-NOTES: 5 + 2 sin(20 t) V."""
     return 5.0 + 2.0 * math.sin(20.0 * t)
 
 
 def rails(t: float) -> float:
-    """A rail-to-rail square wave that keeps the motor turning one way (kinks in theta'')."""
+    """Return a rail-to-rail square wave keeping the motor turning one way (kinks in theta'')."""
     return 10.0 if int(t / 0.003) % 2 == 0 else -3.0
 
 
 def simulate(params: MotorParameters, law: Callable[[float], float], samples: int,
              noise: float = 0.0, seed: int = 0,
              counts: int = 0) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Return times, measured positions, applied voltages (held over the interval ending at
-    each sample; 0 for the first) and true velocities."""
+    """Return times, measured positions, applied voltages and true velocities.
+
+    The applied voltage of a sample is the one held over the interval ending at it (0 for the
+    first).
+    """
     motor = DCMotor(params)
     encoder = Encoder(EncoderParameters(counts_per_revolution=counts, noise_std=noise,
                                         seed=seed))
@@ -121,7 +124,8 @@ def test_identifier_state_does_not_grow() -> None:
         ident.add(0.001 * k * k * H, 1.0 + math.sin(k * H))
         if k == 100:
             sizes = {key: np.size(val) if not hasattr(val, '__len__') else len(val)
-                     for key, val in vars(ident).items() if key.startswith(('_m_', '_c', '_theta_buf'))}
+                     for key, val in vars(ident).items()
+                     if key.startswith(('_m_', '_c', '_theta_buf'))}
     final = {key: np.size(val) if not hasattr(val, '__len__') else len(val)
              for key, val in vars(ident).items() if key.startswith(('_m_', '_c', '_theta_buf'))}
     assert sizes == final
@@ -210,7 +214,9 @@ def test_never_ready_while_more_than_2_percent_off(seed: int) -> None:
 
 
 def test_reversal_closes_the_window_and_stays_right() -> None:
-    law = lambda t: 8.0 + 3.0 * math.sin(30 * t) if t < 0.3 else -8.0 - 3.0 * math.sin(30 * t)
+    def law(t: float) -> float:
+        return 8.0 + 3.0 * math.sin(30 * t) if t < 0.3 else -8.0 - 3.0 * math.sin(30 * t)
+
     data = simulate(PAPER, law, 700)
     est = AlgebraicEstimator(sample_time=H)
     results = run_estimator(est, data)

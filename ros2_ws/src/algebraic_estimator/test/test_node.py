@@ -61,7 +61,7 @@ def joint_state(stamp: int, position: Sequence[float] = (),
 
 
 def open_loop_samples(count: int, start_ns: int = 0) -> List[Sample]:
-    """Samples k = 0..count-1 of the paper's motor from rest under 5 + 2 sin(20 t) V.
+    """Return samples k = 0..count-1 of the paper's motor from rest under 5 + 2 sin(20 t) V.
 
     The voltage of sample k is the one held over (t_{k-1}, t_k] (0 V for k = 0), as the
     motor sim publishes it on applied_voltage.
@@ -202,7 +202,7 @@ class Injector(Node):
 
 @pytest.fixture
 def injected(ros_context, add_node, wait_until, spin_until):
-    """An estimator, an injector and a recorder in a fresh namespace, all matched."""
+    """Make an estimator, an injector and a recorder in a fresh namespace, all matched."""
 
     def make(values: Optional[Dict[str, object]] = None):
         namespace = unique_namespace('inject')
@@ -222,7 +222,7 @@ def injected(ros_context, add_node, wait_until, spin_until):
         wait_until(lambda: recorder.ready == [False], 'the latched ready False')
 
         def taken() -> int:
-            """Samples the node has handed to the core or rejected itself."""
+            """Count the samples the node has handed to the core or rejected itself."""
             counters = estimator.counters
             return counters['samples'] + sum(
                 value for key, value in counters.items() if key.startswith('rejected'))
@@ -263,7 +263,7 @@ def test_one_read_only_parameter_per_settings_field_with_unit_and_range(
     node = add_node(EstimatorNode(context=ros_context), spin=False)
     declared = settings_parameters()
     names = [name for name, _, _ in declared]
-    assert names == [field for field in EstimatorSettings.__dataclass_fields__]
+    assert names == list(EstimatorSettings.__dataclass_fields__)
     descriptors = {d.name: d for d in node.describe_parameters(names)}
     for name, default, _ in declared:
         descriptor = descriptors[name]

@@ -628,7 +628,7 @@ class Encoder:
         return self._params
 
     def measure(self, position: float) -> float:
-        """Reading of the encoder for a true position.
+        """Return the reading of the encoder for a true position.
 
         Parameters
         ----------

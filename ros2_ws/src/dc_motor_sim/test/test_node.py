@@ -175,7 +175,7 @@ class Commander(Node):
             self.done.set_result(True)
 
     def unique(self, samples: Sequence[Sample]) -> List[Sample]:
-        """Samples with resends dropped (the first delivery of each stamp)."""
+        """Return the samples with resends dropped (the first delivery of each stamp)."""
         seen: Dict[int, Sample] = {}
         for sample in samples:
             seen.setdefault(sample[0], sample)
