@@ -337,7 +337,7 @@ class AlgebraicEstimator:
     def _reset_counters(self) -> None:
         for key in ('samples', 'rejected_non_finite', 'rejected_duplicate',
                     'rejected_out_of_order', 'time_reversals', 'gaps', 'identifications',
-                    'parameter_changes', 'windows', 'model_violations'):
+                    'parameter_changes', 'windows', 'model_violations', 'bridged'):
             self.counters[key] = 0
 
     def reset(self) -> None:
@@ -363,7 +363,7 @@ class AlgebraicEstimator:
         self._noise = _NoiseMonitor()
         # Recent samples for the delayed identifier: (theta, voltage, omega2), oldest first.
         size = 2 * self._settings.sign_window + 1
-        self._recent: Deque[Tuple[float, float, float]] = deque(maxlen=size)
+        self._recent: Deque[Tuple[float, float, float, bool]] = deque(maxlen=size)
         self._omega1 = 0.0
         self._omega2 = 0.0
         self._since_origin = 0
@@ -419,11 +419,32 @@ class AlgebraicEstimator:
         Estimate
             With ``accepted`` False and the previous values when the sample is rejected.
 
+        Notes
+        -----
+        A sample whose position alone is missing (non-finite) but whose time is the next
+        sample time and whose voltage is known is bridged: its position is predicted from
+        the current state estimates, the state estimates go on, and the identifier closes
+        its window before that sample (nothing predicted is identified from). Dropping it
+        instead would leave a gap and restart the windows, and the velocity would be unknown
+        for a whole window.
+
         """
-        if not (math.isfinite(t) and math.isfinite(position) and math.isfinite(voltage)):
+        if not (math.isfinite(t) and math.isfinite(voltage)):
             return self._reject('rejected_non_finite', f'non-finite sample t={t!r} '
                                 f'position={position!r} voltage={voltage!r}', t)
         s = self._settings
+        measured = math.isfinite(position)
+        if not measured:
+            step = t - self._last_t if self._last_t is not None else math.nan
+            if not (self._last is not None and 0.5 * self._h < step < 1.5 * self._h
+                    and self._recent):
+                return self._reject('rejected_non_finite', f'non-finite position '
+                                    f'{position!r} at t={t!r} (nothing to bridge it from)', t)
+            self.counters['bridged'] += 1
+            self.last_rejection = f'position {position!r} at t={t!r} bridged by prediction'
+            last = self._last
+            position = (self._recent[-1][0] + last.velocity * step
+                        + 0.5 * last.acceleration * step * step)
         if self._last_t is not None:
             step = t - self._last_t
             if step <= -s.time_restart_threshold:
@@ -440,7 +461,7 @@ class AlgebraicEstimator:
         self.counters['samples'] += 1
         first = self._last_t is None
         self._last_t = t
-        self._push(position, voltage, first)
+        self._push(position, voltage, first, measured)
         estimate = self._estimate(t, voltage)
         self._last = estimate
         return estimate
@@ -456,7 +477,7 @@ class AlgebraicEstimator:
                             status=f'rejected: {reason}', accepted=False)
         return replace(self._last, accepted=False)
 
-    def _push(self, position: float, voltage: float, first: bool) -> None:
+    def _push(self, position: float, voltage: float, first: bool, measured: bool) -> None:
         h = self._h
         if first:
             voltage = 0.0  # nothing is known about the interval before the first sample
@@ -467,7 +488,7 @@ class AlgebraicEstimator:
             self._omega1 += voltage * h
         self._observer.push(position, voltage)
         self._numerical.push(position)
-        self._recent.append((position, voltage, self._omega2))
+        self._recent.append((position, voltage, self._omega2, measured))
         self._since_origin += 1
         if len(self._recent) >= 5:
             samples = list(self._recent)[-5:]
@@ -526,7 +547,12 @@ class AlgebraicEstimator:
             direction = 1
         elif slope < -threshold:
             direction = -1
-        theta, volt, _ = self._recent[center]
+        theta, volt, _, measured = self._recent[center]
+        if not measured:
+            # A predicted (bridged) sample: identify from measurements only.
+            if self._window_sign != 0:
+                self._close_window(archive=True)
+            return
         if self._window_sign != 0:
             too_long = self._identifier.duration >= s.max_window - 0.5 * self._h
             if direction != self._window_sign or too_long:

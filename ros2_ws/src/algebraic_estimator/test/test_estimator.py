@@ -230,7 +230,8 @@ def test_bad_samples_are_rejected_and_counted() -> None:
     est.update(0.0, 0.0, 0.0)
     good = est.update(H, 1e-5, 5.0)
     assert good.accepted
-    for bad in ((2 * H, math.nan, 5.0), (2 * H, 0.0, math.inf), (math.nan, 0.0, 0.0)):
+    # A position missing two samples later cannot be bridged (there is a gap before it).
+    for bad in ((3 * H, math.nan, 5.0), (2 * H, 0.0, math.inf), (math.nan, 0.0, 0.0)):
         rejected = est.update(*bad)
         assert not rejected.accepted and rejected.velocity == good.velocity
     assert est.counters['rejected_non_finite'] == 3
@@ -240,6 +241,20 @@ def test_bad_samples_are_rejected_and_counted() -> None:
     assert not est.update(1.5 * H, 2e-5, 5.0).accepted
     assert est.counters['rejected_out_of_order'] == 1
     assert 'not after' in est.last_rejection
+
+
+def test_a_missing_position_is_bridged_and_the_velocity_goes_on() -> None:
+    times, pos, volt, vel = simulate(PAPER, exciting, 400)
+    est = AlgebraicEstimator(sample_time=H)
+    results = []
+    for k in range(times.size):
+        position = math.nan if k == 300 else float(pos[k])
+        results.append(est.update(float(times[k]), position, float(volt[k])))
+    assert est.counters['bridged'] == 1 and est.counters['gaps'] == 0
+    assert all(e.accepted and e.ready for e in results[300:])
+    # The prediction over one sample is exact to the curvature it ignores (h^2 jerk / 6).
+    errors = [abs(e.velocity - v) for e, v in zip(results[300:], vel[300:])]
+    assert max(errors) < 1e-3 * max(abs(vel[300:]))
 
 
 def test_time_going_back_restarts_identification() -> None:

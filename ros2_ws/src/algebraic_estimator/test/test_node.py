@@ -414,7 +414,10 @@ def test_bad_samples_are_dropped_counted_and_logged_once(injected, capfd) -> Non
     send(stamp_29, [position_29], [voltage_29], published=False)  # duplicate
     send(stamp_29, [position_29], [voltage_29], published=False)  # duplicate again
     send(good[28][0], [good[28][1]], [good[28][2]], published=False)  # out of order
-    send(good[30][0], [math.nan], [good[30][2]], published=False)
+    # A missing position at the next sample time is bridged by the core (published); the
+    # next two cannot be (the voltage is missing, then there is a gap).
+    send(good[30][0], [math.nan], [good[30][2]])
+    accepted.append((good[30][0], math.nan, good[30][2]))
     send(good[31][0], [good[31][1]], [math.nan], published=False)
     send(good[32][0], [math.inf], [good[32][2]], published=False)
     send(good[33][0], [], [good[33][2]], published=False)  # malformed: no position
@@ -427,18 +430,19 @@ def test_bad_samples_are_dropped_counted_and_logged_once(injected, capfd) -> Non
     # The core fed the same stream (bad samples included) publishes the same.
     fed = accepted[:30] + [good[29], good[29], good[28], (good[30][0], math.nan, good[30][2]),
                            (good[31][0], good[31][1], math.nan),
-                           (good[32][0], math.inf, good[32][2])] + accepted[30:]
+                           (good[32][0], math.inf, good[32][2])] + accepted[31:]
     assert published == core_run(fed)
 
     level, message, values = diagnostics()
     assert values['rejected_duplicate'] == '2'
     assert values['rejected_out_of_order'] == '1'
-    assert values['rejected_non_finite'] == '3'
+    assert values['rejected_non_finite'] == '2'
+    assert values['bridged'] == '1'
     assert values['rejected_malformed'] == '1'
     assert values['unpaired'] == '1'  # the applied_voltage half of the malformed sample
     assert values['samples'] == str(len(accepted))
     assert level == 1  # WARN
-    assert 'rejected_duplicate +2' in message and 'rejected_non_finite +3' in message
+    assert 'rejected_duplicate +2' in message and 'rejected_non_finite +2' in message
     assert values['last_rejection']
     assert diagnostics()[0] == 0  # nothing new since the last report: OK again
 
