@@ -1,0 +1,888 @@
+"""Bring-up of the closed loop: motor_sim, estimator and controller, recorded into a bag.
+
+``python -m dc_motor_sim.bringup`` (console script ``bringup``) starts the three nodes as the
+executables ``ros2 run`` would start (``<prefix>/lib/<pkg>/<exe>`` through the ament index),
+each in its own process group with its package's config YAML and the scenario YAML as
+``--params-file`` overlays, records every topic with ``dc_motor_sim.recorder.Recorder`` (in
+this process), prints progress on stderr and stops the nodes cleanly once the simulator has
+reached ``--duration`` and the recorder has every message of the last sample. With
+``--single-process`` the three nodes and the recorder run in this process on one
+``SingleThreadedExecutor`` instead.
+
+Lock-step (the default) is deterministic: the simulator waits for its three encoder
+subscribers (estimator, controller, recorder; ``lockstep.wait_for_subscribers``) and the
+recorder subscribes to the encoder only once its other subscriptions are matched and the
+other nodes' endpoints are in the graph, so nothing is lost before sample 0. The
+controller's wall-clock ``estimate_timeout`` is raised to ``LOCKSTEP_ESTIMATE_TIMEOUT``: in
+lock-step the simulator waits for every answer anyway, and a timeout that depended on the
+machine's load would make the run depend on it too. ``--realtime`` runs the simulator on the
+wall clock with the configured timeouts; early samples may then be lost. The nodes start
+before the simulator (see ``run``), and without a Fast DDS profile of the user's the run
+uses ``config/fastdds_discovery.xml``, which makes discovery reliable within 0.1 s instead of
+now and then 3 s (the file says why).
+
+Output in ``--out DIR``: ``bag/`` (rosbag2, MCAP or sqlite3), ``logs/<node>.log`` (the nodes'
+stdout and stderr) and ``run.json`` (what ran, the message counts, the wall time, how it
+ended). Exit codes: 0 done, 1 failed (a node died, timeout, incomplete), 2 invalid
+arguments or parameters, 128 + n after signal n (SIGINT 130, SIGTERM 143), the bag closed.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import asdict, dataclass, field
+import functools
+import json
+import math
+import os
+from pathlib import Path
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from types import FrameType
+from typing import Any, Callable, Dict, IO, List, Optional, Sequence, Tuple, TYPE_CHECKING
+
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+from dc_motor_sim.open_loop import executable
+from dc_motor_sim.settings import SimSettings
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.context import Context
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+import yaml
+if TYPE_CHECKING:
+    # Imported where a run records: the launch file uses this module without rosbags.
+    from dc_motor_sim.recorder import Recorder
+
+__all__ = [
+    'DEFAULT_DURATION', 'GRAPH_NODES', 'LOCKSTEP_ESTIMATE_TIMEOUT', 'SAMPLE_TOPICS', 'STORAGES',
+    'GraphPlan', 'NodePlan', 'RunResult', 'StopRequest', 'build_in_process_nodes', 'main',
+    'make_recorder', 'node_overrides', 'node_parameters', 'plan_graph', 'resolve_scenario',
+    'run', 'stop_processes', 'use_discovery_profile']
+
+#: Simulated time of a run when neither --duration nor the scenario give one [s].
+DEFAULT_DURATION = 1.5
+#: Controller estimate_timeout in lock-step [s of wall time]; above the simulator's
+#: lockstep.resend_period (0.5 s), so that a lost message is healed by the resend.
+LOCKSTEP_ESTIMATE_TIMEOUT = 10.0
+#: Scenario used without --scenario.
+DEFAULT_SCENARIO = 'paper_noise_free'
+
+# (package, executable, node name, config YAML in <share>/config) of the graph's nodes.
+GRAPH_NODES: Tuple[Tuple[str, str, str, str], ...] = (
+    ('dc_motor_sim', 'motor_sim', 'motor_sim', 'motor_sim.yaml'),
+    ('algebraic_estimator', 'estimator', 'estimator', 'estimator.yaml'),
+    ('adaptive_pd', 'controller', 'controller', 'controller.yaml'),
+)
+#: Topics with one message per sample, stamped with it: the run is complete once the recorder
+#: has the last sample of each (/clock, depth 1, only says how far the simulator got).
+SAMPLE_TOPICS = ('applied_voltage', 'ground_truth', 'encoder', 'estimator/estimate',
+                 'voltage_command', 'controller/state')
+#: Storage plugins of the recorder (dc_motor_sim.recorder.STORAGES).
+STORAGES = ('mcap', 'sqlite3')
+# Encoder subscribers the simulator waits for in lock-step: estimator, controller, recorder.
+_LOCKSTEP_SUBSCRIBERS = 3
+# Wall periods [s].
+_PROGRESS_PERIOD = 0.5
+_CHECK_PERIOD = 0.02
+_SPIN_TIMEOUT = 0.1
+# Wall time [s] nodes get to exit after SIGINT, then after SIGTERM, before SIGKILL.
+_SIGINT_WAIT = 5.0
+_SIGTERM_WAIT = 2.0
+# Wall time [s] the last sample's messages get to arrive once the simulator has finished.
+_DRAIN_WAIT = 5.0
+_NS_PER_S = 1_000_000_000
+_LOG_TAIL_LINES = 15
+
+
+# Parameter files -------------------------------------------------------------------------
+
+
+def _key_pattern(key: str) -> 're.Pattern[str]':
+    """Regex of a node key of a ROS parameter file (rcl's rules: ``/**``, ``*``).
+
+    A key without a leading slash names a node in the root namespace, ``**`` matches any
+    number of namespace tokens and ``*`` any part of one token.
+    """
+    key = key if key.startswith('/') else '/' + key
+    parts = []
+    for token in key.strip('/').split('/'):
+        if token == '**':
+            parts.append('(?:/[^/]+)*')
+        else:
+            parts.append('/' + '[^/]*'.join(re.escape(piece) for piece in token.split('*')))
+    return re.compile(''.join(parts) + '$')
+
+
+def _flatten(values: Dict[str, Any], prefix: str = '') -> Dict[str, Any]:
+    flat: Dict[str, Any] = {}
+    for key, value in values.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def _sections(data: Dict[str, Any], prefix: str = '') -> List[Tuple[str, Dict[str, Any]]]:
+    """(node key, ros__parameters) of a parameter file, nested namespaces expanded."""
+    found = []
+    for key, value in data.items():
+        if not isinstance(value, dict):
+            continue
+        name = f'{prefix}/{str(key).strip("/")}' if prefix else str(key)
+        if 'ros__parameters' in value:
+            found.append((name, value['ros__parameters'] or {}))
+        else:
+            found.extend(_sections(value, name))
+    return found
+
+
+def node_parameters(files: Sequence[Path], node_fqn: str) -> Dict[str, Any]:
+    """Return what ``--params-file`` of ``files`` (in order) give the node ``node_fqn``.
+
+    Parameters
+    ----------
+    files : sequence of Path
+        ROS 2 parameter files.
+    node_fqn : str
+        Fully qualified node name, e.g. ``'/motor_sim'``.
+
+    Returns
+    -------
+    dict
+        Flat parameter names (``'encoder.noise_std'``) to values.
+
+    Raises
+    ------
+    ValueError
+        If a file is not a ROS parameter file.
+
+    Notes
+    -----
+    rcl's rules, checked against the nodes in tests/test_closed_loop.py: the files are merged
+    into one table of node keys in the order each key first appears (a later file updates
+    the values of a key it repeats), and the keys that match the node are applied in that
+    order. So a ``/**`` of the package's config YAML comes before a ``/**/motor_sim`` of the
+    scenario, whatever the scenario's own ``/**`` says.
+    """
+    table: Dict[str, Dict[str, Any]] = {}
+    for path in files:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+        if not isinstance(data, dict):
+            raise ValueError(f'{path} is not a ROS parameter file')
+        for key, section in _sections(data):
+            if not isinstance(section, dict):
+                raise ValueError(f'{path}: ros__parameters of {key} is not a mapping')
+            name = key if key.startswith('/') else '/' + key
+            table.setdefault(name, {}).update(_flatten(section))
+    values: Dict[str, Any] = {}
+    for key, section in table.items():
+        if _key_pattern(key).match(node_fqn):
+            values.update(section)
+    return values
+
+
+def resolve_scenario(scenario: str) -> Path:
+    """Path of a scenario: a file, or a name in ``<share>/dc_motor_sim/config/scenarios``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If neither exists.
+    """
+    path = Path(scenario)
+    if path.is_file():
+        return path.resolve()
+    name = scenario[:-5] if scenario.endswith('.yaml') else scenario
+    installed = (Path(get_package_share_directory('dc_motor_sim')) / 'config' / 'scenarios'
+                 / f'{name}.yaml')
+    if installed.is_file():
+        return installed
+    raise FileNotFoundError(f'scenario {scenario!r}: no such file, and no {installed}')
+
+
+def node_overrides(node_name: str, duration_s: float, realtime: bool,
+                   recorder: bool = True) -> Dict[str, Any]:
+    """Parameters the bring-up sets on top of the parameter files, per node.
+
+    Parameters
+    ----------
+    node_name : str
+        ``'motor_sim'``, ``'estimator'`` or ``'controller'``.
+    duration_s : float
+        Simulated duration [s].
+    realtime : bool
+        Real time instead of lock-step.
+    recorder : bool
+        A recorder subscribes to the encoder too (the simulator waits for it).
+
+    Returns
+    -------
+    dict
+        Parameter name to value (typed as the node declares it).
+    """
+    if node_name == 'motor_sim':
+        values: Dict[str, Any] = {'mode': 'realtime' if realtime else 'lockstep',
+                                  'duration': float(duration_s)}
+        if not realtime:
+            values['lockstep.wait_for_subscribers'] = (
+                _LOCKSTEP_SUBSCRIBERS if recorder else _LOCKSTEP_SUBSCRIBERS - 1)
+        return values
+    # Stamps of /diagnostics and /rosout on the simulated clock; the laws use the stamps.
+    values = {'use_sim_time': True}
+    if node_name == 'controller' and not realtime:
+        values['estimate_timeout'] = LOCKSTEP_ESTIMATE_TIMEOUT
+    return values
+
+
+def _parameter_argument(name: str, value: Any) -> str:
+    if isinstance(value, bool):
+        text = 'true' if value else 'false'
+    elif isinstance(value, float):
+        text = repr(value)  # always with a decimal point: ROS rejects 1 for a double
+    else:
+        text = str(value)
+    return f'{name}:={text}'
+
+
+@dataclass(frozen=True)
+class NodePlan:
+    """How one node of the graph is started.
+
+    Attributes
+    ----------
+    package, executable, node_name : str
+        As in ``ros2 run <package> <executable>``; the node's default name.
+    params_files : tuple of Path
+        The package's config YAML, then the scenario.
+    overrides : dict
+        ``-p`` parameters after the files (``node_overrides``).
+    parameters : dict
+        What the files and the overrides give the node (for run.json and the checks).
+    """
+
+    package: str
+    executable: str
+    node_name: str
+    params_files: Tuple[Path, ...]
+    overrides: Dict[str, Any]
+    parameters: Dict[str, Any]
+
+    def ros_args(self, namespace: str = '/') -> List[str]:
+        """``--ros-args`` of the node: namespace, parameter files, overrides."""
+        args = ['--ros-args']
+        if namespace != '/':
+            args += ['-r', f'__ns:={namespace}']
+        for path in self.params_files:
+            args += ['--params-file', str(path)]
+        for name, value in self.overrides.items():
+            args += ['-p', _parameter_argument(name, value)]
+        return args
+
+
+@dataclass(frozen=True)
+class GraphPlan:
+    """The whole run: nodes, timing and what the recorder waits for."""
+
+    scenario: Path
+    namespace: str
+    realtime: bool
+    duration_s: float
+    sample_time_s: float
+    final_sample: int
+    publish_clock: bool
+    nodes: Tuple[NodePlan, ...]
+
+    @property
+    def final_stamp_ns(self) -> int:
+        """Stamp of the last sample N [ns]."""
+        return self.final_sample * round(self.sample_time_s * 1e9)
+
+    def node(self, name: str) -> NodePlan:
+        """Return the plan of the node called ``name``."""
+        return next(node for node in self.nodes if node.node_name == name)
+
+
+def _fqn(namespace: str, name: str) -> str:
+    return f'{namespace.rstrip("/")}/{name}'
+
+
+def plan_graph(scenario: Path, duration_s: Optional[float] = None, realtime: bool = False,
+               namespace: str = '/', recorder: bool = True) -> GraphPlan:
+    """Resolve the parameter files and overrides of the three nodes.
+
+    Parameters
+    ----------
+    scenario : Path
+        Scenario parameter file (sections for ``/**/motor_sim``, ``/**/estimator``,
+        ``/**/controller`` or ``/**``).
+    duration_s : float, optional
+        Simulated duration [s], > 0; by default the scenario's motor_sim ``duration`` if
+        positive, else ``DEFAULT_DURATION``.
+    realtime : bool
+        Real time instead of lock-step.
+    namespace : str
+        Namespace of the nodes and the recorder.
+    recorder : bool
+        A recorder takes part (the simulator waits for its encoder subscription).
+
+    Returns
+    -------
+    GraphPlan
+
+    Raises
+    ------
+    ValueError
+        If the duration is not positive, or the simulator and the estimator disagree on the
+        sample time.
+    """
+    namespace = '/' + namespace.strip('/')
+    configs = {
+        node_name: Path(get_package_share_directory(package)) / 'config' / config
+        for package, _, node_name, config in GRAPH_NODES}
+    sim_files = (configs['motor_sim'], scenario)
+    if duration_s is None:
+        scenario_duration = node_parameters(sim_files, _fqn(namespace, 'motor_sim')).get(
+            'duration', 0.0)
+        duration_s = (float(scenario_duration) if scenario_duration
+                      else DEFAULT_DURATION)
+    if not (math.isfinite(duration_s) and duration_s > 0.0):
+        raise ValueError(f'duration = {duration_s!r} is out of range: must be > 0 [s]')
+    nodes = []
+    for package, exe, node_name, _ in GRAPH_NODES:
+        files = (configs[node_name], scenario)
+        overrides = node_overrides(node_name, duration_s, realtime, recorder)
+        parameters = {**node_parameters(files, _fqn(namespace, node_name)), **overrides}
+        nodes.append(NodePlan(package, exe, node_name, files, overrides, parameters))
+    sim = nodes[0].parameters
+    sample_time = float(sim.get('sample_time', SimSettings().sample_time))
+    estimator_sample_time = float(nodes[1].parameters.get('sample_time', sample_time))
+    if estimator_sample_time != sample_time:
+        raise ValueError(
+            f'sample_time of motor_sim ({sample_time!r} s) and estimator '
+            f'({estimator_sample_time!r} s) differ: set both (a /** section does)')
+    final_sample = SimSettings(sample_time=sample_time, duration=duration_s).final_sample
+    assert final_sample is not None
+    return GraphPlan(
+        scenario=scenario, namespace=namespace, realtime=realtime, duration_s=duration_s,
+        sample_time_s=sample_time, final_sample=final_sample,
+        publish_clock=bool(sim.get('publish_clock', True)), nodes=tuple(nodes))
+
+
+def _run_info(plan: GraphPlan, storage: str, single_process: bool) -> Dict[str, Any]:
+    """Describe the run for the bag's custom_data and run.json (JSON-able)."""
+    return {
+        'scenario': plan.scenario.stem,
+        'scenario_file': str(plan.scenario),
+        'mode': 'realtime' if plan.realtime else 'lockstep',
+        'single_process': single_process,
+        'namespace': plan.namespace,
+        'duration': plan.duration_s,
+        'sample_time': plan.sample_time_s,
+        'final_sample': plan.final_sample,
+        'storage': storage,
+        'parameters': {node.node_name: node.parameters for node in plan.nodes},
+        'params_files': {node.node_name: [str(path) for path in node.params_files]
+                         for node in plan.nodes},
+    }
+
+
+# Processes -----------------------------------------------------------------------------
+
+
+def _parent_death_signal() -> Optional[Callable[[], None]]:
+    """preexec_fn that makes a child receive SIGINT if the bring-up dies (Linux only)."""
+    if not sys.platform.startswith('linux'):
+        return None
+    import ctypes
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    pr_set_pdeathsig = 1
+    sigint = int(signal.SIGINT)
+
+    def set_death_signal() -> None:
+        prctl(pr_set_pdeathsig, sigint)
+
+    return set_death_signal
+
+
+def stop_processes(processes: Sequence['subprocess.Popen[bytes]'],
+                   sigint_wait_s: float = _SIGINT_WAIT,
+                   sigterm_wait_s: float = _SIGTERM_WAIT) -> List[Optional[int]]:
+    """Stop node processes started with start_new_session=True: SIGINT, SIGTERM, SIGKILL.
+
+    Each escalation goes to the whole process group, to all processes at once, after a
+    bounded wait. Returns the exit codes in order.
+    """
+    for sig, wait_s in ((signal.SIGINT, sigint_wait_s), (signal.SIGTERM, sigterm_wait_s),
+                        (signal.SIGKILL, None)):
+        running = [process for process in processes if process.poll() is None]
+        if not running:
+            break
+        for process in running:
+            try:
+                os.killpg(process.pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + (wait_s if wait_s is not None else 10.0)
+        for process in running:
+            try:
+                process.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    return [process.poll() for process in processes]
+
+
+class StopRequest:
+    """Set from a signal handler: the run stops at the next turn of the loop."""
+
+    def __init__(self) -> None:
+        self.signum: Optional[int] = None
+
+    def __call__(self, signum: int, frame: Optional[FrameType]) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+    @property
+    def requested(self) -> bool:
+        """True once a signal came."""
+        return self.signum is not None
+
+
+def _log_tail(path: Path, lines: int = _LOG_TAIL_LINES) -> str:
+    try:
+        text = path.read_text(errors='replace').splitlines()
+    except OSError:
+        return ''
+    return '\n'.join('    ' + line for line in text[-lines:])
+
+
+# The run ---------------------------------------------------------------------------------
+
+
+def _endpoint_nodes(node: Node, topic: str, publishers: bool) -> set[Tuple[str, str]]:
+    infos = (node.get_publishers_info_by_topic(topic) if publishers
+             else node.get_subscriptions_info_by_topic(topic))
+    return {(info.node_namespace, info.node_name) for info in infos}
+
+
+def _has_endpoints(node: Node, namespace: str, topic: str, publishers: bool,
+                   *names: str) -> bool:
+    present = _endpoint_nodes(node, node.resolve_topic_name(topic), publishers)
+    return all((namespace, name) in present for name in names)
+
+
+def _peers_ready(node: Node, namespace: str) -> bool:
+    """Tell whether the estimator's and the controller's endpoints are in the graph."""
+    return (_has_endpoints(node, namespace, 'encoder', False, 'estimator', 'controller')
+            and _has_endpoints(node, namespace, 'applied_voltage', False, 'estimator')
+            and _has_endpoints(node, namespace, 'estimator/estimate', False, 'controller')
+            and _has_endpoints(node, namespace, 'estimator/estimate', True, 'estimator')
+            and _has_endpoints(node, namespace, 'voltage_command', True, 'controller'))
+
+
+def _graph_ready(node: Node, namespace: str) -> bool:
+    """Tell whether every node's endpoints of the loop are in ``node``'s graph."""
+    return (_peers_ready(node, namespace)
+            and _has_endpoints(node, namespace, 'voltage_command', False, 'motor_sim')
+            and _has_endpoints(node, namespace, 'encoder', True, 'motor_sim'))
+
+
+def _estimate_text(data: Optional[bytes]) -> str:
+    if data is None:
+        return 'no estimate yet'
+    msg = deserialize_message(data, JointState)
+    values = dict(zip(msg.name, msg.position))
+    ready = 'ready' if values.get('ready', 0.0) >= 0.5 else 'not ready'
+    return f'{ready}, A={values.get("A", math.nan):.4g} B={values.get("B", math.nan):.4g}'
+
+
+@dataclass
+class RunResult:
+    """How a run ended.
+
+    Attributes
+    ----------
+    status : str
+        ``'done'``, ``'interrupted'``, ``'failed'``.
+    exit_code : int
+        See the module docstring.
+    reason : str
+        Why it ended, in words.
+    sim_time_s : float
+        Simulated time reached (latest /clock) [s].
+    wall_time_s : float
+        Wall time from the recorder's start to the end of the run [s].
+    loop_wall_time_s : float
+        Wall time from the first to the last sample [s] (nan if no sample came).
+    counts : dict
+        Messages recorded per topic.
+    node_exit_codes : dict
+        Exit code of each node process (multi-process runs).
+    """
+
+    status: str
+    exit_code: int
+    reason: str
+    sim_time_s: float
+    wall_time_s: float
+    loop_wall_time_s: float
+    counts: Dict[str, int] = field(default_factory=dict)
+    node_exit_codes: Dict[str, Optional[int]] = field(default_factory=dict)
+
+
+class _Monitor:
+    """Decides when the run is complete and reports progress (callbacks of a wall timer)."""
+
+    def __init__(self, recorder: 'Recorder', plan: GraphPlan, progress: Optional[IO[str]],
+                 children: Dict[str, 'subprocess.Popen[bytes]']) -> None:
+        self.recorder = recorder
+        self.plan = plan
+        self.progress = progress
+        self.children = children
+        self.result: Optional[Tuple[str, str]] = None  # (status, reason)
+        self.first_sample_wall: Optional[float] = None
+        self.last_sample_wall: Optional[float] = None
+        self.finished_wall: Optional[float] = None
+        self._sample_topics = list(SAMPLE_TOPICS)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        recorder.create_timer(_CHECK_PERIOD, self.check, clock=wall)
+        if progress is not None:
+            recorder.create_timer(_PROGRESS_PERIOD, self.report, clock=wall)
+
+    def sim_time_s(self) -> float:
+        stamp = self.recorder.latest_stamp_ns('encoder')
+        return 0.0 if stamp is None else stamp / _NS_PER_S
+
+    def missing(self) -> List[str]:
+        """Sample topics whose last sample has not been recorded yet."""
+        final = self.plan.final_stamp_ns
+        missing = []
+        for name in self._sample_topics:
+            stamp = self.recorder.latest_stamp_ns(name)
+            if stamp is None or stamp < final:
+                missing.append(name)
+        return missing
+
+    def check(self) -> None:
+        if self.result is not None:
+            return
+        now = time.monotonic()
+        if self.recorder.latest_stamp_ns('encoder') is not None:
+            if self.first_sample_wall is None:
+                self.first_sample_wall = now
+            self.last_sample_wall = now
+        for name, process in self.children.items():
+            code = process.poll()
+            if code is not None:
+                self.result = ('failed', f'{name} exited with code {code}')
+                return
+        missing = self.missing()
+        if not missing:
+            expected = self.plan.final_sample + 1
+            counts = self.recorder.counts()
+            recorded = counts.get(self.recorder.resolve_topic_name('encoder'), 0)
+            self.result = ('done', f'sample {self.plan.final_sample} recorded, '
+                           + (f'all {expected} samples' if recorded == expected else
+                              f'{recorded} encoder messages for {expected} samples'))
+            return
+        encoder = self.recorder.latest_stamp_ns('encoder')
+        if encoder is not None and encoder >= self.plan.final_stamp_ns:
+            if self.finished_wall is None:
+                self.finished_wall = now
+            elif now - self.finished_wall > _DRAIN_WAIT:
+                self.result = ('failed', 'the last sample never came on ' + ', '.join(missing))
+
+    def report(self) -> None:
+        if self.progress is None or self.result is not None:
+            return
+        sim_time = self.sim_time_s()
+        if self.first_sample_wall is None or self.last_sample_wall is None:
+            line = 'waiting for the graph (sample 0 not published yet)'
+        else:
+            elapsed = time.monotonic() - self.first_sample_wall
+            factor = sim_time / elapsed if elapsed > 0 else math.nan
+            line = (f't={sim_time:.3f}/{self.plan.duration_s:g} s, x{factor:.2f} real time, '
+                    f'estimator {_estimate_text(self.recorder.latest_data("estimator/estimate"))}')
+        self.progress.write(f'[bringup] {line}\n')
+        self.progress.flush()
+
+
+def build_in_process_nodes(plan: GraphPlan, context: Context) -> List[Node]:
+    """Create the three nodes of ``plan`` in this process (``--single-process``, tests).
+
+    Raises
+    ------
+    ValueError, rclpy.exceptions.ParameterException
+        If a parameter is invalid.
+    """
+    from adaptive_pd.node import ControllerNode
+    from algebraic_estimator.node import EstimatorNode
+    from dc_motor_sim.node import MotorSimNode
+
+    classes = {'motor_sim': MotorSimNode, 'estimator': EstimatorNode,
+               'controller': ControllerNode}
+    nodes: List[Node] = []
+    try:
+        # The simulator last, as the processes of a multi-process run.
+        for node_plan in sorted(plan.nodes, key=lambda node: node.node_name == 'motor_sim'):
+            nodes.append(classes[node_plan.node_name](
+                context=context, cli_args=node_plan.ros_args(plan.namespace)))
+    except Exception:
+        for node in nodes:
+            node.destroy_node()
+        raise
+    return nodes
+
+
+def make_recorder(plan: GraphPlan, bag: Path, storage: str, context: Context,
+                  single_process: bool = False) -> 'Recorder':
+    """Create the recorder of a run, gated as the module docstring says (lock-step)."""
+    info = json.dumps(_run_info(plan, storage, single_process), default=str)
+    gate_topics: Tuple[str, ...] = ()
+    last_topics: Tuple[str, ...] = ()
+    from dc_motor_sim.recorder import Recorder
+
+    gate: Optional[Callable[[Recorder], bool]] = None
+    if not plan.realtime:
+        gate_topics = ('applied_voltage', 'ground_truth', 'estimator/estimate',
+                       'voltage_command', 'controller/state', 'ground_truth/parameters',
+                       'estimator/ready', 'controller/events')
+        if plan.publish_clock:
+            gate_topics += ('/clock',)
+        last_topics = ('encoder',)
+
+        gate = functools.partial(_graph_ready, namespace=plan.namespace)
+
+    return Recorder(bag, storage, gate_topics=gate_topics, last_topics=last_topics, gate=gate,
+                    custom_data={'dc_motor_sim.run': info}, context=context,
+                    namespace=plan.namespace)
+
+
+def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool = False,
+        timeout_s: float = 300.0, progress: Optional[IO[str]] = sys.stderr,
+        stop: Optional[StopRequest] = None) -> RunResult:
+    """Run the graph of ``plan`` once and record it into ``out/bag``.
+
+    Parameters
+    ----------
+    plan : GraphPlan
+        From ``plan_graph``.
+    out : Path
+        Output directory (created); ``out/bag`` must not exist.
+    storage : str
+        ``'mcap'`` or ``'sqlite3'``.
+    single_process : bool
+        Run the nodes in this process on the recorder's executor.
+    timeout_s : float
+        Wall-time bound of the run [s].
+    progress : file, optional
+        Where progress lines go (None: silent).
+    stop : StopRequest, optional
+        Checked at every turn of the loop (signal handlers set it).
+
+    Returns
+    -------
+    RunResult
+        Also written to ``out/run.json``.
+    """
+    stop = stop if stop is not None else StopRequest()
+    out.mkdir(parents=True, exist_ok=True)
+    logs = out / 'logs'
+    logs.mkdir(exist_ok=True)
+    started = time.monotonic()
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    executor = SingleThreadedExecutor(context=context)
+    children: Dict[str, 'subprocess.Popen[bytes]'] = {}
+    nodes: List[Node] = []
+    recorder: Optional['Recorder'] = None
+    monitor: Optional[_Monitor] = None
+    status, reason, code = 'failed', 'not started', 1
+    try:
+        recorder = make_recorder(plan, out / 'bag', storage, context, single_process)
+        executor.add_node(recorder)
+        preexec = _parent_death_signal()
+
+        def start(node_plan: NodePlan) -> None:
+            command = [executable(node_plan.package, node_plan.executable),
+                       *node_plan.ros_args(plan.namespace)]
+            with open(logs / f'{node_plan.node_name}.log', 'wb') as log:
+                children[node_plan.node_name] = subprocess.Popen(
+                    command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                    start_new_session=True, preexec_fn=preexec)
+
+        # The simulator comes last: the estimator and the controller must have matched each
+        # other before sample 0 (nothing outside their processes can see that match, and the
+        # estimator does not answer a resent sample again), and in real time it starts
+        # stepping at once.
+        simulator = plan.node('motor_sim')
+        if single_process:
+            nodes = build_in_process_nodes(plan, context)
+            for node in nodes:
+                executor.add_node(node)
+        else:
+            for node_plan in plan.nodes:
+                if node_plan is not simulator:
+                    start(node_plan)
+        monitor = _Monitor(recorder, plan, progress, children)
+        deadline = started + timeout_s
+        while monitor.result is None and not stop.requested:
+            if time.monotonic() > deadline:
+                monitor.result = ('failed', f'not done within {timeout_s:g} s of wall time')
+                break
+            if (not single_process and 'motor_sim' not in children
+                    and _peers_ready(recorder, plan.namespace)):
+                start(simulator)
+            executor.spin_once(timeout_sec=_SPIN_TIMEOUT)
+        if stop.requested:
+            assert stop.signum is not None
+            name = signal.Signals(stop.signum).name
+            status, reason, code = 'interrupted', f'{name} at t={monitor.sim_time_s():.3f} s', (
+                128 + stop.signum)
+        else:
+            assert monitor.result is not None
+            status, reason = monitor.result
+            code = 0 if status == 'done' else 1
+    except (ValueError, ParameterException) as error:
+        status, reason, code = 'failed', f'invalid parameter: {error}', 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        status, reason, code = 'interrupted', 'interrupted', 130
+    finally:
+        counts: Dict[str, int] = {}
+        sim_time = 0.0
+        if recorder is not None:
+            recorder.close()
+            counts = recorder.counts()
+        if monitor is not None:
+            sim_time = monitor.sim_time_s()
+        exit_codes = dict(zip(children, stop_processes(list(children.values()))))
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        if recorder is not None:
+            executor.remove_node(recorder)
+            recorder.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
+        rclpy.try_shutdown(context=context)
+    loop_wall = math.nan
+    if monitor is not None and monitor.first_sample_wall is not None:
+        assert monitor.last_sample_wall is not None
+        loop_wall = monitor.last_sample_wall - monitor.first_sample_wall
+    result = RunResult(
+        status=status, exit_code=code, reason=reason,
+        sim_time_s=sim_time,
+        wall_time_s=time.monotonic() - started, loop_wall_time_s=loop_wall, counts=counts,
+        node_exit_codes=exit_codes)
+    info = _run_info(plan, storage, single_process)
+    (out / 'run.json').write_text(json.dumps({**info, 'result': asdict(result)}, indent=1,
+                                             default=str) + '\n')
+    if status == 'failed' and children:
+        for name in children:
+            tail = _log_tail(logs / f'{name}.log')
+            if tail and progress is not None:
+                progress.write(f'[bringup] last lines of {name}:\n{tail}\n')
+    return result
+
+
+def use_discovery_profile() -> Optional[Path]:
+    """Point Fast DDS at config/fastdds_discovery.xml unless the user chose a profile.
+
+    Sets ``FASTRTPS_DEFAULT_PROFILES_FILE`` in this process's environment (inherited by the
+    nodes it starts) when the RMW is Fast DDS and no profile file is set; the file says why.
+    Returns the profile used, or None.
+    """
+    if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return None
+    if os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE') or os.environ.get(
+            'FASTDDS_DEFAULT_PROFILES_FILE'):
+        return None
+    profile = (Path(get_package_share_directory('dc_motor_sim')) / 'config'
+               / 'fastdds_discovery.xml')
+    if not profile.is_file():
+        return None
+    os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
+    return profile
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Command line of the bring-up; returns the exit code (see the module docstring)."""
+    stop = StopRequest()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _main(argv, stop)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
+    parser = argparse.ArgumentParser(
+        prog='bringup', description='Run motor_sim, estimator and controller in closed loop '
+        'and record every topic into a rosbag2 bag.')
+    parser.add_argument('--scenario', default=DEFAULT_SCENARIO,
+                        help='scenario parameter file, or the name of one in '
+                        'share/dc_motor_sim/config/scenarios (default %(default)s)')
+    parser.add_argument('--duration', type=float, default=None,
+                        help="simulated time [s] (default: the scenario's, else "
+                        f'{DEFAULT_DURATION:g})')
+    parser.add_argument('--out', type=Path, default=Path('out/bringup'),
+                        help='output directory: bag/, logs/, run.json (default %(default)s)')
+    parser.add_argument('--storage', choices=STORAGES, default='mcap')
+    parser.add_argument('--realtime', action='store_true',
+                        help='run the simulator on the wall clock instead of in lock-step')
+    parser.add_argument('--single-process', action='store_true',
+                        help='run the three nodes in this process on one executor')
+    parser.add_argument('--namespace', default='/', help='namespace of the nodes')
+    parser.add_argument('--timeout', type=float, default=300.0,
+                        help='wall-time bound of the run [s]')
+    parser.add_argument('--force', action='store_true',
+                        help='replace an existing OUT/bag')
+    parser.add_argument('--quiet', action='store_true', help='no progress lines')
+    options = parser.parse_args(argv)
+
+    try:
+        scenario = resolve_scenario(options.scenario)
+        plan = plan_graph(scenario, options.duration, options.realtime, options.namespace)
+    except (FileNotFoundError, ValueError, PackageNotFoundError) as error:
+        print(f'bringup: {error}', file=sys.stderr)
+        return 2
+    bag = options.out / 'bag'
+    if bag.exists():
+        if not options.force:
+            print(f'bringup: {bag} exists (use --force to replace it)', file=sys.stderr)
+            return 2
+        shutil.rmtree(bag)
+    use_discovery_profile()
+    progress = None if options.quiet else sys.stderr
+    if progress is not None:
+        progress.write(
+            f'[bringup] {plan.scenario.stem}: {plan.duration_s:g} s at '
+            f'{1.0 / plan.sample_time_s:g} Hz ({plan.final_sample + 1} samples), '
+            f'{"real time" if plan.realtime else "lock-step"}, '
+            f'{"one process" if options.single_process else "three processes"}, '
+            f'{options.storage} bag in {bag}\n')
+    result = run(plan, options.out, options.storage, options.single_process, options.timeout,
+                 progress, stop)
+    if progress is not None or result.exit_code:
+        wall = result.wall_time_s
+        rate = (f', loop x{result.sim_time_s / result.loop_wall_time_s:.2f} real time'
+                if result.loop_wall_time_s and result.loop_wall_time_s > 0 else '')
+        print(f'[bringup] {result.status}: {result.reason}; t={result.sim_time_s:.3f} s in '
+              f'{wall:.2f} s wall{rate}; bag {bag} '
+              f'({sum(result.counts.values())} messages)', file=sys.stderr)
+    return result.exit_code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

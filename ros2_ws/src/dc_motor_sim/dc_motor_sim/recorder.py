@@ -1,0 +1,655 @@
+"""Recorder node: every topic of the simulation graph into one rosbag2 bag, nothing lost.
+
+The node subscribes with ``raw=True`` (the CDR bytes go into the bag unchanged) to the known
+topics of the graph (``GRAPH_TOPICS``) and to every other topic that appears in the graph
+(``get_topic_names_and_types``, polled), and writes them with the ``rosbags`` library: MCAP by
+default, sqlite3 on request, type hashes from the Jazzy typestore and the publishers' QoS as
+``offered_qos_profiles``, as ``ros2 bag record`` does.
+
+Timestamps (bag time, ns) are simulated time: the header stamp of a message that has one
+(``std_msgs/Header`` or a ``builtin_interfaces/Time`` first, as ``/clock``), else the latest
+``/clock``. A header stamp more than ``_SIM_TIME_MARGIN_NS`` ahead of the latest /clock is on
+another time base (the motor_sim stamps its /diagnostics with its wall clock) and is replaced
+by the latest /clock as well.
+
+Nothing is lost. Every subscription keeps all samples (KEEP_ALL, so a recorder that falls
+behind the lock-step loop queues instead of overwriting), and ``gate_topics`` delay the
+subscription to ``last_topics`` (the encoder): the simulator waits for its encoder
+subscribers before sample 0, so once the recorder's encoder subscription exists every other
+subscription of the recorder is already matched. The bag is readable after SIGINT or
+SIGTERM (``close`` in a finally), and after a SIGKILL up to the last flush
+(``flush_period``): the pending MCAP chunk is closed and flushed, the sqlite3 transaction
+committed; ``reindex`` (``python -m dc_motor_sim.recorder reindex BAG``) then rebuilds the
+index and metadata.yaml of such a bag.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+import importlib
+import json
+import os
+from pathlib import Path
+import shutil
+import sqlite3
+import struct
+import sys
+import time
+from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+from rosbags.interfaces import (
+    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.metadata import parse_qos
+from rosbags.typesys import get_typestore, Stores
+from rosbags.typesys.store import Typestore
+
+__all__ = [
+    'GRAPH_TOPICS', 'STORAGES', 'BagMessage', 'Recorder', 'TopicSpec', 'main',
+    'read_partial_bag', 'reindex']
+
+#: Storage plugins by their ``ros2 bag record -s`` name.
+STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+
+_NS_PER_S = 1_000_000_000
+# A header stamp later than the latest /clock by more than this [ns] is not simulated time
+# (wall-clock stamps are ~1.7e18 ns; sample stamps may run one sample ahead of /clock,
+# since applied_voltage and ground_truth are published before the /clock of their sample).
+_SIM_TIME_MARGIN_NS = _NS_PER_S
+# Wall periods [s]: the gate check (start-up only), the topic discovery and the flush that
+# makes a killed recorder's bag recoverable up to this long before the kill.
+_GATE_PERIOD = 0.01
+_DISCOVERY_PERIOD = 0.2
+_FLUSH_PERIOD = 0.5
+_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """A topic the recorder subscribes to before it is discovered.
+
+    Attributes
+    ----------
+    name : str
+        Topic name, relative (resolved in the recorder's namespace) or absolute.
+    msgtype : str
+        ROS type, e.g. ``'sensor_msgs/msg/JointState'``.
+    latched : bool
+        True if its publishers are TRANSIENT_LOCAL: the recorder then asks for the history.
+    depth : int
+        History depth of its publishers (KEEP_LAST), written to the bag's QoS metadata when
+        discovery does not report it.
+    per_sample : bool
+        True if the graph publishes one message per simulator sample, stamped with it.
+    """
+
+    name: str
+    msgtype: str
+    latched: bool = False
+    depth: int = 100
+    per_sample: bool = False
+
+
+_JOINT_STATE = 'sensor_msgs/msg/JointState'
+
+#: The topics of the closed-loop graph (README, "The node graph"), with their publishers'
+#: QoS: dc_motor_sim.node, algebraic_estimator.node and adaptive_pd.node define the profiles.
+GRAPH_TOPICS: Tuple[TopicSpec, ...] = (
+    TopicSpec('applied_voltage', _JOINT_STATE, per_sample=True),
+    TopicSpec('ground_truth', _JOINT_STATE, per_sample=True),
+    TopicSpec('/clock', 'rosgraph_msgs/msg/Clock', depth=1, per_sample=True),
+    TopicSpec('encoder', _JOINT_STATE, per_sample=True),
+    TopicSpec('ground_truth/parameters', _JOINT_STATE, latched=True, depth=1),
+    TopicSpec('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', depth=10),
+    TopicSpec('estimator/estimate', _JOINT_STATE, per_sample=True),
+    TopicSpec('estimator/ready', 'std_msgs/msg/Bool', latched=True, depth=1),
+    TopicSpec('voltage_command', _JOINT_STATE, per_sample=True),
+    TopicSpec('controller/state', _JOINT_STATE, per_sample=True),
+    TopicSpec('controller/events', 'std_msgs/msg/String', latched=True, depth=20),
+    # rcl's own topics: /rosout is latched with depth 1000 (rcl's rosout QoS), and
+    # /parameter_events uses the parameter-events profile (depth 1000).
+    TopicSpec('/rosout', 'rcl_interfaces/msg/Log', latched=True, depth=1000),
+    TopicSpec('/parameter_events', 'rcl_interfaces/msg/ParameterEvent', depth=1000),
+)
+
+
+def _message_class(msgtype: str) -> Any:
+    """Import the Python message class of ``'pkg/msg/Name'`` (ImportError if unknown)."""
+    package, kind, name = msgtype.split('/')
+    module = importlib.import_module(f'{package}.{kind}')
+    try:
+        return getattr(module, name)
+    except AttributeError as error:
+        raise ImportError(f'{msgtype} is not in {package}.{kind}') from error
+
+
+def _has_leading_stamp(typestore: Typestore, msgtype: str) -> bool:
+    """Tell whether the CDR of ``msgtype`` starts with a Time (in a Header or alone)."""
+    try:
+        first = typestore.fielddefs[msgtype][1][0][1]
+    except (KeyError, IndexError):
+        return False
+    return first[1] in ('std_msgs/msg/Header', 'builtin_interfaces/msg/Time')
+
+
+def _leading_stamp_ns(data: bytes) -> Optional[int]:
+    """Read the Time at the start of a CDR message [ns] (after the encapsulation header)."""
+    if len(data) < 12:
+        return None
+    little = data[1] & 1  # encapsulation 0x0001 CDR_LE, 0x0000 CDR_BE
+    sec, nanosec = struct.unpack_from('<iI' if little else '>iI', data, 4)
+    return int(sec) * _NS_PER_S + int(nanosec)
+
+
+def _qos_time(duration_ns: int) -> QosTime:
+    return QosTime(*divmod(int(duration_ns), _NS_PER_S))
+
+
+def _bag_qos(profile: QoSProfile, spec: Optional[TopicSpec]) -> Qos:
+    """Convert the offered QoS of one publisher to what rosbag2 writes in the metadata.
+
+    Discovery does not carry the history (DDS does not announce it): it comes back UNKNOWN
+    with depth 0, and is then taken from ``spec``, the profile the graph's node uses.
+    """
+    history = QosHistory.__members__.get(profile.history.name, QosHistory.UNKNOWN)
+    depth = int(profile.depth)
+    if spec is not None and (history in (QosHistory.UNKNOWN, QosHistory.SYSTEM_DEFAULT)
+                             or depth == 0):
+        history, depth = QosHistory.KEEP_LAST, spec.depth
+    return Qos(
+        history=history, depth=depth,
+        reliability=QosReliability.__members__.get(
+            profile.reliability.name, QosReliability.UNKNOWN),
+        durability=QosDurability.__members__.get(
+            profile.durability.name, QosDurability.UNKNOWN),
+        deadline=_qos_time(profile.deadline.nanoseconds),
+        lifespan=_qos_time(profile.lifespan.nanoseconds),
+        liveliness=QosLiveliness.__members__.get(
+            profile.liveliness.name, QosLiveliness.UNKNOWN),
+        liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration.nanoseconds),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def _subscription_qos(latched: bool, reliable: bool = True) -> QoSProfile:
+    """Build what the recorder asks for: all samples (KEEP_ALL), history if latched."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+@dataclass
+class _Topic:
+    """State of one recorded topic."""
+
+    name: str  # fully resolved
+    msgtype: str
+    spec: Optional[TopicSpec]
+    leading_stamp: bool
+    subscription: Optional[Subscription] = None
+    connection: Any = None  # rosbags Connection, added with the first message
+    count: int = 0
+    latest_stamp_ns: Optional[int] = None  # header stamp of the newest message
+    latest_data: Optional[bytes] = None
+
+
+class Recorder(Node):
+    """Record every topic of the graph into a rosbag2 bag (see the module docstring).
+
+    Parameters
+    ----------
+    bag_path : str or Path
+        Bag directory to create; must not exist.
+    storage : str
+        ``'mcap'`` or ``'sqlite3'``.
+    topics : sequence of TopicSpec
+        Topics to subscribe to before they are discovered.
+    gate_topics : sequence of str
+        Names (as in ``topics``) whose recorder subscription must be matched to a publisher
+        before the ``last_topics`` are subscribed to.
+    last_topics : sequence of str
+        Names subscribed to only once the gate is open (the encoder, which starts the
+        lock-step simulator).
+    gate : callable, optional
+        Further condition for opening the gate, called with the recorder (the bring-up
+        checks the other nodes' endpoints in the graph).
+    custom_data : dict, optional
+        ``custom_data`` of the bag's metadata (strings).
+    discover : bool
+        Also record every topic that appears in the graph.
+    node_name : str
+        Name of the node.
+    **kwargs
+        Forwarded to ``rclpy.node.Node``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown storage, or if ``bag_path`` exists.
+    """
+
+    def __init__(self, bag_path: 'str | os.PathLike[str]', storage: str = 'mcap',
+                 topics: Sequence[TopicSpec] = GRAPH_TOPICS,
+                 gate_topics: Sequence[str] = (), last_topics: Sequence[str] = (),
+                 gate: Optional[Callable[['Recorder'], bool]] = None,
+                 custom_data: Optional[Dict[str, str]] = None, discover: bool = True,
+                 node_name: str = 'recorder', **kwargs: Any) -> None:
+        if storage not in STORAGES:
+            raise ValueError(f'storage = {storage!r} is invalid: must be one of '
+                             f'{sorted(STORAGES)}')
+        path = Path(bag_path)
+        if path.exists():
+            raise ValueError(f'bag {path} exists already')
+        super().__init__(node_name, start_parameter_services=False, **kwargs)
+        self.bag_path = path
+        self.storage = storage
+        self._writer: Optional[Writer] = Writer(
+            path, version=Writer.VERSION_LATEST, storage_plugin=STORAGES[storage])
+        for key, value in (custom_data or {}).items():
+            self._writer.set_custom_data(key, value)
+        self._writer.open()
+        self._topics: Dict[str, _Topic] = {}
+        self._skipped: set[str] = set()
+        self._latest_clock_ns: Optional[int] = None
+        self._clock_topic = self.resolve_topic_name('/clock')
+        self._specs = {self.resolve_topic_name(spec.name): spec for spec in topics}
+        self._gate_names = [self.resolve_topic_name(name) for name in gate_topics]
+        self._last_names = {self.resolve_topic_name(name) for name in last_topics}
+        self._gate = gate
+        self.gate_open = False
+        self.opened_ns = time.monotonic_ns()
+
+        for name, spec in self._specs.items():
+            if name not in self._last_names:
+                self._subscribe(name, spec.msgtype, spec, spec.latched, True)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._gate_timer = self.create_timer(_GATE_PERIOD, self._check_gate, clock=wall)
+        self._discovery_timer = (
+            self.create_timer(_DISCOVERY_PERIOD, self._discover, clock=wall)
+            if discover else None)
+        self._flush_timer = self.create_timer(_FLUSH_PERIOD, self.flush, clock=wall)
+        self._check_gate()
+
+    # Subscriptions ----------------------------------------------------------------------
+
+    def _subscribe(self, name: str, msgtype: str, spec: Optional[TopicSpec], latched: bool,
+                   reliable: bool) -> None:
+        if name in self._topics or name in self._skipped:
+            return
+        try:
+            message_class = _message_class(msgtype)
+            _TYPESTORE.hash_rihs01(msgtype)
+        except Exception as error:  # noqa: B902 - any unknown type is skipped the same way
+            self._skipped.add(name)
+            self.get_logger().warning(f'not recording {name} ({msgtype}): {error}')
+            return
+        topic = _Topic(name=name, msgtype=msgtype, spec=spec,
+                       leading_stamp=_has_leading_stamp(_TYPESTORE, msgtype))
+        self._topics[name] = topic
+        topic.subscription = self.create_subscription(
+            message_class, name, lambda data, topic=topic: self._on_message(topic, data),
+            _subscription_qos(latched, reliable), raw=True)
+
+    def _check_gate(self) -> None:
+        """Subscribe to the last topics once the gate topics have their publishers."""
+        if self.gate_open:
+            return
+        for name in self._gate_names:
+            topic = self._topics.get(name)
+            if topic is None or topic.subscription is None:
+                continue
+            if topic.subscription.get_publisher_count() < 1:
+                return
+        if self._gate is not None and not self._gate(self):
+            return
+        self.gate_open = True
+        self._gate_timer.cancel()
+        for name in sorted(self._last_names):
+            spec = self._specs.get(name)
+            if spec is not None:
+                self._subscribe(name, spec.msgtype, spec, spec.latched, True)
+
+    def _discover(self) -> None:
+        """Subscribe to topics that appeared in the graph, with their publishers' QoS."""
+        if not self.gate_open:
+            return
+        for name, types in self.get_topic_names_and_types():
+            if name in self._topics or name in self._skipped or name in self._last_names:
+                continue
+            if any(token.startswith('_') for token in name.split('/')):
+                continue  # hidden topics, as ros2 bag record -a
+            publishers = self.get_publishers_info_by_topic(name)
+            if not publishers:
+                continue
+            if len(types) != 1:
+                self._skipped.add(name)
+                self.get_logger().warning(f'not recording {name}: several types {types}')
+                continue
+            latched = all(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for info in publishers)
+            reliable = all(info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                           for info in publishers)
+            self._subscribe(name, types[0], self._specs.get(name), latched, reliable)
+
+    # Writing ----------------------------------------------------------------------------
+
+    def _on_message(self, topic: _Topic, data: bytes) -> None:
+        writer = self._writer
+        if writer is None:
+            return
+        stamp_ns = _leading_stamp_ns(data) if topic.leading_stamp else None
+        if topic.name == self._clock_topic and stamp_ns is not None:
+            self._latest_clock_ns = stamp_ns
+        timestamp = self._timestamp(stamp_ns)
+        if topic.connection is None:
+            topic.connection = self._add_connection(writer, topic)
+        writer.write(topic.connection, timestamp, data)
+        topic.count += 1
+        topic.latest_data = data
+        if stamp_ns is not None:
+            topic.latest_stamp_ns = stamp_ns
+
+    def _timestamp(self, stamp_ns: Optional[int]) -> int:
+        """Bag time [ns] of a message with header stamp ``stamp_ns`` (None: no header)."""
+        clock = self._latest_clock_ns if self._latest_clock_ns is not None else 0
+        if stamp_ns is not None and 0 <= stamp_ns <= clock + _SIM_TIME_MARGIN_NS:
+            return stamp_ns
+        return clock
+
+    def _offered_qos(self, topic: _Topic) -> List[Qos]:
+        infos: List[TopicEndpointInfo] = self.get_publishers_info_by_topic(topic.name)
+        if not infos and topic.spec is not None:
+            # No publisher known (a topic that never published): the graph's profile.
+            durability = (DurabilityPolicy.TRANSIENT_LOCAL if topic.spec.latched
+                          else DurabilityPolicy.VOLATILE)
+            return [_bag_qos(QoSProfile(depth=topic.spec.depth, durability=durability,
+                                        reliability=ReliabilityPolicy.RELIABLE), topic.spec)]
+        return [_bag_qos(info.qos_profile, topic.spec) for info in infos]
+
+    def _add_connection(self, writer: Writer, topic: _Topic) -> Any:
+        return writer.add_connection(
+            topic.name, topic.msgtype, typestore=_TYPESTORE, serialization_format='cdr',
+            offered_qos_profiles=self._offered_qos(topic))
+
+    def flush(self) -> None:
+        """Make everything written so far survive a kill (see the module docstring).
+
+        Notes
+        -----
+        Uses the storage objects of rosbags 0.11.9 (pinned): ``McapWriter.close_chunk`` and
+        its file, ``Sqlite3Writer.conn``. Without this, rosbags keeps up to 1 MiB of MCAP
+        chunk, and the whole sqlite3 transaction, in memory until ``close``.
+        """
+        writer = self._writer
+        storage: Any = None if writer is None else writer.storage
+        if storage is None:
+            return
+        chunk = getattr(storage, 'chunk', None)
+        if chunk is not None and chunk.bio.tell():
+            storage.close_chunk()
+        bio = getattr(storage, 'bio', None)
+        if bio is not None:
+            bio.flush()
+        conn = getattr(storage, 'conn', None)
+        if conn is not None:
+            conn.commit()
+
+    def close(self) -> None:
+        """Write the summary and metadata.yaml; later messages are ignored. Idempotent."""
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        for topic in self._topics.values():
+            if topic.connection is None:
+                # Subscribed but silent: listed with 0 messages, as ros2 bag does.
+                topic.connection = self._add_connection(writer, topic)
+        writer.close()
+
+    @property
+    def closed(self) -> bool:
+        """True once ``close`` has run."""
+        return self._writer is None
+
+    # Queries ----------------------------------------------------------------------------
+
+    @property
+    def latest_clock_ns(self) -> Optional[int]:
+        """Latest /clock received [ns], None before the first."""
+        return self._latest_clock_ns
+
+    def counts(self) -> Dict[str, int]:
+        """Messages recorded per topic (fully resolved names)."""
+        return {name: topic.count for name, topic in sorted(self._topics.items())}
+
+    def latest_stamp_ns(self, name: str) -> Optional[int]:
+        """Header stamp [ns] of the newest message of ``name`` (relative names resolved)."""
+        topic = self._topics.get(self.resolve_topic_name(name))
+        return None if topic is None else topic.latest_stamp_ns
+
+    def latest_data(self, name: str) -> Optional[bytes]:
+        """CDR bytes of the newest message of ``name``, None before the first."""
+        topic = self._topics.get(self.resolve_topic_name(name))
+        return None if topic is None else topic.latest_data
+
+    def destroy_node(self) -> None:
+        """Close the bag, then destroy the node."""
+        self.close()
+        super().destroy_node()
+
+
+# Recovery of a killed recorder's bag --------------------------------------------------------
+
+
+@dataclass
+class BagMessage:
+    """One message read back from a partial bag."""
+
+    topic: str
+    timestamp: int
+    data: bytes
+
+
+@dataclass
+class _PartialTopic:
+    name: str
+    msgtype: str
+    qos: List[Qos] = field(default_factory=list)
+    msgdef: str = ''
+
+
+def _mcap_records(data: bytes, start: int) -> Iterator[Tuple[int, bytes]]:
+    """(opcode, body) of the complete records from ``start`` on; stops at a truncation."""
+    offset = start
+    while offset + 9 <= len(data):
+        opcode = data[offset]
+        (length,) = struct.unpack_from('<Q', data, offset + 1)
+        end = offset + 9 + length
+        if end > len(data):
+            return
+        yield opcode, data[offset + 9:end]
+        offset = end
+
+
+def _mcap_string(body: bytes, offset: int) -> Tuple[str, int]:
+    (length,) = struct.unpack_from('<I', body, offset)
+    return body[offset + 4:offset + 4 + length].decode(), offset + 4 + length
+
+
+_RawMessages = List[Tuple[int, int, bytes]]
+
+
+def _read_partial_mcap(path: Path) -> Tuple[Dict[int, _PartialTopic], _RawMessages]:
+    """Read the channels and (channel, log_time, data) of the complete chunks of an MCAP."""
+    from backports import zstd  # rosbags' own dependency on Python 3.11
+
+    data = path.read_bytes()
+    if not data.startswith(b'\x89MCAP0\r\n'):
+        raise ValueError(f'{path} is not an MCAP file')
+    schemas: Dict[int, Tuple[str, str]] = {}
+    channels: Dict[int, _PartialTopic] = {}
+    messages: List[Tuple[int, int, bytes]] = []
+
+    def handle(opcode: int, body: bytes) -> None:
+        if opcode == 0x03:  # Schema: id, name, encoding, data
+            (schema_id,) = struct.unpack_from('<H', body, 0)
+            name, offset = _mcap_string(body, 2)
+            _, offset = _mcap_string(body, offset)
+            definition, _ = _mcap_string(body, offset)
+            schemas[schema_id] = (name, definition)
+        elif opcode == 0x04:  # Channel: id, schema id, topic, encoding, metadata
+            channel_id, schema_id = struct.unpack_from('<HH', body, 0)
+            topic, offset = _mcap_string(body, 4)
+            _, offset = _mcap_string(body, offset)
+            (metadata_length,) = struct.unpack_from('<I', body, offset)
+            offset += 4
+            end = offset + metadata_length
+            qos: List[Qos] = []
+            while offset < end:
+                key, offset = _mcap_string(body, offset)
+                value, offset = _mcap_string(body, offset)
+                if key == 'offered_qos_profiles':
+                    qos = parse_qos(value)
+            msgtype, msgdef = schemas.get(schema_id, ('', ''))
+            channels[channel_id] = _PartialTopic(topic, msgtype, qos, msgdef)
+        elif opcode == 0x05:  # Message: channel, sequence, log time, publish time, data
+            channel_id, _, log_time, _ = struct.unpack_from('<HIQQ', body, 0)
+            messages.append((channel_id, log_time, body[22:]))
+
+    for opcode, body in _mcap_records(data, 8):
+        if opcode == 0x06:  # Chunk: start, end, size, crc, compression, records
+            offset = 28
+            compression, offset = _mcap_string(body, offset)
+            (length,) = struct.unpack_from('<Q', body, offset)
+            records = body[offset + 8:offset + 8 + length]
+            if compression == 'zstd':
+                records = zstd.decompress(records)
+            elif compression:
+                raise ValueError(f'unsupported MCAP chunk compression {compression!r}')
+            for inner, inner_body in _mcap_records(records, 0):
+                handle(inner, inner_body)
+        elif opcode == 0x0F:  # DataEnd: the summary follows
+            break
+        else:
+            handle(opcode, body)
+    return channels, messages
+
+
+def _read_partial_sqlite3(path: Path) -> Tuple[Dict[int, _PartialTopic], _RawMessages]:
+    """Read the topics and (topic id, timestamp, data) committed to a rosbag2 sqlite3 file."""
+    connection = sqlite3.connect(f'file:{path}?mode=ro', uri=True)
+    try:
+        topics = {
+            row[0]: _PartialTopic(row[1], row[2], parse_qos(row[3] or ''))
+            for row in connection.execute(
+                'SELECT id, name, type, offered_qos_profiles FROM topics')}
+        messages = [(row[0], row[1], bytes(row[2])) for row in connection.execute(
+            'SELECT topic_id, timestamp, data FROM messages ORDER BY id')]
+    finally:
+        connection.close()
+    return topics, messages
+
+
+def read_partial_bag(bag: 'str | os.PathLike[str]') -> Tuple[str, List[Tuple[str, str,
+                                                                             List[Qos]]],
+                                                             List[BagMessage]]:
+    """Read what a killed recorder left in ``bag`` (no summary, no metadata.yaml).
+
+    Returns
+    -------
+    tuple
+        The storage (``'mcap'`` or ``'sqlite3'``), the topics as (name, type, offered QoS)
+        and the messages in the order they were written.
+
+    Raises
+    ------
+    ValueError
+        If the directory holds no MCAP or sqlite3 file.
+    """
+    path = Path(bag)
+    files = sorted(path.glob('*.mcap')) + sorted(path.glob('*.db3'))
+    if not files:
+        raise ValueError(f'{path} holds no .mcap or .db3 file')
+    file = files[0]
+    storage = 'mcap' if file.suffix == '.mcap' else 'sqlite3'
+    reader = _read_partial_mcap if storage == 'mcap' else _read_partial_sqlite3
+    topics, raw = reader(file)
+    described = [(topic.name, topic.msgtype, topic.qos) for _, topic in sorted(topics.items())]
+    messages = [BagMessage(topics[channel].name, timestamp, data)
+                for channel, timestamp, data in raw if channel in topics]
+    return storage, described, messages
+
+
+def reindex(bag: 'str | os.PathLike[str]') -> Dict[str, int]:
+    """Rebuild a complete bag (index, summary, metadata.yaml) from a killed recorder's one.
+
+    Parameters
+    ----------
+    bag : path
+        Bag directory without metadata.yaml (a complete bag is left alone).
+
+    Returns
+    -------
+    dict
+        Messages recovered per topic.
+    """
+    path = Path(bag)
+    if (path / 'metadata.yaml').exists():
+        return {}
+    storage, topics, messages = read_partial_bag(path)
+    staging = path.with_name(path.name + '.reindex')
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir()
+    target = staging / path.name
+    counts: Dict[str, int] = {}
+    with Writer(target, version=Writer.VERSION_LATEST,
+                storage_plugin=STORAGES[storage]) as writer:
+        writer.set_custom_data('dc_motor_sim.reindexed', 'true')
+        connections = {}
+        for name, msgtype, qos in topics:
+            connections[name] = writer.add_connection(
+                name, msgtype, typestore=_TYPESTORE, offered_qos_profiles=qos)
+            counts[name] = 0
+        for message in messages:
+            writer.write(connections[message.topic], message.timestamp, message.data)
+            counts[message.topic] += 1
+    partial = path.with_name(path.name + '.partial')
+    os.replace(path, partial)
+    os.replace(target, path)
+    shutil.rmtree(partial)
+    staging.rmdir()
+    return counts
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``python -m dc_motor_sim.recorder reindex BAG``: recover a killed recorder's bag."""
+    parser = argparse.ArgumentParser(
+        prog='python -m dc_motor_sim.recorder',
+        description='Tools for bags of the dc_motor_sim recorder.')
+    commands = parser.add_subparsers(dest='command', required=True)
+    recover = commands.add_parser(
+        'reindex', help='rebuild the index and metadata.yaml of a bag whose recorder was '
+        'killed (messages up to its last flush)')
+    recover.add_argument('bag', type=Path)
+    options = parser.parse_args(argv)
+    try:
+        counts = reindex(options.bag)
+    except (OSError, ValueError, sqlite3.Error) as error:
+        print(f'reindex: {error}', file=sys.stderr)
+        return 1
+    if not counts:
+        print(f'{options.bag} is complete (it has a metadata.yaml): nothing to do')
+    else:
+        json.dump(counts, sys.stdout, indent=1)
+        sys.stdout.write('\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
