@@ -297,11 +297,14 @@ class EstimatorNode(Node):
 
         self._node_counters = {
             'rejected_malformed': 0, 'unpaired': 0, 'duplicate_halves': 0,
-            'suppressed_non_finite': 0, 'core_errors': 0, 'restarts': 0}
+            'suppressed_non_finite': 0, 'core_errors': 0, 'restarts': 0, 'republished': 0}
         self._reported_problems = self._problems()
         self._logged: set[str] = set()
         self._ready = False
         self._last_estimate: Optional[Estimate] = None
+        # The newest published estimate and its stamp [ns], to answer a re-sent sample again.
+        self._last_message: Optional[JointState] = None
+        self._last_message_stamp: Optional[int] = None
         self._last_t: Optional[float] = None  # s, time of the newest accepted sample
         self._not_ready_since: Optional[float] = None  # s, sample time
 
@@ -475,6 +478,14 @@ class EstimatorNode(Node):
                            'identification restarted')
             self._restart_identification(force_ready=True)
         if not estimate.accepted:
+            if (self._last_message is not None
+                    and counters.get('rejected_duplicate', 0) > before.get('rejected_duplicate', 0)
+                    and stamp_ns == self._last_message_stamp):
+                # The simulator re-sends a sample whose command did not come, maybe because
+                # this estimate was lost on the way: answer again with the same message, as
+                # the controller does with its command, so that lock-step never waits.
+                self._estimate_publisher.publish(self._last_message)
+                self._node_counters['republished'] += 1
             kinds = [key for key, value in counters.items()
                      if key.startswith('rejected') and value > before.get(key, 0)]
             for kind in kinds or ['rejected']:
@@ -490,6 +501,8 @@ class EstimatorNode(Node):
         msg = JointState(name=list(ESTIMATE_CHANNELS), position=list(values))
         msg.header.stamp = _time_msg(stamp_ns)
         self._estimate_publisher.publish(msg)
+        self._last_message = msg
+        self._last_message_stamp = stamp_ns
         self._last_estimate = estimate
         self._last_t = t
         if estimate.ready != self._ready:

@@ -411,8 +411,10 @@ def test_bad_samples_are_dropped_counted_and_logged_once(injected, capfd) -> Non
     for k in range(30):
         valid(k)
     stamp_29, position_29, voltage_29 = good[29]
-    send(stamp_29, [position_29], [voltage_29], published=False)  # duplicate
-    send(stamp_29, [position_29], [voltage_29], published=False)  # duplicate again
+    # A duplicate of the newest sample is what the simulator re-sends when its command did
+    # not come: the core drops it, and the node answers again with the same message.
+    send(stamp_29, [position_29], [voltage_29])  # duplicate
+    send(stamp_29, [position_29], [voltage_29])  # duplicate again
     send(good[28][0], [good[28][1]], [good[28][2]], published=False)  # out of order
     # A missing position at the next sample time is bridged by the core (published); the
     # next two cannot be (the voltage is missing, then there is a gap).
@@ -424,7 +426,11 @@ def test_bad_samples_are_dropped_counted_and_logged_once(injected, capfd) -> Non
     for k in range(34, 60):
         valid(k)
 
-    published = recorder.published()
+    everything = recorder.published()
+    repeats = [entry for entry in everything if entry[0] == stamp_29]
+    assert len(repeats) == 3 and repeats[0] == repeats[1] == repeats[2]
+    published = [entry for i, entry in enumerate(everything)
+                 if entry[0] != stamp_29 or i == everything.index(repeats[0])]
     assert [stamp for stamp, _ in published] == [stamp for stamp, _, _ in accepted]
     assert_all_finite(recorder)
     # The core fed the same stream (bad samples included) publishes the same.
@@ -434,7 +440,7 @@ def test_bad_samples_are_dropped_counted_and_logged_once(injected, capfd) -> Non
     assert published == core_run(fed)
 
     level, message, values = diagnostics()
-    assert values['rejected_duplicate'] == '2'
+    assert values['rejected_duplicate'] == '2' and values['republished'] == '2'
     assert values['rejected_out_of_order'] == '1'
     assert values['rejected_non_finite'] == '2'
     assert values['bridged'] == '1'
