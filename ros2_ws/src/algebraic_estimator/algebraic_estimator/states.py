@@ -154,10 +154,19 @@ class StateObserver:
         """(A, B) the filters are designed for."""
         return self._model
 
+    #: Relative change of A or B below which the filters are kept: redesigning costs about
+    #: 0.2 ms per window length, and a model that moved by 1e-4 changes the estimates by less
+    #: than the rounding of the quadrature.
+    MODEL_TOLERANCE = 1e-4
+
     def set_model(self, a_gain: float, b_visc: float) -> None:
         """Use (A, B) from the next estimate on; the filters are redesigned lazily."""
-        if self._model == (a_gain, b_visc):
-            return
+        if self._model is not None:
+            old_a, old_b = self._model
+            scale_b = max(abs(old_b), 1.0)
+            if (abs(a_gain - old_a) <= self.MODEL_TOLERANCE * abs(old_a)
+                    and abs(b_visc - old_b) <= self.MODEL_TOLERANCE * scale_b):
+                return
         self._model = (float(a_gain), float(b_visc))
         self._filters = [None] * (self._window + 1)
 
