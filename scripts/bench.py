@@ -1,34 +1,61 @@
-"""Benchmarks of the estimator against its targets, printed as a Markdown table.
+"""Benchmarks of the estimator against its targets and its peers, printed as Markdown tables.
 
-Run with ``./scripts/bench`` (``--quick`` for a smoke run). Writes ``--out`` (default
-``out/bench``): ``bench.md`` with the table and ``bench.json`` with every raw figure. No
-benchmark is a test; the test suite only checks that ``--quick`` runs.
+Run with ``./scripts/bench`` (``--quick`` for a smoke run of a few seconds). Writes ``--out``
+(default ``out/bench``): ``bench.md`` with the tables and ``bench.json`` with every raw
+figure. No benchmark is a test; the test suite only checks that ``--quick`` runs and writes
+both files.
 
-What is measured (issue 3's targets), open loop with the exciting input
-V = 5 + 2 sin(20 t) V at 1 kHz, on the paper's motor and on two others:
+Data sets, at 1 kHz, on the paper's motor (A = 61.13, B = 15.15, mu = 34.74) and two others
+('slow' A = 12, B = 3, mu = 4; 'fast' A = 250, B = 40, mu = 80), each noise-free, with 1e-3 rad
+Gaussian noise (several seeds) and with an encoder of 2000 counts per motor revolution behind
+the paper's gear of 50:
 
-- the first time after which A and B stay within 1 % (and 5 %) of the truth, and the errors at
-  0.02, 0.1, 0.4 and 1 s, noise-free, with 1e-3 rad Gaussian noise (over several seeds) and
-  with an encoder of 2000 counts per motor revolution behind the paper's gear of 50;
-- when the estimator says ready, and its largest error from then on;
-- the velocity RMS error after identification, against fifth-order backward differences on
-  the same data;
-- the cost per sample in microseconds at t = 1 s and, in the full run, at t = 600 s.
+- open loop, V = 5 + 2 sin(20 t) V from rest;
+- closed loop, the paper's scheme with the pure cores in a plain loop (as
+  ``tests/test_closed_loop_core.py``): ``DCMotor`` + ``AlgebraicEstimator`` + ``AdaptivePD``
+  with a = 10, A0 = B0 = 1 and the default Bezier reference. The loop records (t, measured
+  position, applied voltage), and every method gets that same record.
+
+What is measured (issue 3's targets, then issue 6's peers):
+
+1. The estimator against its targets (open loop): when A and B stay within 1 % (5 %), the
+   errors at 0.02, 0.1, 0.4 and 1 s, when it says ready and its largest error from then on.
+2. Identification against peers (:mod:`peers`): the time after which A, B and mu all stay
+   within 1 % (5 %) and the error at the fixed times, for the algebraic estimator, fifth-order
+   numerical derivatives with least squares, a state-variable filter with recursive least
+   squares, and (at the fixed times only) the batch output-error fit; each peer as a ratio
+   to the algebraic estimator on the same data, median and worst over the noise seeds.
+3. State estimation: velocity and acceleration RMS errors from the estimator's ready time to
+   the end, against fifth-order backward differences and a causal Savitzky-Golay
+   differentiator with the estimator's state window.
+4. The targets of issue 6, met or not and why.
+5. The cost per sample at t = 1 s and, in the full run, at t = 600 s.
+
+Further benchmarks (graph, latency, scale) plug in as functions of the :data:`BENCHMARKS`
+tuple: each takes the :class:`BenchConfig` and returns :class:`Section` objects.
 """
 
 import argparse
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+import importlib
 import json
 import math
 from pathlib import Path
 import platform
 import sys
 import time
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
+from adaptive_pd import AdaptivePD
 from algebraic_estimator import AlgebraicEstimator
 from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
 import numpy as np
+
+SCRIPTS = Path(__file__).resolve().parent
+if str(SCRIPTS) not in sys.path:
+    sys.path.insert(0, str(SCRIPTS))
+peers = importlib.import_module('peers')
 
 H = 1e-3
 MOTORS = {
@@ -37,6 +64,24 @@ MOTORS = {
     'fast': MotorParameters(A=250.0, B=40.0, mu=80.0),
 }
 CHECK_TIMES = (0.02, 0.1, 0.4, 1.0)
+LOOPS = ('open', 'closed')
+#: The peers' settings, the same on every motor and in both loops (see peers.py for why).
+SVF_CUTOFF = peers.SVF_CUTOFF
+SVF_FORGETTING = peers.SVF_FORGETTING
+#: The estimator's state window once identified, samples (0.05 s at 1 kHz, 50 intervals).
+STATE_WINDOW_SAMPLES = 51
+#: Savitzky-Golay polynomial degrees tried; the best one on each run is reported (an oracle
+#: choice that favours the peer).
+SAVGOL_ORDERS = (2, 3, 4, 5)
+PEERS = ('numerical', 'svf', 'batch')
+PEER_NAMES = {
+    'algebraic': 'algebraic estimator',
+    'numerical': 'fifth-order differences + LS',
+    'svf': f'SVF + RLS (lambda = {SVF_CUTOFF:g} rad/s)',
+    'batch': 'batch output error',
+}
+#: Issue 6's bound on the algebraic estimator's error over the batch optimum's.
+BATCH_FACTOR = 3.0
 
 
 def exciting(t: float) -> float:
@@ -44,7 +89,7 @@ def exciting(t: float) -> float:
     return 5.0 + 2.0 * math.sin(20.0 * t)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Case:
     """One data set."""
 
@@ -52,44 +97,137 @@ class Case:
     noise: float
     counts: int
     seed: int
+    loop: str = 'open'
+
+    @property
+    def data(self) -> str:
+        """Return the kind of measurement as the tables name it."""
+        if self.noise:
+            return f'noise {self.noise:g} rad'
+        if self.counts:
+            return f'{self.counts} counts/rev'
+        return 'noise-free'
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """What a benchmark run covers."""
+
+    quick: bool
+    seeds: int
+    duration: float
+    motors: Tuple[str, ...]
+    cost_seconds: float
+    jobs: int
+
+
+@dataclass
+class Section:
+    """One topic of the report: its Markdown lines and its raw figures."""
+
+    title: str
+    markdown: List[str]
+    raw: Dict[str, object] = field(default_factory=dict)
+
+
+Record = Dict[str, np.ndarray]
+
+
+# -- data ---------------------------------------------------------------------------------
+
+
+def _encoder(case: Case) -> Encoder:
+    return Encoder(EncoderParameters(counts_per_revolution=case.counts, noise_std=case.noise,
+                                     seed=case.seed))
 
 
 def simulate(case: Case, duration: float,
-             law: Callable[[float], float] = exciting) -> Dict[str, np.ndarray]:
-    """Return one open-loop run: t, measured position, applied voltage, true velocity."""
+             law: Callable[[float], float] = exciting) -> Record:
+    """Return one open-loop run: t, measured position, applied voltage, true states."""
     motor = DCMotor(MOTORS[case.motor])
-    encoder = Encoder(EncoderParameters(counts_per_revolution=case.counts,
-                                        noise_std=case.noise, seed=case.seed))
+    encoder = _encoder(case)
     n = int(round(duration / H))
-    out = {key: np.zeros(n + 1) for key in ('t', 'position', 'voltage', 'velocity')}
+    out = {key: np.zeros(n + 1)
+           for key in ('t', 'position', 'voltage', 'velocity', 'acceleration')}
     out['position'][0] = encoder.measure(0.0)
     for k in range(1, n + 1):
-        out['voltage'][k] = motor.step(law((k - 1) * H), H)
+        applied = motor.step(law((k - 1) * H), H)
+        out['voltage'][k] = applied
         out['t'][k] = k * H
         out['position'][k] = encoder.measure(motor.position)
         out['velocity'][k] = motor.velocity
+        # From the left: under the voltage held over the interval that ends at t_k.
+        out['acceleration'][k] = motor.acceleration(applied)
     return out
 
 
-def run_estimator(data: Dict[str, np.ndarray], **settings: object) -> Dict[str, np.ndarray]:
+def closed_loop(case: Case, duration: float) -> Tuple[Record, Record]:
+    """Run the paper's closed loop; return the record and the in-loop estimator's outputs.
+
+    The estimator in the loop is the one benchmarked: it gets exactly the record (the
+    voltage applied over the interval that ends at each sample), so running a fresh
+    estimator on the record afterwards would give the same outputs.
+    """
+    motor = DCMotor(MOTORS[case.motor])
+    encoder = _encoder(case)
+    estimator = AlgebraicEstimator(sample_time=H)
+    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    n = int(round(duration / H))
+    data = {key: np.zeros(n + 1)
+            for key in ('t', 'position', 'voltage', 'velocity', 'acceleration')}
+    est = _estimator_arrays(n + 1)
+    applied = 0.0
+    clock = time.perf_counter
+    for k in range(n + 1):
+        t = k * H
+        measured = encoder.measure(motor.position)
+        start = clock()
+        estimate = estimator.update(t, measured, applied)
+        est['cost'][k] = clock() - start
+        _store(est, k, estimate)
+        command = controller.update(t, measured, estimate)
+        data['t'][k], data['position'][k], data['voltage'][k] = t, measured, applied
+        data['velocity'][k] = motor.velocity
+        data['acceleration'][k] = motor.acceleration(applied)
+        applied = motor.step(command, H)
+    return data, est
+
+
+def _estimator_arrays(n: int) -> Record:
+    return {key: np.zeros(n) for key in ('A', 'B', 'mu', 'velocity', 'acceleration', 'ready',
+                                         'cost')}
+
+
+def _store(out: Record, k: int, e: object) -> None:
+    for key in ('A', 'B', 'mu', 'velocity', 'acceleration'):
+        out[key][k] = getattr(e, key)
+    out['ready'][k] = float(getattr(e, 'ready'))
+
+
+def run_estimator(data: Record, **settings: object) -> Record:
     """Feed the samples to an estimator; return its outputs and the cost per sample."""
     est = AlgebraicEstimator(sample_time=H, **settings)  # type: ignore[arg-type]
     n = data['t'].size
-    out = {key: np.zeros(n) for key in ('A', 'B', 'mu', 'velocity', 'ready', 'cost')}
+    out = _estimator_arrays(n)
     clock = time.perf_counter
     for k in range(n):
         start = clock()
         e = est.update(float(data['t'][k]), float(data['position'][k]),
                        float(data['voltage'][k]))
         out['cost'][k] = clock() - start
-        out['A'][k], out['B'][k], out['mu'][k] = e.A, e.B, e.mu
-        out['velocity'][k], out['ready'][k] = e.velocity, float(e.ready)
+        _store(out, k, e)
     return out
 
 
+# -- figures ------------------------------------------------------------------------------
+
+
 def settle_time(t: np.ndarray, rel_error: np.ndarray, tolerance: float) -> Optional[float]:
-    """First time after which the error stays within tolerance to the end, s."""
-    outside = np.nonzero(rel_error > tolerance)[0]
+    """Return the first time after which the error stays within tolerance to the end, s.
+
+    NaN (no estimate) counts as outside. None if the error is outside at the last sample.
+    """
+    outside = np.nonzero(~(rel_error <= tolerance))[0]
     if outside.size == 0:
         return float(t[0])
     if outside[-1] == t.size - 1:
@@ -97,36 +235,148 @@ def settle_time(t: np.ndarray, rel_error: np.ndarray, tolerance: float) -> Optio
     return float(t[outside[-1] + 1])
 
 
+def relative_errors(A: np.ndarray, B: np.ndarray, mu: np.ndarray,
+                    params: MotorParameters) -> Dict[str, np.ndarray]:
+    """Return |x / x_true - 1| for A, B, mu, their maxima, NaN mapped to inf."""
+    out = {'A': np.abs(A / params.A - 1.0), 'B': np.abs(B / params.B - 1.0),
+           'mu': np.abs(mu / params.mu - 1.0)}
+    out = {key: np.where(np.isfinite(val), val, np.inf) for key, val in out.items()}
+    out['AB'] = np.maximum(out['A'], out['B'])
+    out['ABmu'] = np.maximum(out['AB'], out['mu'])
+    return out
+
+
+def _check_indices(duration: float) -> Dict[str, int]:
+    return {f'{tc:g}': int(round(tc / H)) for tc in CHECK_TIMES if tc <= duration + 1e-12}
+
+
+def _finite_or_none(value: float) -> Optional[float]:
+    return float(value) if math.isfinite(value) else None
+
+
+def track_figures(t: np.ndarray, errors: Dict[str, np.ndarray],
+                  duration: float) -> Dict[str, object]:
+    """Return convergence times and fixed-time errors of one method's estimates."""
+    rel = errors['ABmu']
+    return {
+        't_1pct': settle_time(t, rel, 0.01), 't_5pct': settle_time(t, rel, 0.05),
+        't_1pct_by_parameter': {p: settle_time(t, errors[p], 0.01) for p in ('A', 'B', 'mu')},
+        'errors_at': {key: _finite_or_none(rel[k]) for key, k in _check_indices(duration).items()},
+        'errors_at_by_parameter': {
+            key: {p: _finite_or_none(errors[p][k]) for p in ('A', 'B', 'mu')}
+            for key, k in _check_indices(duration).items()},
+    }
+
+
+def batch_figures(data: Record, params: MotorParameters,
+                  duration: float) -> Dict[str, object]:
+    """Fit the output-error model on [0, t] at the fixed times, warm-started in turn."""
+    starts: List[np.ndarray] = []
+    errors: Dict[str, Optional[float]] = {}
+    by_param: Dict[str, Dict[str, Optional[float]]] = {}
+    seconds = 0.0
+    evaluations = 0
+    for key, k in _check_indices(duration).items():
+        begin = time.perf_counter()
+        fit = peers.output_error_fit(data['position'][:k + 1], data['voltage'][:k + 1], H,
+                                     starts=starts)
+        seconds += time.perf_counter() - begin
+        evaluations += fit.evaluations
+        starts = [fit.vector]
+        err = relative_errors(np.array([fit.A]), np.array([fit.B]), np.array([fit.mu]), params)
+        errors[key] = _finite_or_none(float(err['ABmu'][0]))
+        by_param[key] = {p: _finite_or_none(float(err[p][0])) for p in ('A', 'B', 'mu')}
+    return {'t_1pct': None, 't_5pct': None, 'errors_at': errors,
+            'errors_at_by_parameter': by_param, 'fit_seconds': seconds,
+            'simulations': evaluations}
+
+
+def _rms(x: np.ndarray) -> Optional[float]:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x ** 2))) if x.size else None
+
+
+def state_figures(data: Record, alg: Record) -> Dict[str, object]:
+    """Return velocity and acceleration RMS errors from the ready time to the end."""
+    ready = np.nonzero(alg['ready'] > 0)[0]
+    if ready.size == 0:
+        return {'from': None}
+    sl = slice(int(ready[0]), None)
+    true_v, true_a = data['velocity'][sl], data['acceleration'][sl]
+    num_v, num_a = peers.backward_differences(data['position'], H)
+    out: Dict[str, object] = {
+        'from': float(data['t'][ready[0]]),
+        'velocity': {'algebraic': _rms(alg['velocity'][sl] - true_v),
+                     'numerical': _rms(num_v[sl] - true_v)},
+        'acceleration': {'algebraic': _rms(alg['acceleration'][sl] - true_a),
+                         'numerical': _rms(num_a[sl] - true_a)},
+    }
+    best: Dict[str, Tuple[float, int]] = {}
+    for order in SAVGOL_ORDERS:
+        sg_v, sg_a = peers.savitzky_golay(data['position'], H, STATE_WINDOW_SAMPLES, order)
+        for name, est, truth in (('velocity', sg_v, true_v), ('acceleration', sg_a, true_a)):
+            value = _rms(est[sl] - truth)
+            if value is not None and (name not in best or value < best[name][0]):
+                best[name] = (value, order)
+    for name in ('velocity', 'acceleration'):
+        entry = out[name]
+        assert isinstance(entry, dict)
+        entry['savgol'] = best[name][0] if name in best else None
+        entry['savgol_order'] = best[name][1] if name in best else None
+    return out
+
+
 def evaluate(case: Case, duration: float) -> Dict[str, object]:
-    """All figures of one data set."""
+    """Return all figures of one data set (every method on the same record)."""
     params = MOTORS[case.motor]
-    data = simulate(case, duration)
-    alg = run_estimator(data)
-    num = run_estimator(data, state_method='numerical')
+    if case.loop == 'closed':
+        data, alg = closed_loop(case, duration)
+    else:
+        data = simulate(case, duration)
+        alg = run_estimator(data)
     t = data['t']
-    rel = np.maximum(np.abs(alg['A'] / params.A - 1.0), np.abs(alg['B'] / params.B - 1.0))
+    ab = relative_errors(alg['A'], alg['B'], alg['mu'], params)
+    rel = ab['AB']
     ready_idx = np.nonzero(alg['ready'] > 0)[0]
     result: Dict[str, object] = {
         'motor': case.motor, 'noise': case.noise, 'counts': case.counts, 'seed': case.seed,
+        'loop': case.loop, 'data': case.data,
+        # Issue 3's figures (A and B only), as before.
         't_1pct': settle_time(t, rel, 0.01), 't_5pct': settle_time(t, rel, 0.05),
-        'errors_at': {f'{tc:g}': float(rel[int(round(tc / H))]) for tc in CHECK_TIMES
-                      if tc <= duration},
+        'errors_at': {key: _finite_or_none(rel[k]) for key, k in _check_indices(duration).items()},
         't_ready': float(t[ready_idx[0]]) if ready_idx.size else None,
         'max_error_when_ready': float(rel[ready_idx].max()) if ready_idx.size else None,
         'mu_error_end': float(abs(alg['mu'][-1] / params.mu - 1.0)),
         'cost_us_median': float(np.median(alg['cost']) * 1e6),
+        'reversals': int(np.count_nonzero(np.diff(np.sign(data['velocity'][
+            data['velocity'] != 0.0])))),
     }
-    if ready_idx.size:
-        sl = slice(int(ready_idx[0]), None)
-        result['velocity_rms'] = float(np.sqrt(np.mean((alg['velocity'][sl]
-                                                        - data['velocity'][sl]) ** 2)))
-        result['velocity_rms_numerical'] = float(np.sqrt(np.mean(
-            (num['velocity'][sl] - data['velocity'][sl]) ** 2)))
+    methods: Dict[str, object] = {'algebraic': track_figures(t, ab, duration)}
+    direction = peers.motion_direction(data['position'], H)
+    begin = time.perf_counter()
+    track = peers.numerical_least_squares(data['position'], data['voltage'], H,
+                                          direction=direction)
+    methods['numerical'] = track_figures(t, relative_errors(track.A, track.B, track.mu, params),
+                                         duration)
+    methods['numerical']['seconds'] = time.perf_counter() - begin  # type: ignore[index]
+    begin = time.perf_counter()
+    track = peers.svf_rls(data['position'], data['voltage'], H, SVF_CUTOFF, SVF_FORGETTING,
+                          direction=direction)
+    methods['svf'] = track_figures(t, relative_errors(track.A, track.B, track.mu, params),
+                                   duration)
+    methods['svf']['seconds'] = time.perf_counter() - begin  # type: ignore[index]
+    methods['batch'] = batch_figures(data, params, duration)
+    result['identification'] = methods
+    result['states'] = state_figures(data, alg)
     return result
 
 
+def _evaluate_job(job: Tuple[Case, float]) -> Dict[str, object]:
+    return evaluate(*job)
+
+
 def cost_profile(seconds: float) -> Dict[str, float]:
-    """Cost per sample around t = 1 s and at the end of a long noisy run, microseconds."""
+    """Return the cost per sample around t = 1 s and at the end of a long noisy run, us."""
     data = simulate(Case('paper', 1e-3, 0, 0), seconds)
     out = run_estimator(data)
     k1 = int(round(1.0 / H))
@@ -136,25 +386,139 @@ def cost_profile(seconds: float) -> Dict[str, float]:
             'end_us': float(np.median(out['cost'][end - 1000:end]) * 1e6)}
 
 
+# -- formatting ---------------------------------------------------------------------------
+
+
 def fmt(value: object, percent: bool = False) -> str:
+    """Format a figure: None is 'never', inf is 'inf', floats to three digits."""
     if value is None:
         return 'never'
     if isinstance(value, float) and math.isnan(value):
         return 'n/a'
+    if isinstance(value, float) and math.isinf(value):
+        return 'inf'
     if isinstance(value, float):
         return f'{100 * value:.3g} %' if percent else f'{value:.3g}'
     return str(value)
 
 
-def summarize(results: List[Dict[str, object]], label: str) -> List[str]:
-    """Median and worst over seeds for each (motor, case), as table rows."""
-    rows = []
-    groups: Dict[tuple, List[Dict[str, object]]] = {}
+def _time(value: Optional[float]) -> float:
+    """Return a convergence time for ordering: never is infinitely late."""
+    return math.inf if value is None else float(value)
+
+
+def _error(value: Optional[float]) -> float:
+    """Return an error for ordering: no estimate is an infinite error."""
+    return math.inf if value is None else float(value)
+
+
+def _ratio(peer: float, alg: float) -> float:
+    """Return peer / algebraic; inf / inf and 0 / 0 are undecided (NaN)."""
+    if math.isinf(peer) and math.isinf(alg):
+        return math.nan
+    if alg == 0.0:
+        return math.nan if peer == 0.0 else math.inf
+    return peer / alg
+
+
+def _median(values: Sequence[float]) -> float:
+    """Return the median; with infinite entries, the median of the ordered values."""
+    clean = [v for v in values if not math.isnan(v)]
+    if not clean:
+        return math.nan
+    ordered = sorted(clean)
+    mid = len(ordered) // 2
+    if len(ordered) % 2:
+        return ordered[mid]
+    low, high = ordered[mid - 1], ordered[mid]
+    if math.isinf(low) or math.isinf(high):
+        return high if math.isinf(low) == math.isinf(high) else math.inf
+    return 0.5 * (low + high)
+
+
+def _worst_low(values: Sequence[float]) -> float:
+    clean = [v for v in values if not math.isnan(v)]
+    return min(clean) if clean else math.nan
+
+
+def _worst_high(values: Sequence[float]) -> float:
+    clean = [v for v in values if not math.isnan(v)]
+    return max(clean) if clean else math.nan
+
+
+def _pair(values: Sequence[float], percent: bool = False, worst: str = 'high') -> str:
+    """Format 'median / worst' (one value if there is one run)."""
+    med = _median(values)
+    bad = _worst_high(values) if worst == 'high' else _worst_low(values)
+    if len(values) == 1:
+        return _num(med, percent)
+    return f'{_num(med, percent)} / {_num(bad, percent)}'
+
+
+def _num(value: float, percent: bool = False) -> str:
+    if math.isnan(value):
+        return 'n/a'
+    if math.isinf(value):
+        return 'never' if not percent else 'none'
+    return f'{100 * value:.3g} %' if percent else f'{value:.3g}'
+
+
+def _ratio_text(value: float) -> str:
+    if math.isnan(value):
+        return 'n/a'
+    if math.isinf(value):
+        return 'inf'
+    return f'{value:.3g}'
+
+
+def _ratio_pair(values: Sequence[float]) -> str:
+    med, low = _median(values), _worst_low(values)
+    if len(values) == 1:
+        return _ratio_text(med)
+    return f'{_ratio_text(med)} / {_ratio_text(low)}'
+
+
+def group_results(results: List[Dict[str, object]]) -> Dict[Tuple[str, str, str],
+                                                            List[Dict[str, object]]]:
+    """Return the runs grouped by (loop, motor, data), in the order they were run."""
+    groups: Dict[Tuple[str, str, str], List[Dict[str, object]]] = {}
     for r in results:
-        groups.setdefault((r['motor'], r['noise'], r['counts']), []).append(r)
-    for (motor, noise, counts), items in groups.items():
-        case = 'noise-free' if not noise and not counts else (
-            f'noise {noise:g} rad' if noise else f'{counts} counts/rev')
+        groups.setdefault((str(r['loop']), str(r['motor']), str(r['data'])), []).append(r)
+    return groups
+
+
+def _settled(figures: Dict[str, object], key: str) -> float:
+    """Return a convergence time of one method, s (inf if never); 't_1pct_AB': A, B only."""
+    if key == 't_1pct_AB':
+        by_param = figures['t_1pct_by_parameter']
+        assert isinstance(by_param, dict)
+        return max(_time(by_param['A']), _time(by_param['B']))
+    return _time(figures[key])  # type: ignore[arg-type]
+
+
+def _method(run: Dict[str, object], name: str) -> Dict[str, object]:
+    ident = run['identification']
+    assert isinstance(ident, dict)
+    entry = ident[name]
+    assert isinstance(entry, dict)
+    return entry
+
+
+# -- sections -----------------------------------------------------------------------------
+
+
+def targets_table(results: List[Dict[str, object]], times: Sequence[str]) -> List[str]:
+    """Return issue 3's table (open loop, A and B): median and worst over seeds."""
+    rows = [
+        '| motor | data | runs | t to 1 % (median / worst), s | t to 5 % (worst), s | '
+        + ' | '.join(f'err at {tc} s' for tc in times)
+        + ' | ready at (worst), s | max err once ready | velocity RMS after ready, algebraic / '
+        'fifth-order differences, rad/s |',
+        '|' + '---|' * (8 + len(times)),
+    ]
+    for (loop, motor, data), items in group_results(results).items():
+        if loop != 'open':
+            continue
 
         def worst(key: str) -> object:
             vals = [it[key] for it in items]
@@ -164,67 +528,347 @@ def summarize(results: List[Dict[str, object]], label: str) -> List[str]:
             vals = [it[key] for it in items]
             return None if any(v is None for v in vals) else float(np.median(vals))
 
-        err = {tc: max(it['errors_at'].get(tc, math.nan) for it in items)  # type: ignore
-               for tc in ('0.02', '0.1', '0.4', '1')}
-        vel = [it.get('velocity_rms') for it in items]
-        veln = [it.get('velocity_rms_numerical') for it in items]
+        err = {tc: max(_error(it['errors_at'].get(tc)) for it in items)  # type: ignore
+               for tc in times}
+        states = [it['states'] for it in items]
+        vel = [s['velocity']['algebraic'] for s in states if s['from'] is not None]
+        veln = [s['velocity']['numerical'] for s in states if s['from'] is not None]
         vel_txt = (f'{np.median(vel):.2g} / {np.median(veln):.2g}'
-                   if all(v is not None for v in vel) else 'n/a')
+                   if len(vel) == len(items) else 'n/a')
         rows.append(
-            f'| {motor} | {case} | {len(items)} | {fmt(med("t_1pct"))} / {fmt(worst("t_1pct"))}'
+            f'| {motor} | {data} | {len(items)} | {fmt(med("t_1pct"))} / {fmt(worst("t_1pct"))}'
             f' | {fmt(worst("t_5pct"))} | ' + ' | '.join(fmt(err[tc], True) for tc in err)
             + f' | {fmt(worst("t_ready"))} | {fmt(worst("max_error_when_ready"), True)}'
             f' | {vel_txt} |')
-    del label
     return rows
 
 
+def identification_table(results: List[Dict[str, object]], loop: str,
+                         times: Sequence[str]) -> List[str]:
+    """Return the absolute identification figures of every method in one loop."""
+    head = ('| motor | data | runs | method | t to 1 %, s | t to 5 %, s | '
+            + ' | '.join(f'err at {tc} s' for tc in times) + ' |')
+    rows = [head, '|' + '---|' * (6 + len(times))]
+    for (lp, motor, data), items in group_results(results).items():
+        if lp != loop:
+            continue
+        for name in ('algebraic',) + PEERS:
+            figs = [_method(it, name) for it in items]
+            if name == 'batch':
+                t1 = t5 = '(fixed times only)'
+            else:
+                t1 = _pair([_time(f['t_1pct']) for f in figs])  # type: ignore[arg-type]
+                t5 = _pair([_time(f['t_5pct']) for f in figs])  # type: ignore[arg-type]
+            errs = [_pair([_error(f['errors_at'].get(tc)) for f in figs], True)  # type: ignore
+                    for tc in times]
+            rows.append(f'| {motor} | {data} | {len(items)} | {PEER_NAMES[name]} | {t1} | {t5} | '
+                        + ' | '.join(errs) + ' |')
+    return rows
+
+
+def ratio_table(results: List[Dict[str, object]], times: Sequence[str]) -> List[str]:
+    """Return every peer's figures over the algebraic estimator's on the same runs."""
+    head = ('| loop | motor | data | peer | t to 1 % ratio | t to 1 % ratio, A and B only '
+            '| t to 5 % ratio | ' + ' | '.join(f'err ratio at {tc} s' for tc in times) + ' |')
+    rows = [head, '|' + '---|' * (7 + len(times))]
+    for (loop, motor, data), items in group_results(results).items():
+        for name in PEERS:
+            cells = []
+            for key in ('t_1pct', 't_1pct_AB', 't_5pct'):
+                if name == 'batch':
+                    cells.append('-')
+                    continue
+                cells.append(_ratio_pair([
+                    _ratio(_settled(_method(it, name), key),
+                           _settled(_method(it, 'algebraic'), key))
+                    for it in items]))
+            for tc in times:
+                cells.append(_ratio_pair([
+                    _ratio(_error(_method(it, name)['errors_at'].get(tc)),  # type: ignore
+                           _error(_method(it, 'algebraic')['errors_at'].get(tc)))  # type: ignore
+                    for it in items]))
+            rows.append(f'| {loop} | {motor} | {data} | {PEER_NAMES[name]} | '
+                        + ' | '.join(cells) + ' |')
+    return rows
+
+
+def states_table(results: List[Dict[str, object]]) -> List[str]:
+    """Return the state-estimation RMS errors, median over the runs that became ready."""
+    rows = [
+        '| loop | motor | data | runs ready | from (median), s | velocity RMS, rad/s: algebraic'
+        ' / fifth-order (x) / Savitzky-Golay (x, degree) | acceleration RMS, rad/s^2: '
+        'algebraic / fifth-order (x) / Savitzky-Golay (x, degree) |',
+        '|---|---|---|---|---|---|---|',
+    ]
+    for (loop, motor, data), items in group_results(results).items():
+        states = [it['states'] for it in items if it['states']['from'] is not None]
+        if not states:
+            rows.append(f'| {loop} | {motor} | {data} | 0 of {len(items)} | never | n/a | n/a |')
+            continue
+        cells = []
+        for name in ('velocity', 'acceleration'):
+            alg = [s[name]['algebraic'] for s in states]
+            num = [s[name]['numerical'] for s in states]
+            sg = [s[name]['savgol'] for s in states]
+            orders = sorted({s[name]['savgol_order'] for s in states})
+            ratio_num = _median([n / a for n, a in zip(num, alg)])
+            ratio_sg = _median([g / a for g, a in zip(sg, alg)])
+            cells.append(f'{_median(alg):.2g} / {_median(num):.2g} ({ratio_num:.3g}) / '
+                         f'{_median(sg):.2g} ({ratio_sg:.3g}, '
+                         f'{",".join(str(o) for o in orders)})')
+        start = _median([s['from'] for s in states])
+        rows.append(f'| {loop} | {motor} | {data} | {len(states)} of {len(items)} | '
+                    f'{start:.3g} | ' + ' | '.join(cells) + ' |')
+    return rows
+
+
+def _noisy(run: Dict[str, object]) -> bool:
+    return bool(run['noise']) or bool(run['counts'])
+
+
+def _time_miss_reason(run: Dict[str, object], peer: str) -> str:
+    """Say why the estimator was not first to 1 %: which of its parameters settled last."""
+    alg = _method(run, 'algebraic')
+    by_param = alg['t_1pct_by_parameter']
+    assert isinstance(by_param, dict)
+    t_peer = _time(_method(run, peer)['t_1pct'])  # type: ignore[arg-type]
+    t_ab = max(_time(by_param['A']), _time(by_param['B']))
+    t_mu = _time(by_param['mu'])
+    if t_ab < t_peer <= t_mu:
+        return f'its A, B by {fmt_t(t_ab)}, mu only by {fmt_t(t_mu)}'
+    if math.isinf(t_peer):
+        return 'neither converges'
+    slowest = max(('A', 'B', 'mu'), key=lambda p: _time(by_param[p]))
+    return f'slower on A, B too ({fmt_t(t_ab)}; last: {slowest})'
+
+
+def _batch_miss_reason(items: List[Dict[str, object]], tc: str) -> str:
+    """Say which parameter dominates the estimator's error at a fixed time (median run)."""
+    worst = {p: _median([_error(_method(it, 'algebraic')['errors_at_by_parameter']  # type: ignore
+                                .get(tc, {}).get(p)) for it in items]) for p in ('A', 'B', 'mu')}
+    name = max(worst, key=lambda p: worst[p])
+    return f'its {name} is off by {_num(worst[name], True)}'
+
+
+def issue6_targets(results: List[Dict[str, object]],
+                   times: Sequence[str]) -> Tuple[List[str], Dict[str, object]]:
+    """Return whether each of issue 6's targets is met, with the cases that miss it."""
+    rows = ['| target | met | figures | where not, and why |', '|---|---|---|---|']
+    raw: Dict[str, object] = {}
+    noisy = [r for r in results if _noisy(r)]
+    for peer in ('numerical', 'svf'):
+        lost, ties = [], []
+        for r in noisy:
+            t_alg = _time(_method(r, 'algebraic')['t_1pct'])  # type: ignore[arg-type]
+            t_peer = _time(_method(r, peer)['t_1pct'])  # type: ignore[arg-type]
+            if math.isinf(t_alg) and math.isinf(t_peer):
+                ties.append(r)
+            elif not t_alg < t_peer:
+                lost.append((r, t_alg, t_peer))
+        why = _miss_text([
+            f'{r["loop"]} {r["motor"]} {r["data"]} seed {r["seed"]}: {fmt_t(ta)} vs {fmt_t(tp)},'
+            f' {_time_miss_reason(r, peer)}' for r, ta, tp in lost])
+        if ties:
+            why += (f' ({len(ties)} runs in which neither is within 1 % at the end: '
+                    + ', '.join(sorted({f'{r["loop"]} {r["motor"]} {r["data"]}' for r in ties}))
+                    + ')')
+        met = not lost and not ties
+        raw[f'beats_{peer}_on_1pct_time'] = {
+            'met': met, 'runs': len(noisy), 'lost': len(lost), 'neither': len(ties),
+            'where_lost': [[r['loop'], r['motor'], r['data'], r['seed'], _json_time(ta),
+                            _json_time(tp)] for r, ta, tp in lost],
+            'where_neither': [[r['loop'], r['motor'], r['data'], r['seed']] for r in ties]}
+        rows.append(f'| algebraic reaches 1 % (A, B, mu) before {PEER_NAMES[peer]}, every noisy '
+                    f'run | {"yes" if met else "no"} | first in '
+                    f'{len(noisy) - len(lost) - len(ties)} of {len(noisy)} runs, second in '
+                    f'{len(lost)}, neither in {len(ties)} | {why} |')
+    # Within BATCH_FACTOR of the batch optimum: median over seeds of err_alg / err_batch, at
+    # every fixed time, and at those where the optimum itself has identified the motor.
+    pairs = []
+    for (loop, motor, data), items in group_results(noisy).items():
+        for tc in times:
+            ratios = [_ratio(_error(_method(it, 'algebraic')['errors_at'].get(tc)),  # type: ignore
+                             _error(_method(it, 'batch')['errors_at'].get(tc)))  # type: ignore
+                      for it in items]
+            batch_med = _median([_error(_method(it, 'batch')['errors_at'].get(tc))  # type: ignore
+                                 for it in items])
+            pairs.append((loop, motor, data, tc, _median(ratios), batch_med, items))
+    for scope, selected in (('every noisy case and fixed time', pairs),
+                            ('where the batch optimum is within 5 %',
+                             [p for p in pairs if p[5] <= 0.05])):
+        misses_b = [p for p in selected if not p[4] <= BATCH_FACTOR]
+        why = _miss_text([
+            f'{lp} {mo} {da} at {tc} s: {_ratio_text(med)}x (batch {_num(bm, True)}; '
+            + (_batch_miss_reason(items, tc) if bm <= 0.05 else 'nothing identified yet')
+            + ')' for lp, mo, da, tc, med, bm, items in misses_b])
+        met = not misses_b
+        raw[f'within_{BATCH_FACTOR:g}x_of_batch, {scope}'] = {
+            'met': met, 'checked': len(selected), 'misses': len(misses_b),
+            'where': [[lp, mo, da, tc, _json_float(med), _json_float(bm)]
+                      for lp, mo, da, tc, med, bm, _ in misses_b]}
+        rows.append(f'| algebraic error within {BATCH_FACTOR:g}x the batch optimum error (median '
+                    f'over seeds), {scope} | {"yes" if met else "no"} | '
+                    f'{len(selected) - len(misses_b)} of {len(selected)} (case, time) pairs | '
+                    f'{why} |')
+    return rows, raw
+
+
+def fmt_t(value: float) -> str:
+    """Format a convergence time in s, never as 'never'."""
+    return 'never' if math.isinf(value) else f'{value:.3g} s'
+
+
+def _json_time(value: float) -> Optional[float]:
+    return None if math.isinf(value) else value
+
+
+def _json_float(value: float) -> Optional[float]:
+    return value if math.isfinite(value) else None
+
+
+def _miss_text(items: List[str], limit: int = 12) -> str:
+    if not items:
+        return '-'
+    text = '; '.join(items[:limit])
+    if len(items) > limit:
+        text += f'; and {len(items) - limit} more'
+    return text
+
+
+def estimator_benchmarks(config: BenchConfig) -> List[Section]:
+    """Run the estimator's benchmarks: targets, peers, states and cost per sample."""
+    cases: List[Case] = []
+    for loop in LOOPS:
+        for motor in config.motors:
+            cases.append(Case(motor, 0.0, 0, 0, loop))
+            cases.extend(Case(motor, 1e-3, 0, s, loop) for s in range(config.seeds))
+            cases.append(Case(motor, 0.0, 2000, 0, loop))
+    begin = time.perf_counter()
+    results: List[Dict[str, object]] = []
+    jobs = [(case, config.duration) for case in cases]
+
+    def progress(i: int, case: Case) -> None:
+        print(f'[bench] {i + 1}/{len(cases)} {case.loop} loop {case.motor} {case.data} '
+              f'seed={case.seed} ({time.perf_counter() - begin:.0f} s)', file=sys.stderr,
+              flush=True)
+
+    if config.jobs > 1:
+        with ProcessPoolExecutor(max_workers=config.jobs) as pool:
+            for i, result in enumerate(pool.map(_evaluate_job, jobs)):
+                progress(i, cases[i])
+                results.append(result)
+    else:
+        for i, job in enumerate(jobs):
+            results.append(_evaluate_job(job))
+            progress(i, cases[i])
+    print(f'[bench] cost per sample over {config.cost_seconds:g} s of samples',
+          file=sys.stderr, flush=True)
+    cost = cost_profile(config.cost_seconds)
+    times = [tc for tc in ('0.02', '0.1', '0.4', '1') if float(tc) <= config.duration]
+    target_rows, target_raw = issue6_targets(results, times)
+    seeds_text = f'{config.seeds} noise seeds'
+    sections = [
+        Section('The estimator against its targets (open loop; A and B)',
+                targets_table(results, times)
+                + ['', 'Errors are the larger of |A/A_true - 1| and |B/B_true - 1| (worst over '
+                   'the runs). Paper: A, B in 0.02 s noise-free, 0.4 s with 1e-3 rad noise.']),
+        Section('Identification, open loop: every method on the same record',
+                identification_table(results, 'open', times) + ['', _ident_note(seeds_text)]),
+        Section('Identification, closed loop (a = 10, A0 = B0 = 1, Bezier reference): every '
+                'method on the recorded loop', identification_table(results, 'closed', times)
+                + ['', _ident_note(seeds_text)]),
+        Section('Identification: peers over the algebraic estimator, same data',
+                ratio_table(results, times) + ['', _ratio_note()]),
+        Section('State estimation after identification', states_table(results)
+                + ['', _states_note()]),
+        Section('Issue 6 targets', target_rows + ['', 'Noisy runs: 1e-3 rad noise and the '
+                                                  '2000-count encoder.'],
+                {'targets': target_raw}),
+        Section('Cost per sample',
+                [f'{cost["t_1s_us"]:.0f} us at t = 1 s, {cost["end_us"]:.0f} us at '
+                 f't = {cost["end_s"]:g} s (median; Python, one core).'], {'cost': cost}),
+    ]
+    sections[0].raw = {'results': results, 'cost': cost,
+                       'settings': {'svf_cutoff': SVF_CUTOFF, 'svf_forgetting': SVF_FORGETTING,
+                                    'direction_half_width': peers.DIRECTION_HALF_WIDTH,
+                                    'state_window_samples': STATE_WINDOW_SAMPLES,
+                                    'savgol_orders': list(SAVGOL_ORDERS)}}
+    return sections
+
+
+def _ident_note(seeds_text: str) -> str:
+    return (f'Median / worst over the runs ({seeds_text} with noise; one run otherwise). '
+            'Errors are the largest of |A/A_true - 1|, |B/B_true - 1|, |mu/mu_true - 1|; '
+            '"none" = no estimate yet, "never" = not within the tolerance at the end of the run. '
+            'Every method runs on the identical record. The regression peers decide the friction '
+            'sign as the estimator does (a centered slope over +-10 samples) and so run 11 '
+            'samples behind (the estimator 10); the batch fit is evaluated only at the fixed '
+            'times, on [0, t], warm-started from the previous fixed time and from a profile '
+            'over B.')
+
+
+def _ratio_note() -> str:
+    return ('Ratio = peer / algebraic on the same run: above 1 the algebraic estimator is '
+            'faster or more accurate. Median / worst over the seeds, where worst is the seed '
+            'least favourable to the algebraic estimator (the smallest ratio). "inf": the peer '
+            'never converges (or has no estimate) where the estimator does; "n/a": neither.')
+
+
+def _states_note() -> str:
+    return (f'RMS error against the true states from the ready time of the estimator to the end '
+            f'(median over the runs that became ready; acceleration from the left, under the '
+            f'voltage held over the interval that ends at the sample). (x): ratio to the '
+            f'algebraic estimate. Savitzky-Golay: causal, evaluated at the newest sample of a '
+            f'{STATE_WINDOW_SAMPLES}-sample window (the 0.05 s state window of the estimator), '
+            f'the '
+            f'best degree of {", ".join(str(o) for o in SAVGOL_ORDERS)} on each run.')
+
+
+#: The benchmark suites, in report order. Each takes the configuration and returns its
+#: sections; graph, latency and scale benchmarks are added here.
+BENCHMARKS: Tuple[Callable[[BenchConfig], List[Section]], ...] = (estimator_benchmarks,)
+
+
+def render(config: BenchConfig, sections: List[Section], elapsed: float) -> str:
+    """Return the Markdown report."""
+    lines = [
+        f'# Estimator benchmark ({"quick" if config.quick else "full"})',
+        '',
+        f'1 kHz, {config.duration:g} s per run, motors {", ".join(config.motors)}, open loop '
+        f'V = 5 + 2 sin(20 t) V and the closed loop; {config.seeds} noise seeds. Machine: '
+        f'{platform.machine()}, {platform.python_implementation()} {platform.python_version()}'
+        f', numpy {np.__version__}; {elapsed:.0f} s with {config.jobs} job(s).',
+    ]
+    for section in sections:
+        lines += ['', f'## {section.title}', ''] + section.markdown
+    return '\n'.join(lines)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or '').split('\n')[0])
     parser.add_argument('--quick', action='store_true', help='a smoke run (seconds)')
     parser.add_argument('--out', default='out/bench', help='output folder')
+    parser.add_argument('--jobs', type=int, default=None,
+                        help='worker processes for the data sets (default 1 quick, 2 full)')
     args = parser.parse_args(argv)
-    seeds = 2 if args.quick else 10
-    duration = 0.5 if args.quick else 1.2
-    cases: List[Case] = []
-    motors = ['paper'] if args.quick else list(MOTORS)
-    for motor in motors:
-        cases.append(Case(motor, 0.0, 0, 0))
-        cases.extend(Case(motor, 1e-3, 0, s) for s in range(seeds))
-        cases.append(Case(motor, 0.0, 2000, 0))
-    results = []
-    for i, case in enumerate(cases):
-        print(f'[bench] {i + 1}/{len(cases)} {case.motor} noise={case.noise:g} '
-              f'counts={case.counts} seed={case.seed}', file=sys.stderr, flush=True)
-        results.append(evaluate(case, duration))
-    cost = cost_profile(5.0 if args.quick else 600.0)
-    lines = [
-        f'Estimator benchmark ({"quick" if args.quick else "full"}), open loop V = 5 + 2 sin(20 t)'
-        f' V, 1 kHz, {duration:g} s per run; machine: {platform.machine()}, '
-        f'{platform.python_implementation()} {platform.python_version()}, '
-        f'numpy {np.__version__}.',
-        '',
-        '| motor | data | runs | t to 1 % (median / worst), s | t to 5 % (worst), s '
-        '| err at 0.02 s | err at 0.1 s | err at 0.4 s | err at 1 s '
-        '| ready at (worst), s | max err once ready | velocity RMS after ready, algebraic / '
-        'fifth-order differences, rad/s |',
-        '|---|---|---|---|---|---|---|---|---|---|---|---|',
-    ]
-    lines += summarize(results, 'estimator')
-    lines += [
-        '',
-        'Errors are the larger of |A/A_true - 1| and |B/B_true - 1| (worst over the runs). '
-        'Paper: A, B in 0.02 s noise-free, 0.4 s with 1e-3 rad noise.',
-        '',
-        f'Cost per sample: {cost["t_1s_us"]:.0f} us at t = 1 s, {cost["end_us"]:.0f} us at '
-        f't = {cost["end_s"]:g} s (median; Python, one core).',
-    ]
-    table = '\n'.join(lines)
-    print(table)
+    config = BenchConfig(
+        quick=args.quick, seeds=2 if args.quick else 10, duration=0.5 if args.quick else 1.2,
+        motors=('paper',) if args.quick else tuple(MOTORS),
+        cost_seconds=5.0 if args.quick else 600.0,
+        jobs=args.jobs if args.jobs is not None else (1 if args.quick else 2))
+    begin = time.perf_counter()
+    sections: List[Section] = []
+    for bench in BENCHMARKS:
+        sections += bench(config)
+    report = render(config, sections, time.perf_counter() - begin)
+    print(report)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / 'bench.md').write_text(table + '\n')
-    (out / 'bench.json').write_text(json.dumps({'results': results, 'cost': cost}, indent=1))
+    (out / 'bench.md').write_text(report + '\n')
+    raw: Dict[str, object] = {'config': asdict(config)}
+    for section in sections:
+        raw.update(section.raw)
+    (out / 'bench.json').write_text(json.dumps(raw, indent=1, allow_nan=False))
     print(f'[bench] wrote {out / "bench.md"} and {out / "bench.json"}', file=sys.stderr)
     return 0
 

@@ -1,4 +1,7 @@
-"""The benchmark command runs (quick mode) and writes its table and raw figures."""
+"""The benchmark command runs (quick mode) and writes its tables and raw figures.
+
+Only that it runs and what it writes is checked; no benchmark figure is asserted.
+"""
 
 import json
 from pathlib import Path
@@ -10,14 +13,26 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_bench_quick_writes_table_and_json(tmp_path: Path,
-                                           monkeypatch: pytest.MonkeyPatch) -> None:
+def test_bench_quick_writes_tables_and_json(tmp_path: Path,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(sys, 'argv', ['bench.py', '--quick', '--out', str(tmp_path)])
     with pytest.raises(SystemExit) as exit_info:
         runpy.run_path(str(ROOT / 'scripts' / 'bench.py'), run_name='__main__')
     assert exit_info.value.code == 0
-    table = (tmp_path / 'bench.md').read_text()
-    assert '| paper | noise-free |' in table
+    report = (tmp_path / 'bench.md').read_text()
+    for title in ('The estimator against its targets', 'Identification, open loop',
+                  'Identification, closed loop', 'peers over the algebraic estimator',
+                  'State estimation', 'Issue 6 targets', 'Cost per sample'):
+        assert title in report
+    assert '| paper | noise-free |' in report
     raw = json.loads((tmp_path / 'bench.json').read_text())
-    assert {r['noise'] for r in raw['results']} == {0.0, 1e-3}
+    assert raw['config']['quick'] is True
+    results = raw['results']
+    assert {r['noise'] for r in results} == {0.0, 1e-3}
+    assert {r['loop'] for r in results} == {'open', 'closed'}
+    for run in results:
+        assert set(run['identification']) == {'algebraic', 'numerical', 'svf', 'batch'}
+        assert set(run['identification']['batch']['errors_at']) == {'0.02', '0.1', '0.4'}
+        assert 'from' in run['states']
+    assert raw['targets']
     assert raw['cost']['t_1s_us'] > 0.0
