@@ -19,9 +19,10 @@ Pairing. Encoder sample k is answered with the estimate stamped t_k: at once if 
 here, else when it arrives. If it has not come within ``estimate_timeout`` wall seconds the
 sample is answered without it: the law falls back to the initial gains, no compensation
 (``AdaptivePD.mark_stale``), and the next usable estimate switches again. A sample the law
-cannot use (no position, non-finite position) is answered at once with the held command, so
-that a lock-step simulator never stalls; the mode is left alone. A repeated encoder sample
-(a lock-step resend) is answered again with the very same command, never recomputed.
+cannot use (no position, a non-finite one, or one beyond ``max_abs_position``) is answered at
+once with the held command, so that a lock-step simulator never stalls; the mode is left
+alone. A repeated encoder sample (a lock-step resend) is answered again with the very same
+command, never recomputed.
 """
 
 from __future__ import annotations
@@ -205,6 +206,7 @@ class _Counters:
         self.unmatched_estimates = 0
         self.rejected_non_finite = 0
         self.rejected_malformed = 0
+        self.position_out_of_range = 0
         self.duplicates = 0
         self.out_of_order = 0
         self.time_reversals = 0
@@ -395,6 +397,14 @@ class ControllerNode(Node):
             self._log_once('non_finite', f'encoder sample at {_stamp_text(stamp)} s has '
                            f'position {position!r}: answered with the held command')
             self._compute(stamp, position, None, used_estimate=False)
+            return
+        limit = self._settings.max_abs_position
+        if abs(position) > limit:
+            counters.position_out_of_range += 1
+            self._log_once('position_out_of_range', (
+                f'encoder sample at {_stamp_text(stamp)} s has position {position!r} rad, '
+                f'beyond max_abs_position = {limit:g} rad: answered with the held command'))
+            self._compute(stamp, math.nan, None, used_estimate=False)
             return
         buffered = self._estimates.pop(stamp, None)
         if buffered is not None:

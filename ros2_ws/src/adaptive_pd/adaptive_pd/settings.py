@@ -35,8 +35,11 @@ _REFERENCE_FIELDS = {
 _SCALAR_FIELDS = {
     'estimate_timeout': 'estimate_timeout',
     'time_restart_threshold': 'time_restart_threshold',
+    'max_abs_position': 'max_abs_position',
     'joint_name': 'joint_name',
 }
+# Largest max_abs_position [rad]: beyond it kp * position could overflow.
+_MAX_POSITION_LIMIT = 1e100
 
 
 def _positive(name: str, value: object, unit: str) -> None:
@@ -69,6 +72,10 @@ class ControllerSettings:
         An encoder stamp this much older than the newest one or more is a restart of the
         time base (a restarted simulator): the controller starts over [s], > 0. A smaller step
         back is an out-of-order sample, answered with the held command.
+    max_abs_position : float
+        An encoder position larger than this in magnitude is no position: the sample is
+        answered at once with the held command, like a non-finite one, and counted [rad], in
+        (0, 1e100]. The default, 1e9 rad, is far beyond any run.
     joint_name : str
         Joint name of every voltage_command; not empty.
 
@@ -83,6 +90,7 @@ class ControllerSettings:
     reference: BezierReference = field(default_factory=BezierReference)
     estimate_timeout: float = 0.05
     time_restart_threshold: float = 0.01
+    max_abs_position: float = 1e9
     joint_name: str = 'motor'
 
     def __post_init__(self) -> None:
@@ -93,6 +101,11 @@ class ControllerSettings:
             raise ValueError(f'reference must be a BezierReference, got {self.reference!r}')
         _positive('estimate_timeout', self.estimate_timeout, 's')
         _positive('time_restart_threshold', self.time_restart_threshold, 's')
+        _positive('max_abs_position', self.max_abs_position, 'rad')
+        if self.max_abs_position > _MAX_POSITION_LIMIT:
+            raise ValueError(
+                f'max_abs_position = {self.max_abs_position!r} is out of range: must be <= '
+                f'{_MAX_POSITION_LIMIT:g} [rad]')
         if not isinstance(self.joint_name, str) or not self.joint_name:
             raise ValueError(f'joint_name = {self.joint_name!r} is invalid: must not be empty')
 
@@ -264,6 +277,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = tuple(_law_spec(name) for name in _LAW_F
                   'least this is a restart of the time base and restarts the controller [s]; '
                   'a smaller step back is an out-of-order sample.', 0.0, _INF,
                   constraints='> 0'),
+    ParameterSpec('max_abs_position', 'An encoder position larger than this in magnitude is '
+                  'no position: answered with the held command, like a non-finite one [rad].',
+                  0.0, _MAX_POSITION_LIMIT, constraints='> 0'),
     ParameterSpec('joint_name', 'Joint name in every voltage_command.',
                   constraints='not empty'),
 )

@@ -16,7 +16,9 @@ Topics (relative names; units rad, rad/s, rad/s^2, V, s; every stamp is the samp
 Every value published is finite: an unknown predicted deviation is the core's
 ``UNKNOWN_STD`` (1e9), and a non-finite one, which the core should never return, is published
 as that too. Samples the core rejects (non-finite, duplicate, out-of-order) publish
-nothing; they are counted on /diagnostics and the first of each kind is logged.
+nothing; they are counted on /diagnostics and the first of each kind is logged. A finite
+position beyond ``max_abs_position`` is no position: it reaches the core as a missing one
+(bridged or rejected like NaN), so that it cannot overflow the identifier's sums.
 """
 
 from __future__ import annotations
@@ -72,6 +74,9 @@ ESTIMATE_CHANNELS = (
     'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'A_std', 'B_std', 'noise_std',
     'velocity_std')
 _DIAGNOSTICS_PERIOD = 1.0  # s, wall
+# Largest max_abs_position [rad]: the identifier's normal equations hold squares of weighted
+# sums of positions, which overflow above about 1e154 rad.
+_MAX_POSITION_LIMIT = 1e100
 _NS_PER_S = 1_000_000_000
 _INF = math.inf
 
@@ -200,6 +205,13 @@ class NodeSettings:
     ready_warn_time : float
         /diagnostics warns when identification has run this long in sample time without
         the estimator becoming ready [s], > 0.
+    max_abs_position : float
+        An encoder position larger than this in magnitude is taken as missing (counted as
+        ``position_out_of_range``, then handed to the core as NaN) [rad], in (0, 1e100]. The
+        default, 1e9 rad, is far beyond any run and far below where the identifier's sums of
+        squares overflow (about 1e154 rad). A sample of 1e300 rad taken as a position
+        overflows them (an exception where warnings are errors) and puts a velocity of 1e301
+        rad/s in the state estimates for a whole state window.
 
     Raises
     ------
@@ -209,6 +221,7 @@ class NodeSettings:
 
     pairing_horizon: int = 50
     ready_warn_time: float = 1.0
+    max_abs_position: float = 1e9
 
     def __post_init__(self) -> None:
         """Validate the fields (see the class docstring)."""
@@ -222,6 +235,12 @@ class NodeSettings:
             raise ValueError(
                 f'ready_warn_time = {self.ready_warn_time!r} is out of range: must be finite '
                 'and > 0 [s]')
+        if (isinstance(self.max_abs_position, bool)
+                or not isinstance(self.max_abs_position, float)
+                or not 0.0 < self.max_abs_position <= _MAX_POSITION_LIMIT):
+            raise ValueError(
+                f'max_abs_position = {self.max_abs_position!r} is out of range: must be in '
+                f'(0, {_MAX_POSITION_LIMIT:g}] [rad]')
 
 
 _NODE_PARAMETERS: Tuple[Tuple[str, str, Tuple[float, float]], ...] = (
@@ -230,6 +249,8 @@ _NODE_PARAMETERS: Tuple[Tuple[str, str, Tuple[float, float]], ...] = (
      (1, 100_000)),
     ('ready_warn_time', '/diagnostics warns when identification has run this long in sample '
      'time without becoming ready [s].', (0.0, 3600.0)),
+    ('max_abs_position', 'An encoder position larger than this in magnitude is taken as '
+     'missing (bridged or rejected like NaN) and counted [rad].', (0.0, _MAX_POSITION_LIMIT)),
 )
 
 
@@ -297,7 +318,8 @@ class EstimatorNode(Node):
 
         self._node_counters = {
             'rejected_malformed': 0, 'unpaired': 0, 'duplicate_halves': 0,
-            'suppressed_non_finite': 0, 'core_errors': 0, 'restarts': 0, 'republished': 0}
+            'position_out_of_range': 0, 'suppressed_non_finite': 0, 'core_errors': 0,
+            'restarts': 0, 'republished': 0}
         self._reported_problems = self._problems()
         self._logged: set[str] = set()
         self._ready = False
@@ -389,7 +411,16 @@ class EstimatorNode(Node):
             self.get_logger().warning(f'{text} (later ones are only counted on /diagnostics)')
 
     def _on_encoder(self, msg: JointState) -> None:
-        self._store(self._positions, 'encoder', 'position', msg, msg.position)
+        values: Sequence[float] = msg.position
+        limit = self._node_settings.max_abs_position
+        if len(values) > 0 and math.isfinite(values[0]) and abs(values[0]) > limit:
+            self._node_counters['position_out_of_range'] += 1
+            self._log_once('position_out_of_range', (
+                f'encoder sample at {_stamp_text(_stamp_ns(msg.header.stamp))} s has position '
+                f'{values[0]!r} rad, beyond max_abs_position = {limit:g} rad: taken as '
+                'missing'))
+            values = [math.nan]
+        self._store(self._positions, 'encoder', 'position', msg, values)
 
     def _on_applied_voltage(self, msg: JointState) -> None:
         self._store(self._voltages, 'applied_voltage', 'effort', msg, msg.effort)
@@ -473,6 +504,9 @@ class EstimatorNode(Node):
             self._log_once('core_error', f'the estimator raised {error!r} at '
                            f'{_stamp_text(stamp_ns)} s: sample dropped')
             return None
+        if counters.get('bridged', 0) > before.get('bridged', 0):
+            self._log_once('bridged', f'encoder sample at {_stamp_text(stamp_ns)} s has no '
+                           f'usable position: {self._estimator.last_rejection}')
         if counters.get('time_reversals', 0) > before.get('time_reversals', 0):
             self._log_once('time_reversal', f'time went back to {_stamp_text(stamp_ns)} s: '
                            'identification restarted')
@@ -546,8 +580,9 @@ class EstimatorNode(Node):
         """Counters whose increase deserves a warning."""
         counters = self.counters
         return {key: counters[key] for key in sorted(counters) if key.startswith('rejected')
-                or key in ('unpaired', 'duplicate_halves', 'suppressed_non_finite',
-                           'core_errors', 'time_reversals')}
+                or key in ('unpaired', 'duplicate_halves', 'position_out_of_range',
+                           'suppressed_non_finite', 'core_errors', 'time_reversals',
+                           'bridged')}
 
     def _on_diagnostics_timer(self) -> None:
         self.publish_diagnostics()

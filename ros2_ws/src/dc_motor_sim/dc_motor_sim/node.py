@@ -186,6 +186,7 @@ class MotorSimNode(Node):
         self._counters = _Counters()
         self._reported_problems = self._counters.problems()
         self._logged_rejection = False
+        self._logged_clamp = False
         self._logged_timeout = False
 
         self._applied_publisher = self.create_publisher(
@@ -311,6 +312,12 @@ class MotorSimNode(Node):
             self._held_voltage = self._motor.saturate(requested)
             if self._held_voltage != requested:
                 self._counters.commands_clamped += 1
+                if not self._logged_clamp:
+                    self._logged_clamp = True
+                    self.get_logger().warning(
+                        f'voltage_command {requested:g} V is beyond the amplifier: clamped to '
+                        f'{self._held_voltage:g} V. Later clamps are only counted on '
+                        '/diagnostics.')
             return self._held_voltage, True
         self._counters.commands_rejected_nonfinite += 1
         if not self._logged_rejection:
