@@ -40,6 +40,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange, ParameterDescriptor, SetParametersResult)
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -106,6 +107,16 @@ def _stamp_text(stamp_ns: int) -> str:
     """Exact decimal seconds of a stamp [ns], e.g. '0.024000000'."""
     seconds, nanoseconds = divmod(stamp_ns, _NS_PER_S)
     return f'{seconds}.{nanoseconds:09d}'
+
+
+def _quiet_publisher() -> PublisherEventCallbacks:
+    """Return event callbacks without rclpy's default QoS-event handler for a publisher.
+
+    Each default handler is a waitable that every executor iteration visits: about 20 us per
+    handler per sample in the lock-step loop, which doubled its cost. The subscriptions keep
+    theirs: they warn about an incompatible publisher, which is where a QoS mismatch shows.
+    """
+    return PublisherEventCallbacks(use_default_callbacks=False)
 
 
 @dataclass(frozen=True)
@@ -275,11 +286,13 @@ class ControllerNode(Node):
         self._last_answer_timed_out = False
 
         self._command_publisher = self.create_publisher(
-            JointState, 'voltage_command', SAMPLE_QOS)
-        self._state_publisher = self.create_publisher(JointState, '~/state', SAMPLE_QOS)
-        self._events_publisher = self.create_publisher(String, '~/events', EVENTS_QOS)
+            JointState, 'voltage_command', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+        self._state_publisher = self.create_publisher(
+            JointState, '~/state', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+        self._events_publisher = self.create_publisher(
+            String, '~/events', EVENTS_QOS, event_callbacks=_quiet_publisher())
         self._diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=_quiet_publisher())
         self._encoder_subscription = self.create_subscription(
             JointState, 'encoder', self._on_encoder, SAMPLE_QOS)
         self._estimate_subscription = self.create_subscription(

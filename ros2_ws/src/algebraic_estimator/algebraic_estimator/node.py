@@ -35,6 +35,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -193,6 +194,16 @@ def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
             float(estimate.noise_std), std(getattr(estimate, 'velocity_std', UNKNOWN_STD)))
 
 
+def _quiet_publisher() -> PublisherEventCallbacks:
+    """Return event callbacks without rclpy's default QoS-event handler for a publisher.
+
+    Each default handler is a waitable that every executor iteration visits: about 20 us per
+    handler per sample in the lock-step loop, which doubled its cost. The subscriptions keep
+    theirs: they warn about an incompatible publisher, which is where a QoS mismatch shows.
+    """
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
 @dataclass(frozen=True)
 class NodeSettings:
     """Parameters of the node itself (the core's are EstimatorSettings).
@@ -330,10 +341,12 @@ class EstimatorNode(Node):
         self._last_t: Optional[float] = None  # s, time of the newest accepted sample
         self._not_ready_since: Optional[float] = None  # s, sample time
 
-        self._estimate_publisher = self.create_publisher(JointState, '~/estimate', SAMPLE_QOS)
-        self._ready_publisher = self.create_publisher(Bool, '~/ready', LATCHED_QOS)
+        self._estimate_publisher = self.create_publisher(
+            JointState, '~/estimate', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+        self._ready_publisher = self.create_publisher(
+            Bool, '~/ready', LATCHED_QOS, event_callbacks=_quiet_publisher())
         self._diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=_quiet_publisher())
         self._encoder_subscription = self.create_subscription(
             JointState, 'encoder', self._on_encoder, SAMPLE_QOS)
         self._applied_subscription = self.create_subscription(

@@ -27,6 +27,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -101,6 +102,16 @@ def _percentile(ordered: Sequence[int], fraction: float) -> int:
     """Nearest-rank percentile of a sorted, non-empty sequence."""
     rank = max(1, math.ceil(fraction * len(ordered)))
     return ordered[rank - 1]
+
+
+def _quiet_publisher() -> PublisherEventCallbacks:
+    """Return event callbacks without rclpy's default QoS-event handler for a publisher.
+
+    Each default handler is a waitable that every executor iteration visits: about 20 us per
+    handler per sample in the lock-step loop, which doubled its cost. The subscriptions keep
+    theirs: they warn about an incompatible publisher, which is where a QoS mismatch shows.
+    """
+    return PublisherEventCallbacks(use_default_callbacks=False)
 
 
 class _Counters:
@@ -190,16 +201,19 @@ class MotorSimNode(Node):
         self._logged_timeout = False
 
         self._applied_publisher = self.create_publisher(
-            JointState, 'applied_voltage', SAMPLE_QOS)
-        self._truth_publisher = self.create_publisher(JointState, 'ground_truth', SAMPLE_QOS)
+            JointState, 'applied_voltage', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+        self._truth_publisher = self.create_publisher(
+            JointState, 'ground_truth', SAMPLE_QOS, event_callbacks=_quiet_publisher())
         self._clock_publisher = (
-            self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+            self.create_publisher(
+                ClockMsg, '/clock', CLOCK_QOS, event_callbacks=_quiet_publisher())
             if settings.publish_clock else None)
-        self._encoder_publisher = self.create_publisher(JointState, 'encoder', SAMPLE_QOS)
+        self._encoder_publisher = self.create_publisher(
+            JointState, 'encoder', SAMPLE_QOS, event_callbacks=_quiet_publisher())
         self._parameters_publisher = self.create_publisher(
-            JointState, 'ground_truth/parameters', LATCHED_QOS)
+            JointState, 'ground_truth/parameters', LATCHED_QOS, event_callbacks=_quiet_publisher())
         self._diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=_quiet_publisher())
         self._command_subscription = self.create_subscription(
             JointState, 'voltage_command', self._on_voltage_command, SAMPLE_QOS)
 

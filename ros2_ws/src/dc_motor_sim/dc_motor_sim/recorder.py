@@ -39,6 +39,7 @@ import time
 from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
@@ -68,6 +69,15 @@ _GATE_PERIOD = 0.01
 _DISCOVERY_PERIOD = 0.2
 _FLUSH_PERIOD = 0.5
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def _quiet_subscription() -> SubscriptionEventCallbacks:
+    """Return event callbacks without rclpy's default QoS-event handler for a subscription.
+
+    The recorder matches each publisher's QoS itself; the default handler would only add a
+    waitable that every executor iteration visits (about 20 us per topic per sample).
+    """
+    return SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 @dataclass(frozen=True)
@@ -294,7 +304,7 @@ class Recorder(Node):
         self._topics[name] = topic
         topic.subscription = self.create_subscription(
             message_class, name, lambda data, topic=topic: self._on_message(topic, data),
-            _subscription_qos(latched, reliable), raw=True)
+            _subscription_qos(latched, reliable), raw=True, event_callbacks=_quiet_subscription())
 
     def _check_gate(self) -> None:
         """Subscribe to the last topics once the gate topics have their publishers."""
