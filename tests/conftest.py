@@ -1,7 +1,7 @@
 """Fixtures for the graph-level tests: one rclpy Context per test, and node processes.
 
-The in-process fixtures are the same as in ros2_ws/src/dc_motor_sim/test/conftest.py (copy
-either file into a package's test folder). Usage::
+The in-process fixtures come from ``dc_motor_sim.testing``, shared by every test folder of
+the workspace. Usage::
 
     def test_something(ros_context, add_node, wait_until, spin_until, node_process):
         process = node_process('dc_motor_sim', 'motor_sim', ['--ros-args', ...])
@@ -26,7 +26,6 @@ either file into a package's test folder). Usage::
 from __future__ import annotations
 
 from dataclasses import dataclass
-import gc
 import os
 from pathlib import Path
 import signal
@@ -34,126 +33,15 @@ import subprocess
 from typing import Callable, Iterator, List, Optional, Sequence, TypeVar
 
 from ament_index_python.packages import get_package_prefix
+from dc_motor_sim.testing import (  # noqa: F401 - fixtures are found by name
+    add_node, executor, ros_context, spin_until, wait_until)
 import pytest
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.task import Future
 
 NodeT = TypeVar('NodeT', bound=Node)
 
 # Period [s] of the wall timer that polls a wait_until predicate.
 _POLL_PERIOD = 0.01
-
-
-def _is_alive(node: Node) -> bool:
-    """Tell whether ``node`` still owns its rcl handle (destroy_node was not called)."""
-    try:
-        with node.handle:
-            return True
-    except Exception:  # InvalidHandle once destroyed; AttributeError if __init__ failed early
-        return False
-
-
-def _live_nodes(context: Context) -> List[Node]:
-    gc.collect()
-    return [obj for obj in gc.get_objects()
-            if isinstance(obj, Node) and getattr(obj, '_context', None) is context
-            and _is_alive(obj)]
-
-
-@pytest.fixture
-def ros_context() -> Iterator[Context]:
-    """Fresh Context per test on the session's domain; fails on leaked nodes."""
-    default_was_ok = rclpy.ok()
-    context = Context()
-    rclpy.init(context=context, domain_id=int(os.environ['ROS_DOMAIN_ID']))
-    try:
-        yield context
-    finally:
-        leaked = _live_nodes(context)
-        for node in leaked:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    if leaked:
-        names = ', '.join(node.get_name() for node in leaked)
-        pytest.fail(f'test leaked nodes: {names}')
-    if rclpy.ok() and not default_was_ok:
-        rclpy.try_shutdown()
-        pytest.fail('test left the default rclpy context initialized')
-
-
-@pytest.fixture
-def executor(ros_context: Context) -> Iterator[SingleThreadedExecutor]:
-    """Provide a SingleThreadedExecutor of the test's context."""
-    executor = SingleThreadedExecutor(context=ros_context)
-    try:
-        yield executor
-    finally:
-        executor.shutdown(timeout_sec=5.0)
-
-
-@pytest.fixture
-def add_node(executor: SingleThreadedExecutor) -> Iterator[Callable[..., Node]]:
-    """Register a node: spun by the executor (unless spin=False), destroyed at teardown."""
-    nodes: List[Node] = []
-
-    def add(node: NodeT, spin: bool = True) -> NodeT:
-        nodes.append(node)
-        if spin:
-            executor.add_node(node)
-        return node
-
-    try:
-        yield add
-    finally:
-        for node in reversed(nodes):
-            executor.remove_node(node)
-            node.destroy_node()
-
-
-@pytest.fixture
-def spin_until(executor: SingleThreadedExecutor) -> Callable[..., None]:
-    """Spin until a Future is done; fail the test (naming what) if it never is."""
-
-    def spin(future: Future, what: str, timeout_sec: float = 20.0) -> None:
-        executor.spin_until_future_complete(future, timeout_sec=timeout_sec)
-        if not future.done():
-            pytest.fail(f'gave up after {timeout_sec} s waiting for {what}')
-
-    return spin
-
-
-@pytest.fixture
-def wait_until(ros_context: Context, executor: SingleThreadedExecutor,
-               spin_until: Callable[..., None]) -> Iterator[Callable[..., None]]:
-    """Spin until a predicate holds, checked from a wall timer that completes a Future."""
-    waiter = Node('test_waiter', context=ros_context, start_parameter_services=False)
-    executor.add_node(waiter)
-    wall = Clock(clock_type=ClockType.STEADY_TIME)
-
-    def wait(predicate: Callable[[], bool], what: str, timeout_sec: float = 20.0) -> None:
-        if predicate():
-            return
-        future = Future()
-
-        def check() -> None:
-            if not future.done() and predicate():
-                future.set_result(True)
-
-        timer = waiter.create_timer(_POLL_PERIOD, check, clock=wall)
-        try:
-            spin_until(future, what, timeout_sec)
-        finally:
-            waiter.destroy_timer(timer)
-
-    try:
-        yield wait
-    finally:
-        executor.remove_node(waiter)
-        waiter.destroy_node()
 
 
 @dataclass

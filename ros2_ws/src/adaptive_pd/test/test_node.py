@@ -15,13 +15,11 @@ no conftest.py).
 
 from __future__ import annotations
 
-import gc
 import math
-import os
 from pathlib import Path
 import subprocess
 import time
-from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple, TypeVar
+from typing import Any, Dict, List, Optional, Sequence, Tuple, TypeVar
 import uuid
 
 from adaptive_pd.control import AdaptivePD, AdaptivePDParameters
@@ -34,11 +32,7 @@ from ament_index_python.packages import get_package_prefix
 from dc_motor_sim.node import MotorSimNode
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.context import Context
 from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
@@ -50,107 +44,6 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'controller.yaml'
 NS_PER_S = 1_000_000_000
 PERIOD_NS = 1_000_000  # 1 kHz, the motor sim's default
 NodeT = TypeVar('NodeT', bound=Node)
-
-# Fixtures (as in dc_motor_sim/test/conftest.py) ---------------------------------------------
-
-
-def _is_alive(node: Node) -> bool:
-    try:
-        with node.handle:
-            return True
-    except Exception:  # InvalidHandle once destroyed; AttributeError if __init__ failed early
-        return False
-
-
-@pytest.fixture
-def ros_context() -> Iterator[Context]:
-    """Fresh Context per test on the session's domain; fails on leaked nodes."""
-    default_was_ok = rclpy.ok()
-    context = Context()
-    rclpy.init(context=context, domain_id=int(os.environ['ROS_DOMAIN_ID']))
-    try:
-        yield context
-    finally:
-        gc.collect()
-        leaked = [obj for obj in gc.get_objects() if isinstance(obj, Node)
-                  and getattr(obj, '_context', None) is context and _is_alive(obj)]
-        for node in leaked:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    if leaked:
-        pytest.fail('test leaked nodes: ' + ', '.join(node.get_name() for node in leaked))
-    if rclpy.ok() and not default_was_ok:
-        rclpy.try_shutdown()
-        pytest.fail('test left the default rclpy context initialized')
-
-
-@pytest.fixture
-def executor(ros_context: Context) -> Iterator[SingleThreadedExecutor]:
-    executor = SingleThreadedExecutor(context=ros_context)
-    try:
-        yield executor
-    finally:
-        executor.shutdown(timeout_sec=5.0)
-
-
-@pytest.fixture
-def add_node(executor: SingleThreadedExecutor) -> Iterator[Callable[..., Node]]:
-    """Register a node: spun by the executor (unless spin=False), destroyed at teardown."""
-    nodes: List[Node] = []
-
-    def add(node: NodeT, spin: bool = True) -> NodeT:
-        nodes.append(node)
-        if spin:
-            executor.add_node(node)
-        return node
-
-    try:
-        yield add
-    finally:
-        for node in reversed(nodes):
-            executor.remove_node(node)
-            node.destroy_node()
-
-
-@pytest.fixture
-def spin_until(executor: SingleThreadedExecutor) -> Callable[..., None]:
-    def spin(future: Future, what: str, timeout_sec: float = 20.0) -> None:
-        executor.spin_until_future_complete(future, timeout_sec=timeout_sec)
-        if not future.done():
-            pytest.fail(f'gave up after {timeout_sec} s waiting for {what}')
-
-    return spin
-
-
-@pytest.fixture
-def wait_until(ros_context: Context, executor: SingleThreadedExecutor,
-               spin_until: Callable[..., None]) -> Iterator[Callable[..., None]]:
-    """Spin until a predicate holds, checked from a 10 ms wall timer completing a Future."""
-    waiter = Node('test_waiter', context=ros_context, start_parameter_services=False)
-    executor.add_node(waiter)
-    wall = Clock(clock_type=ClockType.STEADY_TIME)
-
-    def wait(predicate: Callable[[], bool], what: str, timeout_sec: float = 20.0) -> None:
-        if predicate():
-            return
-        future = Future()
-
-        def check() -> None:
-            if not future.done() and predicate():
-                future.set_result(True)
-
-        timer = waiter.create_timer(0.01, check, clock=wall)
-        try:
-            spin_until(future, what, timeout_sec)
-        finally:
-            waiter.destroy_timer(timer)
-
-    try:
-        yield wait
-    finally:
-        executor.remove_node(waiter)
-        waiter.destroy_node()
-
 
 # Helpers ----------------------------------------------------------------------------------
 
