@@ -74,3 +74,25 @@ def test_paper_noise_identifies_in_closed_loop_and_switches(seed: int) -> None:
     assert relative(estimate.mu, TRUE.mu) < 0.05
     log = run['log']
     assert np.all(np.abs(log['voltage'][log['t'] > t_switch]) < 10.0)
+
+
+def test_noise_free_velocity_stays_exact_at_standstill_under_compensation() -> None:
+    """At rest on the target, the compensation holds |A V| near mu: no spurious motion."""
+    motor = DCMotor(TRUE)
+    estimator = AlgebraicEstimator(sample_time=H)
+    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    applied = 0.0
+    errors = []
+    for k in range(int(round(2.5 / H)) + 1):
+        t = k * H
+        estimate = estimator.update(t, motor.position, applied)
+        voltage = controller.update(t, motor.position, estimate)
+        if controller.state.switched:
+            errors.append(estimate.velocity - motor.velocity)
+        applied = motor.step(voltage, H)
+    # Without the position-based standstill the compensation and the window filters fed each
+    # other bursts of +-0.3 rad/s at rest (RMS 6e-2). What is left: the one sample at which the
+    # motor sticks (about 1e-2 rad/s, before the slope shows the stop) and creeping below the
+    # 1e-4 rad/s speed threshold, reported as rest.
+    assert math.sqrt(np.mean(np.square(errors))) < 1e-3
+    assert max(abs(e) for e in errors[-500:]) < 1e-4

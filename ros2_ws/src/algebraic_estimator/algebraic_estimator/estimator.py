@@ -30,6 +30,10 @@ INITIAL_STATE_MODELS = ('model-free', 'A0B0')
 #: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted.
 CHI2_READY = 9.0
 MODEL_VIOLATION = 100.0
+#: Standstill is possible while |A V| <= mu (1 + STANDSTILL_MARGIN): just above mu the motor
+#: creeps too slowly for the positions to show it, and a genuine reversal, which the drive
+#: pushes through, has |A V| well above mu.
+STANDSTILL_MARGIN = 0.1
 #: The misfit test never assumes less position error than this, rad: on exact data the rows
 #: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
 MISFIT_FLOOR = 1e-8
@@ -321,6 +325,8 @@ class AlgebraicEstimator:
         # Identification state (set by reset()).
         self._window_info: Optional[WindowInformation] = None
         self._window_solution: Optional[IdentifierSolution] = None
+        # rad/s: disagreement of the window filters with the positions near standstill.
+        self._model_doubt = 0.0
         self._archive_normal: FloatArray = np.zeros((2, 2))
         self._archive_moment: FloatArray = np.zeros(2)
         self._archive_duration = 0.0
@@ -712,6 +718,7 @@ class AlgebraicEstimator:
         velocity, acceleration, gain = self._states(voltage, mu if pub is not None else None,
                                                     noise)
         velocity_std = noise * gain if math.isfinite(noise * gain) else UNKNOWN_STD
+        velocity_std = max(velocity_std, self._model_doubt)
         a_std = a_std if math.isfinite(a_std) else UNKNOWN_STD
         b_std = b_std if math.isfinite(b_std) else UNKNOWN_STD
         values = (a_val, b_val, mu, velocity, acceleration)
@@ -746,23 +753,35 @@ class AlgebraicEstimator:
             return 0.0, 0.0, math.inf
         velocity, acceleration, _ = states
         gain = self._observer.noise_gain(limit)
-        if mu is not None and math.isfinite(noise) and self._standstill(voltage, mu, noise):
-            return 0.0, 0.0, gain
+        self._model_doubt = 0.0
+        if mu is not None and math.isfinite(noise):
+            slope = self._rest_slope(voltage, mu, noise)
+            if slope is not None:
+                if slope[0]:
+                    return 0.0, 0.0, gain
+                # Near standstill the friction may change inside the window (stick, slip):
+                # the window filters' premise. Their disagreement with the model-free slope
+                # is reported as an uncertainty of the velocity (its sign, above all).
+                self._model_doubt = abs(velocity - slope[1])
         return velocity, acceleration, gain
 
-    def _standstill(self, voltage: float, mu: float, noise: float) -> bool:
-        """Whether the motor is stuck (paper, eq. 40): it cannot move and does not.
+    def _rest_slope(self, voltage: float, mu: float,
+                    noise: float) -> Optional[Tuple[bool, float]]:
+        """Return (stuck, slope rad/s) where the motor may be at rest, else None.
 
-        It cannot move while |A V| <= mu. Whether it does is read from the positions alone
-        (the slope of the last ``sign_window`` + 1 samples within its noise): the window
-        filters assume a constant friction, and a stuck motor's friction follows the voltage,
-        so they would report a motion whenever the voltage changes at rest.
+        Standstill (paper, eq. 40): the motor cannot move while |A V| <= mu, nor by more than
+        the noise shows while |A V| is barely above mu (the Coulomb compensation at rest holds
+        the voltage right there: a margin of ``STANDSTILL_MARGIN``). Whether it does is read
+        from the positions alone, the slope of the last ``sign_window`` + 1 samples against
+        its noise: the window filters assume a constant friction, and a stuck motor's
+        friction follows the voltage, so they would report a motion whenever the voltage
+        changes at rest, and the compensation would follow that motion's sign.
         """
-        if abs(self._model[0] * voltage) > mu:
-            return False
+        if abs(self._model[0] * voltage) > mu * (1.0 + STANDSTILL_MARGIN):
+            return None
         count = min(len(self._recent), self._settings.sign_window + 1)
         if count < 3:
-            return False
+            return None
         samples = list(self._recent)[-count:]
         theta = np.array([x[0] for x in samples])
         idx = np.arange(count, dtype=float)
@@ -770,4 +789,4 @@ class AlgebraicEstimator:
         denom = float(dev @ dev)
         slope = float(dev @ (theta - theta.mean())) / (denom * self._h)
         gain = 1.0 / (self._h * math.sqrt(denom))
-        return abs(slope) <= max(self._settings.speed_threshold, 4.0 * noise * gain)
+        return abs(slope) <= max(self._settings.speed_threshold, 4.0 * noise * gain), slope
