@@ -30,10 +30,11 @@ INITIAL_STATE_MODELS = ('model-free', 'A0B0')
 #: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted.
 CHI2_READY = 9.0
 MODEL_VIOLATION = 100.0
-#: Standstill is possible while |A V| <= mu (1 + STANDSTILL_MARGIN): just above mu the motor
-#: creeps too slowly for the positions to show it, and a genuine reversal, which the drive
-#: pushes through, has |A V| well above mu.
-STANDSTILL_MARGIN = 0.1
+#: Standstill is possible while |A V| <= mu (1 + STANDSTILL_MARGIN): the compensation at rest
+#: holds |A V| a few 1e-5 of mu above mu, where the motor creeps too slowly for the positions
+#: to show it. Wider is worse with noise: at 10 % a motor still moving at 0.2 rad/s near the
+#: end of a move passed for stuck within the 0.4 rad/s the noisy slope cannot resolve.
+STANDSTILL_MARGIN = 0.01
 #: The misfit test never assumes less position error than this, rad: on exact data the rows
 #: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
 MISFIT_FLOOR = 1e-8
