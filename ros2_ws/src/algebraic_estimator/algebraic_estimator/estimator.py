@@ -521,20 +521,21 @@ class AlgebraicEstimator:
 
     # -- identification -----------------------------------------------------------------
 
-    def _centered_slope(self, center: int) -> Tuple[float, float]:
-        """Least-squares slope (rad/s) of the samples around ``center`` and its noise gain."""
-        d = self._settings.sign_window
-        samples = list(self._recent)
-        lo = max(0, center - d)
-        hi = min(len(samples) - 1, center + d)
-        idx = np.arange(lo, hi + 1, dtype=float)
-        theta = np.array([samples[i][0] for i in range(lo, hi + 1)])
-        dev = idx - idx.mean()
+    def _slope(self, lo: int, hi: int) -> Tuple[float, float]:
+        """Least-squares slope (rad/s) of the recent samples lo..hi and its noise gain (1/s)."""
+        theta = np.array([self._recent[i][0] for i in range(lo, hi + 1)])
+        dev = np.arange(hi - lo + 1, dtype=float)
+        dev -= dev.mean()
         denom = float(dev @ dev)
         if denom <= 0.0:
             return 0.0, math.inf
         slope = float(dev @ (theta - theta.mean())) / (denom * self._h)
         return slope, 1.0 / (self._h * math.sqrt(denom))
+
+    def _centered_slope(self, center: int) -> Tuple[float, float]:
+        """Least-squares slope (rad/s) of the samples around ``center`` and its noise gain."""
+        d = self._settings.sign_window
+        return self._slope(max(0, center - d), min(len(self._recent) - 1, center + d))
 
     def _identify_delayed(self) -> None:
         s = self._settings
@@ -783,11 +784,6 @@ class AlgebraicEstimator:
         count = min(len(self._recent), self._settings.sign_window + 1)
         if count < 3:
             return None
-        samples = list(self._recent)[-count:]
-        theta = np.array([x[0] for x in samples])
-        idx = np.arange(count, dtype=float)
-        dev = idx - idx.mean()
-        denom = float(dev @ dev)
-        slope = float(dev @ (theta - theta.mean())) / (denom * self._h)
-        gain = 1.0 / (self._h * math.sqrt(denom))
+        newest = len(self._recent) - 1
+        slope, gain = self._slope(newest - count + 1, newest)
         return abs(slope) <= max(self._settings.speed_threshold, 4.0 * noise * gain), slope
