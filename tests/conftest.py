@@ -62,8 +62,12 @@ class NodeProcess:
 
     def interrupt(self, timeout_sec: float = 15.0) -> Optional[int]:
         """SIGINT the process group, as Ctrl-C would; the exit code, or None if it hangs."""
+        return self.send(signal.SIGINT, timeout_sec)
+
+    def send(self, signum: int, timeout_sec: float = 15.0) -> Optional[int]:
+        """Send a signal to the process group; the exit code, or None if it does not exit."""
         if self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGINT)
+            os.killpg(self.process.pid, signum)
         try:
             return self.process.wait(timeout=timeout_sec)
         except subprocess.TimeoutExpired:

@@ -81,5 +81,6 @@ def test_killed_estimator_process_falls_back_and_a_new_one_reidentifies(
     assert len(switched) == 2 and fallback, events
     assert events.index(fallback[0]) > events.index(switched[0])
     assert 'stale estimate' in fallback[0], fallback[0]
-    assert controller.interrupt() == 0 and sim.interrupt() == 0
+    assert controller.interrupt() == 0, controller.stderr
+    assert sim.interrupt() == 0, sim.stderr
     assert 'Traceback' not in controller.stderr + sim.stderr

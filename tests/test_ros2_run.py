@@ -10,6 +10,7 @@ its test turns on by itself once the module exists.
 from __future__ import annotations
 
 from pathlib import Path
+import signal
 import subprocess
 import sys
 from typing import Dict, List
@@ -120,3 +121,32 @@ def test_open_loop_demo_drives_the_executable() -> None:
     assert 'pure DCMotor with the same voltages: identical' in result.stdout
     assert 'analytic (constant voltage from rest)' in result.stdout
     assert 'Traceback' not in result.stderr
+
+
+@pytest.mark.parametrize('stop_signal', ['SIGINT', 'SIGTERM'])
+def test_nodes_stop_cleanly_in_the_middle_of_a_lockstep_run(
+        ros_context, add_node, spin_until, wait_until, node_process, stop_signal: str) -> None:
+    """A signal that arrives while callbacks run (the lock-step loop never idles) exits 0.
+
+    With rclpy's own signal handler the context was shut down inside a running callback, and a
+    publish or a take then raised (exit status 1, a traceback): seen in CI under load. The
+    timing of the signal is random by nature, so this test checks the outcome on a busy graph;
+    it cannot force the exact instant.
+    """
+    namespace = '/' + unique('busy')
+    ros_args = ['--ros-args', '-r', f'__ns:={namespace}']
+    estimator = node_process('algebraic_estimator', 'estimator', ros_args)
+    controller = node_process('adaptive_pd', 'controller', ros_args)
+    sim = node_process('dc_motor_sim', 'motor_sim', ros_args + [
+        '-p', 'duration:=600.0', '-p', 'lockstep.wait_for_subscribers:=2'])
+    probe = add_node(Node(unique('probe'), namespace=namespace, context=ros_context))
+    samples: List[float] = []
+    probe.create_subscription(JointState, 'estimator/estimate',
+                              lambda msg: samples.append(msg.header.stamp.sec), 10)
+    wait_until(lambda: len(samples) > 200, 'the lock-step loop running')
+    signum = getattr(signal, stop_signal)
+    for process in (estimator, controller, sim):
+        assert process.process.poll() is None, process.stderr
+        code = process.send(signum)
+        assert code == 0, process.stderr
+        assert 'Traceback' not in process.stderr, process.stderr

@@ -34,15 +34,13 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, OrderedDict, Tuple
 
+from algebraic_estimator.ros_main import run_node
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange, ParameterDescriptor, SetParametersResult)
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -615,31 +613,14 @@ class ControllerNode(Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the controller node until SIGINT.
+    """Run the controller node until SIGINT or SIGTERM.
 
     Returns
     -------
     int
-        0 after SIGINT or an external shutdown, 2 if a parameter is invalid.
+        0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
     """
-    rclpy.init(args=args)
-    try:
-        node = ControllerNode()
-    except (ValueError, ParameterException) as error:
-        print(f'controller: invalid parameter: {error}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
-        return 0
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('controller', ControllerNode, args)
 
 
 if __name__ == '__main__':

@@ -33,11 +33,8 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -46,6 +43,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from .estimator import AlgebraicEstimator, Estimate, EstimatorSettings, UNKNOWN_STD
+from .ros_main import run_node
 
 __all__ = [
     'DIAGNOSTICS_QOS', 'ESTIMATE_CHANNELS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD',
@@ -649,31 +647,14 @@ class EstimatorNode(Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the estimator node until SIGINT.
+    """Run the estimator node until SIGINT or SIGTERM.
 
     Returns
     -------
     int
-        0 after SIGINT or an external shutdown, 2 if a parameter is invalid.
+        0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
     """
-    rclpy.init(args=args)
-    try:
-        node = EstimatorNode()
-    except (ValueError, ParameterException) as error:
-        print(f'estimator: invalid parameter: {error}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
-        return 0
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('estimator', EstimatorNode, args)
 
 
 if __name__ == '__main__':

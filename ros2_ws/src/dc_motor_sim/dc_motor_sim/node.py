@@ -19,17 +19,15 @@ import sys
 import time
 from typing import Any, Deque, List, Optional, Sequence
 
+from algebraic_estimator.ros_main import run_node
 from builtin_interfaces.msg import Time as TimeMsg
 from dc_motor_sim.motor import DCMotor, Encoder
 from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, ParameterSpec, SimSettings
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -552,31 +550,14 @@ class MotorSimNode(Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the motor_sim node until SIGINT.
+    """Run the motor_sim node until SIGINT or SIGTERM.
 
     Returns
     -------
     int
-        0 after SIGINT or an external shutdown, 2 if a parameter is invalid.
+        0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
     """
-    rclpy.init(args=args)
-    try:
-        node = MotorSimNode()
-    except (ValueError, ParameterException) as error:
-        print(f'motor_sim: invalid parameter: {error}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
-        return 0
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('motor_sim', MotorSimNode, args)
 
 
 if __name__ == '__main__':

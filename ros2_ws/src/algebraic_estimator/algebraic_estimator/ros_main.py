@@ -1,0 +1,95 @@
+"""The ``main()`` of a node executable: start, spin until SIGINT or SIGTERM, stop cleanly.
+
+Shared by the three packages' executables (``adaptive_pd`` and ``dc_motor_sim`` depend on
+this package already), so that every node stops the same way::
+
+    def main(args=None):
+        return run_node('controller', ControllerNode, args)
+
+Why not ``rclpy.spin(node)`` with rclpy's own signal handler: that handler shuts the context
+down at once, in the middle of whatever callback is running. A publisher then raises
+``RCLError: publisher's context is invalid``, or the executor raises a ``RuntimeError`` while
+taking a message, and the process exits with a traceback and status 1 instead of 0 (both
+were seen in CI when SIGINT hit a node in the middle of a lock-step run). Here the signal only
+sets a flag; the executor finishes the callback it is in, and the node is destroyed and the
+context shut down after spinning has stopped.
+
+Exit status: 0 after SIGINT, SIGTERM or an external shutdown; 2 if a parameter is invalid (the
+message names it, on stderr).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from types import FrameType
+from typing import Callable, List, Optional
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+# Longest time [s] between a signal and the end of spinning: the executor's wait is bounded so
+# that the flag set by the signal handler is seen (a Python handler runs only when the wait
+# returns to the interpreter).
+STOP_POLL_PERIOD = 0.1
+
+EXIT_OK = 0
+EXIT_INVALID_PARAMETER = 2
+
+
+def run_node(name: str, make_node: Callable[[], Node],
+             args: Optional[List[str]] = None) -> int:
+    """Create the node with ``make_node()`` and spin it on a single-threaded executor.
+
+    Parameters
+    ----------
+    name
+        Executable name, used to prefix the message of an invalid parameter.
+    make_node
+        Builds the node; may raise ``ValueError`` or ``ParameterException`` for an invalid
+        parameter.
+    args
+        Command-line arguments for ``rclpy.init`` (``sys.argv`` if None).
+
+    Returns
+    -------
+    int
+        The exit status (see the module docstring).
+    """
+    stop_signals: List[int] = []
+
+    def request_stop(signum: int, frame: Optional[FrameType]) -> None:
+        stop_signals.append(signum)
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            return _spin(name, make_node, stop_signals)
+        finally:
+            rclpy.try_shutdown()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _spin(name: str, make_node: Callable[[], Node], stop_signals: List[int]) -> int:
+    try:
+        node = make_node()
+    except (ValueError, ParameterException) as error:
+        print(f'{name}: invalid parameter: {error}', file=sys.stderr)
+        return EXIT_INVALID_PARAMETER
+    executor = SingleThreadedExecutor()
+    try:
+        executor.add_node(node)
+        while not stop_signals and rclpy.ok():
+            executor.spin_once(timeout_sec=STOP_POLL_PERIOD)
+    except ExternalShutdownException:
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    return EXIT_OK
