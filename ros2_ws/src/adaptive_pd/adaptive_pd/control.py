@@ -439,7 +439,10 @@ class AdaptivePD:
     of the motion, and the printed minus sign, taken literally, would double the friction.
     The hard sign is replaced by the continuous :math:`\sigma` (the bands trade chattering
     against a steady-state error of about ``command_band / kp``, see
-    :class:`AdaptivePDParameters`).
+    :class:`AdaptivePDParameters`). An estimator that identifies a constant offset c
+    (:math:`\ddot\theta + B\dot\theta + \mu\,\mathrm{sign}(\dot\theta) + c = A V`, a real
+    drive's constant force) gives it as the estimate's ``c``; the compensation then adds the
+    constant :math:`c/A` as well, latched with the gains.
 
     **Invalid inputs.** ``update`` never raises for bad values and always returns a finite
     voltage within +-voltage_limit: a non-finite ``t`` or position, a non-finite reference,
@@ -517,6 +520,7 @@ class AdaptivePD:
         self._model_A, self._model_B, self._model_mu = (
             self._parameters.A0, self._parameters.B0, 0.0)
         self._compensation_scale = 0.0
+        self._offset_voltage = 0.0
         self._switch_count = 0
         self._reason = (
             f'initial gains from A0, B0: A0 = {self._parameters.A0:g}, '
@@ -597,7 +601,7 @@ class AdaptivePD:
         if compensation_on:
             velocity_band, command_band = self._bands(estimate, kv)
             compensation_voltage = self._compensation_scale * compensation_sign(
-                velocity, pd_voltage, velocity_band, command_band)
+                velocity, pd_voltage, velocity_band, command_band) + self._offset_voltage
         unsaturated = pd_voltage + compensation_voltage
         if math.isnan(unsaturated):
             return self._hold(t, 'command is NaN (overflow of the PD terms)')
@@ -658,11 +662,17 @@ class AdaptivePD:
                 'fallback: ' if self._fall_back() else 'refused identified gains: ') + text
             return velocity
         if not self._switched:
-            self._switch(fields[0][1], fields[1][1], fields[2][1])
+            offset = float(getattr(estimate, 'c', 0.0))
+            self._switch(fields[0][1], fields[1][1], fields[2][1],
+                         offset if math.isfinite(offset) else 0.0)
         return velocity
 
-    def _switch(self, A: float, B: float, mu: float) -> None:
-        """Latch gains and compensation from an identified A, B, mu, or record a refusal."""
+    def _switch(self, A: float, B: float, mu: float, offset: float = 0.0) -> None:
+        """Latch gains and compensation from an identified A, B, mu, or record a refusal.
+
+        ``offset`` is the estimator's constant friction offset c (rad/s^2, 0 unless it
+        identifies one): the compensation adds c/A to cancel it.
+        """
         try:
             kp, kv = pole_placement_gains(self._parameters.a, A, B)
         except ValueError as error:
@@ -679,6 +689,7 @@ class AdaptivePD:
         self._kp, self._kv = kp, kv
         self._model_A, self._model_B, self._model_mu = A, B, model_mu
         self._compensation_scale = scale
+        self._offset_voltage = offset / A
         self._switch_count += 1
         clipped = ' (mu < 0 clipped to 0)' if mu < 0.0 else ''
         self._reason = (
@@ -694,6 +705,7 @@ class AdaptivePD:
         self._model_A, self._model_B, self._model_mu = (
             self._parameters.A0, self._parameters.B0, 0.0)
         self._compensation_scale = 0.0
+        self._offset_voltage = 0.0
         return True
 
     def _with_mode(self, state: ControllerState) -> ControllerState:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import collections
 from dataclasses import dataclass
+import gc
 import math
 import sys
 import time
@@ -139,6 +140,9 @@ class EstimateSample:
         Estimated position noise [rad]; NaN when missing.
     velocity_std : float
         Predicted deviation of ``velocity`` [rad/s]; NaN when missing.
+    c : float
+        Constant friction offset [rad/s^2]; 0 when missing (an estimator without an offset
+        model), and a non-finite one is taken as 0 by the law.
 
     Notes
     -----
@@ -157,6 +161,7 @@ class EstimateSample:
     ready: bool
     noise_std: float = math.nan
     velocity_std: float = math.nan
+    c: float = 0.0
 
 
 def estimate_from_message(msg: JointState) -> EstimateSample:
@@ -184,7 +189,7 @@ def estimate_from_message(msg: JointState) -> EstimateSample:
         acceleration=values.get('acceleration', math.nan),
         ready=math.isfinite(ready) and ready >= 0.5,
         noise_std=values.get('noise_std', math.nan),
-        velocity_std=values.get('velocity_std', math.nan))
+        velocity_std=values.get('velocity_std', math.nan), c=values.get('c', 0.0))
 
 
 def _descriptor(spec: ParameterSpec, default: object) -> ParameterDescriptor:
@@ -620,7 +625,20 @@ def main(args: Optional[List[str]] = None) -> int:
     int
         0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
     """
-    return run_node('controller', ControllerNode, args)
+    return run_node('controller', _frozen_after_start, args)
+
+
+def _frozen_after_start() -> ControllerNode:
+    """Build the node, then take what is alive out of the garbage collector's reach.
+
+    A full collection of this process (about 40 000 objects of rclpy, numpy and the message
+    types) stalls the executor 7-10 ms or more in the middle of a sample; ``gc.freeze()``
+    leaves only the loop's young garbage to collect (as ``dc_motor_sim.node``).
+    """
+    node = ControllerNode()
+    gc.collect()
+    gc.freeze()
+    return node
 
 
 if __name__ == '__main__':

@@ -658,3 +658,29 @@ def test_bands_widen_to_three_noise_deviations() -> None:
     controller.update(2.0, 1.2 - error, NoisyEstimate(velocity=0.0, noise_std=noise,
                                                       velocity_std=velocity_std))
     assert_allclose(controller.state.compensation_voltage, 0.5 * MU_TRUE / A_TRUE, rtol=1e-9)
+
+
+def test_a_friction_offset_is_compensated_with_the_gains() -> None:
+    """An estimate with an offset c adds c/A to the compensation, latched at the switch."""
+    @dataclass
+    class WithOffset:
+        A: float = 61.13
+        B: float = 15.15
+        mu: float = 34.74
+        velocity: float = 1.0
+        acceleration: float = 0.0
+        ready: bool = True
+        c: float = 6.0
+
+    law = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    law.update(0.0, 0.0, WithOffset())
+    state = law.state
+    assert state.switched and state.compensation_on
+    assert state.compensation_voltage == pytest.approx((34.74 + 6.0) / 61.13, rel=1e-12)
+    # Moving backwards the Coulomb part turns, the offset does not.
+    law.update(0.001, 0.0, WithOffset(velocity=-1.0, c=float('nan')))
+    assert law.state.compensation_voltage == pytest.approx((-34.74 + 6.0) / 61.13, rel=1e-12)
+    # Without an offset (an estimator that does not identify one) nothing changes.
+    plain = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    plain.update(0.0, 0.0, WithOffset(c=0.0))
+    assert plain.state.compensation_voltage == pytest.approx(34.74 / 61.13, rel=1e-12)

@@ -4,9 +4,10 @@ Pure numpy; the ROS node in ``node.py`` only converts messages. One call of
 :meth:`AlgebraicEstimator.update` per sample, at a cost that does not depend on how long the
 estimator has run.
 
-The model is the paper's eq. (4) with Coulomb friction,
+The model is the paper's eq. (4) with Coulomb friction, and optionally a constant offset c
+(``friction_offset``: a real drive's gravity, cable or preload force),
 
-    theta'' + B theta' + mu sign(theta') = A V,
+    theta'' + B theta' + mu sign(theta') + c = A V,
 
 theta in rad (or whatever unit the position has: nothing here assumes radians), V in V.
 """
@@ -19,13 +20,15 @@ from typing import Any, Deque, Dict, Optional, Tuple
 import numpy as np
 
 from .identifier import (
-    gamma_from_terms, IdentifierSolution, ParameterIdentifier, solve_normal, WindowInformation)
+    gamma_from_moments, gamma_moments, IdentifierSolution, ParameterIdentifier, solve_normal,
+    WindowInformation)
 from .kernels import FloatArray
 from .numerical import NumericalDifferentiator
 from .states import model_free_states, StateObserver
 
 STATE_METHODS = ('algebraic', 'numerical')
 INITIAL_STATE_MODELS = ('model-free', 'A0B0')
+MISFIT_POLICIES = ('reject', 'scale')
 #: Readiness: the rows' misfit may be at most this many times the noise variance (per degree
 #: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted.
 CHI2_READY = 9.0
@@ -113,6 +116,21 @@ class EstimatorSettings:
         out-of-order sample and is dropped, s.
     viscous_scale : float
         Floor of |B| when its deviation is made relative, 1/s (a motor with B = 0 is legal).
+    friction_offset : bool
+        Also identify a constant offset c (rad/s^2) besides the Coulomb friction: the model
+        becomes theta'' + B theta' + mu sign(theta') + c = A V. Each window of one direction
+        of motion gives its constant friction Gamma = mu sign + c; mu and c are separated once
+        both directions have been seen (c is 0 until then).
+    misfit_policy : str
+        What a window whose rows disagree by more than the position noise explains means.
+        'reject' (a simulated or well-modelled motor): something the model does not hold, a
+        reversal the slope missed or a changed motor; such a window is not used (beyond 9
+        times the noise variance) or restarted (beyond 100 times). 'scale' (a real motor, whose
+        unmodelled dynamics exceed the encoder noise by orders of magnitude): every window is
+        used, and the predicted deviations are scaled by the square root of the pooled misfit,
+        the ordinary least-squares estimate of the error variance; a changed motor is not
+        detected (restart identification instead), and once ready the reported estimate is the
+        pooled one of all windows so far whenever that is confident.
 
     """
 
@@ -135,6 +153,8 @@ class EstimatorSettings:
     noise_floor: float = 1e-9
     time_restart_threshold: float = 0.01
     viscous_scale: float = 0.1
+    friction_offset: bool = False
+    misfit_policy: str = 'reject'
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
@@ -159,6 +179,11 @@ class EstimatorSettings:
         if self.initial_state_model not in INITIAL_STATE_MODELS:
             raise ValueError(f'initial_state_model must be one of {INITIAL_STATE_MODELS}, '
                              f'got {self.initial_state_model!r}')
+        if self.misfit_policy not in MISFIT_POLICIES:
+            raise ValueError(f'misfit_policy must be one of {MISFIT_POLICIES}, '
+                             f'got {self.misfit_policy!r}')
+        if not isinstance(self.friction_offset, bool):
+            raise ValueError(f'friction_offset must be a bool, got {self.friction_offset!r}')
         if self.state_method not in STATE_METHODS:
             raise ValueError(
                 f'state_method must be one of {STATE_METHODS}, got {self.state_method!r}')
@@ -190,6 +215,9 @@ class Estimate:
     A, B, mu : float
         Gain rad/(s^2 V), viscous coefficient 1/s, Coulomb coefficient rad/s^2. Once ready,
         the identified values; before, the current window's running values (or A0, B0, 0).
+    c : float
+        Constant offset of the friction, rad/s^2 (0 unless ``friction_offset``, and until
+        both directions of motion have been seen).
     velocity, acceleration : float
         Estimated states at t, rad/s and rad/s^2 (from the left: the acceleration under the
         voltage held over the interval that ends at t).
@@ -226,6 +254,33 @@ class Estimate:
     status: str
     accepted: bool = True
     velocity_std: float = UNKNOWN_STD
+    c: float = 0.0
+
+
+@dataclass(frozen=True)
+class DirectionEstimates:
+    """Direction-dependent friction: one B and one Coulomb level per direction of motion.
+
+    From the same windows as the estimate, with A shared: theta'' + B_pos theta' + mu_pos = A V
+    while theta' > 0 and theta'' + B_neg theta' - mu_neg = A V while theta' < 0 (an offset c is
+    not separable from asymmetric Coulomb levels; it is inside mu_pos and mu_neg).
+
+    Attributes
+    ----------
+    A : float
+        Gain, rad/(s^2 V).
+    B_pos, B_neg : float
+        Viscous coefficient moving forward and backward, 1/s.
+    mu_pos, mu_neg : float
+        Constant friction moving forward and backward, rad/s^2 (both > 0 for a dissipative
+        friction).
+    """
+
+    A: float
+    B_pos: float
+    B_neg: float
+    mu_pos: float
+    mu_neg: float
 
 
 @dataclass(frozen=True)
@@ -235,6 +290,7 @@ class _Published:
     A: float
     B: float
     mu: float
+    c: float
     var: float
     A_std: float
     B_std: float
@@ -328,11 +384,19 @@ class AlgebraicEstimator:
         self._window_solution: Optional[IdentifierSolution] = None
         # rad/s: disagreement of the window filters with the positions near standstill.
         self._model_doubt = 0.0
-        self._archive_normal: FloatArray = np.zeros((2, 2))
-        self._archive_moment: FloatArray = np.zeros(2)
-        self._archive_duration = 0.0
-        self._archive_mu = 0.0
-        self._archive_mu_weight = 0.0
+        # Factor of the position noise in the predicted deviations (misfit_policy 'scale').
+        self._std_scale = 1.0
+        # The information of the closed windows (set by _clear_archive()).
+        self._archive_normal: FloatArray
+        self._archive_moment: FloatArray
+        self._archive_duration: float
+        self._archive_chi2: float
+        self._archive_dof: int
+        self._archive_sign_normal: FloatArray
+        self._archive_sign_moment: FloatArray
+        self._archive_gamma: FloatArray
+        self._archive_gamma_weight: FloatArray
+        self._clear_archive()
         self._reset_counters()
         self.reset()
 
@@ -380,15 +444,17 @@ class AlgebraicEstimator:
         """End the current identification window; keep its information if ``archive``."""
         if archive and self._window_info is not None and self._window_ok:
             info = self._window_info
+            k = _direction_index(self._window_sign)
             self._archive_normal = self._archive_normal + info.normal
             self._archive_moment = self._archive_moment + info.moment
             self._archive_duration += info.duration
-            if self._solution is not None:
-                gamma, var = gamma_from_terms(info.gamma_terms, self._solution.A,
-                                              self._solution.B)
-                if var > 0.0 and math.isfinite(gamma):
-                    self._archive_mu += gamma * self._window_sign / var
-                    self._archive_mu_weight += 1.0 / var
+            self._archive_chi2 += info.chi2
+            self._archive_dof += info.dof
+            self._archive_sign_normal[k] += info.normal
+            self._archive_sign_moment[k] += info.moment
+            moments, weight = gamma_moments(info.gamma_terms, self._current_viscous())
+            self._archive_gamma[k] += moments
+            self._archive_gamma_weight[k] += weight
         if self._window_sign != 0:
             self.counters['windows'] += 1
         self._window_sign = 0
@@ -402,8 +468,15 @@ class AlgebraicEstimator:
         self._archive_normal = np.zeros((2, 2))
         self._archive_moment = np.zeros(2)
         self._archive_duration = 0.0
-        self._archive_mu = 0.0
-        self._archive_mu_weight = 0.0
+        self._archive_chi2 = 0.0
+        self._archive_dof = 0
+        # Per direction of motion (index 0 forward, 1 backward): the normal equations, and
+        # the pooled friction terms of gamma_moments with their weights.
+        self._archive_sign_normal = np.zeros((2, 2, 2))
+        self._archive_sign_moment = np.zeros((2, 2))
+        self._archive_gamma = np.zeros((2, 7))
+        self._archive_gamma_weight = np.zeros(2)
+        self._std_scale = 1.0
         self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)
         self._solution = None
 
@@ -514,6 +587,13 @@ class AlgebraicEstimator:
             return self._solution.A
         return self._model[0]
 
+    def _current_viscous(self) -> float:
+        if self._published is not None:
+            return self._published.B
+        if self._solution is not None:
+            return self._solution.B
+        return self._model[1]
+
     def noise_std(self) -> float:
         """Return the position noise used for the predicted deviations, rad."""
         std = self._noise.std
@@ -555,6 +635,20 @@ class AlgebraicEstimator:
             direction = 1
         elif slope < -threshold:
             direction = -1
+        if direction != 0 and s.misfit_policy == 'scale':
+            # The friction changes sign at a reversal, so the deceleration before it differs
+            # from the acceleration after it: the centered slope keeps the old sign for a few
+            # samples past the reversal (about mu D h / 2 of speed), and those samples would
+            # put a reversal inside the window. Under 'reject' the window's misfit shows it
+            # and the window is dropped; under 'scale' nothing would, so each half of the
+            # stencil must agree: the later half has turned as soon as the reversal is at or
+            # before the center, the earlier half only once it is behind. (Not under 'reject':
+            # with noise, the halves' slopes disagree often at low speed in closed loop, and
+            # the noisy paper scenario then switches later.)
+            later, _ = self._slope(center, min(count - 1, center + d))
+            earlier, _ = self._slope(max(0, center - d), center)
+            if later * direction <= 0.0 or earlier * direction <= 0.0:
+                direction = 0
         theta, volt, _, measured = self._recent[center]
         if not measured:
             # A predicted (bridged) sample: identify from measurements only.
@@ -586,7 +680,9 @@ class AlgebraicEstimator:
             return
         misfit_noise = max(noise, MISFIT_FLOOR)
         misfit = info.chi2 / (info.dof * misfit_noise ** 2) if info.dof > 0 else 0.0
-        if misfit > MODEL_VIOLATION and info.duration >= s.min_identification_time:
+        scale = s.misfit_policy == 'scale'
+        if (not scale and misfit > MODEL_VIOLATION
+                and info.duration >= s.min_identification_time):
             # The window holds something the model does not (a reversal the slope missed, a
             # change of the motor): everything it would say from now on is biased, and so
             # is its information. Drop it.
@@ -594,7 +690,7 @@ class AlgebraicEstimator:
             self._close_window(archive=False)
             return
         self._window_info = info
-        self._window_ok = misfit <= CHI2_READY
+        self._window_ok = scale or misfit <= CHI2_READY
         self._window_solution = info.solve()
         combined = solve_normal(self._archive_normal + info.normal,
                                 self._archive_moment + info.moment, info.chi2, info.dof,
@@ -603,17 +699,90 @@ class AlgebraicEstimator:
             return
         self._solution = combined
         self._history.append((combined.A, combined.B))
-        self._judge(combined, misfit, noise)
+        if scale:
+            # The pooled misfit per degree of freedom estimates the error variance of the
+            # rows (model error and noise together), in units of the noise variance.
+            dof = self._archive_dof + info.dof
+            pooled = (self._archive_chi2 + info.chi2) / (dof * misfit_noise ** 2) \
+                if dof > 0 else 1.0
+            self._std_scale = math.sqrt(max(pooled, 1.0))
+            own_noise = noise * math.sqrt(max(misfit, 1.0))
+            self._judge(combined, 0.0, noise * self._std_scale, own_noise)
+        else:
+            self._judge(combined, misfit, noise, noise)
 
-    def _mu(self, sol: IdentifierSolution) -> float:
-        """Coulomb coefficient: inverse-variance mean over the windows (eq. 41 averaged)."""
-        total, weight = self._archive_mu, self._archive_mu_weight
-        if self._window_info is not None and self._window_sign != 0:
-            gamma, var = gamma_from_terms(self._window_info.gamma_terms, sol.A, sol.B)
-            if var > 0.0 and math.isfinite(gamma):
-                total += gamma * self._window_sign / var
-                weight += 1.0 / var
-        return max(total / weight, 0.0) if weight > 0.0 else 0.0
+    def _pooled_gamma(self) -> Tuple[FloatArray, FloatArray]:
+        """Friction terms and weights per direction, closed windows and the current one."""
+        moments = self._archive_gamma.copy()
+        weights = self._archive_gamma_weight.copy()
+        if self._window_info is not None and self._window_sign != 0 and self._window_ok:
+            k = _direction_index(self._window_sign)
+            extra, weight = gamma_moments(self._window_info.gamma_terms, self._current_viscous())
+            moments[k] += extra
+            weights[k] += weight
+        return moments, weights
+
+    def _friction(self, sol: IdentifierSolution) -> Tuple[float, float]:
+        """(mu, c): inverse-variance means of each window's friction (eq. 41 averaged).
+
+        Each window of one direction s gives Gamma = mu s + c. Without an offset, mu is the
+        weighted mean of s Gamma over all windows; with one, mu and c are half the difference
+        and half the sum of the two directions' means, once both are seen (c = 0 before).
+        """
+        moments, weights = self._pooled_gamma()
+        means = [gamma_from_moments(moments[k], weights[k], sol.A, sol.B)
+                 if weights[k] > 0.0 else math.nan for k in (0, 1)]
+        forward, backward = means
+        both = weights[0] > 0.0 and weights[1] > 0.0
+        if both and self._settings.friction_offset:
+            mu, offset = 0.5 * (forward - backward), 0.5 * (forward + backward)
+        elif both:
+            mu = (weights[0] * forward - weights[1] * backward) / (weights[0] + weights[1])
+            offset = 0.0
+        elif weights[0] > 0.0:
+            mu, offset = forward, 0.0
+        elif weights[1] > 0.0:
+            mu, offset = -backward, 0.0
+        else:
+            return 0.0, 0.0
+        if not (math.isfinite(mu) and math.isfinite(offset)):
+            return 0.0, 0.0
+        return max(mu, 0.0), offset
+
+    def direction_estimates(self) -> Optional[DirectionEstimates]:
+        """Return A with one B and one Coulomb level per direction, from the windows so far.
+
+        None until both directions have been identified from (see :class:`DirectionEstimates`).
+        A real drive's friction is often asymmetric; the symmetric model's B and mu are then
+        compromises between the two directions, and this says by how much they differ.
+        """
+        normal = self._archive_sign_normal.copy()
+        moment = self._archive_sign_moment.copy()
+        info = self._window_info
+        if info is not None and self._window_sign != 0 and self._window_ok:
+            k = _direction_index(self._window_sign)
+            normal[k] += info.normal
+            moment[k] += info.moment
+        moments, weights = self._pooled_gamma()
+        if not (weights[0] > 0.0 and weights[1] > 0.0):
+            return None
+        # Unknowns (A, B_pos, B_neg): each direction's rows see A and its own B.
+        joint = np.zeros((3, 3))
+        rhs = np.zeros(3)
+        for k in (0, 1):
+            index = [0, 1 + k]
+            joint[np.ix_(index, index)] += normal[k]
+            rhs[index] += moment[k]
+        try:
+            a_val, b_pos, b_neg = (float(x) for x in np.linalg.solve(joint, rhs))
+        except np.linalg.LinAlgError:
+            return None
+        mu_pos = gamma_from_moments(moments[0], weights[0], a_val, b_pos)
+        mu_neg = -gamma_from_moments(moments[1], weights[1], a_val, b_neg)
+        values = (a_val, b_pos, b_neg, mu_pos, mu_neg)
+        if not all(math.isfinite(v) for v in values):
+            return None
+        return DirectionEstimates(*values)
 
     def _relative_std(self, sol: IdentifierSolution,
                       noise: float) -> Tuple[float, float, float, float]:
@@ -624,8 +793,13 @@ class AlgebraicEstimator:
         rel_b = b_std / max(abs(sol.B), s.viscous_scale)
         return a_std, b_std, rel_a, rel_b
 
-    def _judge(self, sol: IdentifierSolution, misfit: float, noise: float) -> None:
-        """Readiness, latching of the best estimate, and detection of a changed motor."""
+    def _judge(self, sol: IdentifierSolution, misfit: float, noise: float,
+               own_noise: float) -> None:
+        """Readiness, latching of the best estimate, and detection of a changed motor.
+
+        ``noise`` scales the combined solution's deviations, ``own_noise`` the current
+        window's (they differ under misfit_policy 'scale', where each is its own misfit).
+        """
         s = self._settings
         a_std, b_std, rel_a, rel_b = self._relative_std(sol, noise)
         confident = (sol.A * s.A0 > 0.0 and sol.duration >= s.min_identification_time
@@ -633,10 +807,14 @@ class AlgebraicEstimator:
                      and misfit <= CHI2_READY and self._consistent(sol))
         pub = self._published
         own = self._window_solution
-        if pub is not None and own is not None and own.A * s.A0 > 0.0:
+        # Under misfit_policy 'scale' a window that disagrees with the others is model error
+        # as much as a change (a real drive's friction differs between the directions by far
+        # more than the noise): no change detection, every window is pooled.
+        detect = s.misfit_policy == 'reject'
+        if detect and pub is not None and own is not None and own.A * s.A0 > 0.0:
             # A change of the motor shows in the current window alone, once it is confident
             # by itself; the combined estimate would average it away.
-            own_a, own_b, own_ra, own_rb = self._relative_std(own, noise)
+            own_a, own_b, own_ra, own_rb = self._relative_std(own, own_noise)
             if own_ra <= s.ready_rel_std and own_rb <= s.ready_rel_std and misfit <= CHI2_READY:
                 if self._differs(pub, own.A, own.B, own_a, own_b):
                     self._change_count += 1
@@ -646,10 +824,17 @@ class AlgebraicEstimator:
                 self._change_count = 0
         if not confident:
             return
-        candidate = _Published(A=sol.A, B=sol.B, mu=self._mu(sol), var=rel_a ** 2 + rel_b ** 2,
+        mu, offset = self._friction(sol)
+        candidate = _Published(A=sol.A, B=sol.B, mu=mu, c=offset, var=rel_a ** 2 + rel_b ** 2,
                                A_std=a_std, B_std=b_std, duration=sol.duration)
         if pub is None:
             self._publish(candidate)
+        elif not detect:
+            # misfit_policy 'scale': the deviation follows the pooled model error rather than
+            # the amount of data; the longer pooled identification is the better one.
+            if candidate.duration > pub.duration:
+                self._published = candidate
+                self._observer.set_model(candidate.A, candidate.B)
         elif candidate.var < pub.var and not self._differs(pub, sol.A, sol.B, a_std, b_std):
             self._published = candidate
             self._observer.set_model(candidate.A, candidate.B)
@@ -698,44 +883,45 @@ class AlgebraicEstimator:
         sol = self._solution
         noise = self.noise_std()
         if pub is not None:
-            a_val, b_val, mu = pub.A, pub.B, pub.mu
+            a_val, b_val, mu, offset = pub.A, pub.B, pub.mu, pub.c
             a_std, b_std, duration = pub.A_std, pub.B_std, pub.duration
             status = 'ready'
         elif sol is not None:
             a_val, b_val = sol.A, sol.B
-            mu = self._mu(sol)
+            mu, offset = self._friction(sol)
             finite_noise = math.isfinite(noise)
-            a_std = noise * math.sqrt(max(sol.cov_unit[0, 0], 0.0)) if finite_noise \
+            scaled = noise * self._std_scale
+            a_std = scaled * math.sqrt(max(sol.cov_unit[0, 0], 0.0)) if finite_noise \
                 else math.nan
-            b_std = noise * math.sqrt(max(sol.cov_unit[1, 1], 0.0)) if finite_noise \
+            b_std = scaled * math.sqrt(max(sol.cov_unit[1, 1], 0.0)) if finite_noise \
                 else math.nan
             duration = sol.duration
             status = 'identifying'
         else:
             a_val, b_val = self._model
-            mu = 0.0
+            mu, offset = 0.0, 0.0
             a_std = b_std = math.nan
             duration = 0.0
             status = 'identifying' if self._window_sign else 'waiting for motion'
-        velocity, acceleration, gain = self._states(voltage, mu if pub is not None else None,
-                                                    noise)
+        velocity, acceleration, gain = self._states(
+            voltage, (mu, offset) if pub is not None else None, noise)
         velocity_std = noise * gain if math.isfinite(noise * gain) else UNKNOWN_STD
         velocity_std = max(velocity_std, self._model_doubt)
         a_std = a_std if math.isfinite(a_std) else UNKNOWN_STD
         b_std = b_std if math.isfinite(b_std) else UNKNOWN_STD
-        values = (a_val, b_val, mu, velocity, acceleration)
+        values = (a_val, b_val, mu, offset, velocity, acceleration)
         if not all(math.isfinite(v) for v in values):
             # Never report a non-finite number: fall back to the model and zero states.
             a_val, b_val = self._model
-            mu, velocity, acceleration = 0.0, 0.0, 0.0
+            mu, offset, velocity, acceleration = 0.0, 0.0, 0.0, 0.0
             status = 'numerical failure'
         return Estimate(t=t, A=a_val, B=b_val, mu=mu, velocity=velocity,
                         acceleration=acceleration, ready=pub is not None, A_std=a_std,
                         B_std=b_std, noise_std=noise if math.isfinite(noise) else 0.0,
                         identification_time=duration, status=status,
-                        velocity_std=velocity_std)
+                        velocity_std=velocity_std, c=offset)
 
-    def _states(self, voltage: float, mu: Optional[float],
+    def _states(self, voltage: float, friction: Optional[Tuple[float, float]],
                 noise: float) -> Tuple[float, float, float]:
         """Velocity, acceleration and the velocity's noise gain (1/s) at the newest sample."""
         s = self._settings
@@ -756,8 +942,8 @@ class AlgebraicEstimator:
         velocity, acceleration, _ = states
         gain = self._observer.noise_gain(limit)
         self._model_doubt = 0.0
-        if mu is not None and math.isfinite(noise):
-            slope = self._rest_slope(voltage, mu, noise)
+        if friction is not None and math.isfinite(noise):
+            slope = self._rest_slope(voltage, friction, noise)
             if slope is not None:
                 if slope[0]:
                     return 0.0, 0.0, gain
@@ -767,11 +953,11 @@ class AlgebraicEstimator:
                 self._model_doubt = abs(velocity - slope[1])
         return velocity, acceleration, gain
 
-    def _rest_slope(self, voltage: float, mu: float,
+    def _rest_slope(self, voltage: float, friction: Tuple[float, float],
                     noise: float) -> Optional[Tuple[bool, float]]:
         """Return (stuck, slope rad/s) where the motor may be at rest, else None.
 
-        Standstill (paper, eq. 40): the motor cannot move while |A V| <= mu, nor by more than
+        Standstill (paper, eq. 40): the motor cannot move while |A V - c| <= mu, nor by more than
         the noise shows while |A V| is barely above mu (the Coulomb compensation at rest holds
         the voltage right there: a margin of ``STANDSTILL_MARGIN``). Whether it does is read
         from the positions alone, the slope of the last ``sign_window`` + 1 samples against
@@ -779,7 +965,8 @@ class AlgebraicEstimator:
         friction follows the voltage, so they would report a motion whenever the voltage
         changes at rest, and the compensation would follow that motion's sign.
         """
-        if abs(self._model[0] * voltage) > mu * (1.0 + STANDSTILL_MARGIN):
+        mu, offset = friction
+        if abs(self._model[0] * voltage - offset) > mu * (1.0 + STANDSTILL_MARGIN):
             return None
         count = min(len(self._recent), self._settings.sign_window + 1)
         if count < 3:
@@ -787,3 +974,8 @@ class AlgebraicEstimator:
         newest = len(self._recent) - 1
         slope, gain = self._slope(newest - count + 1, newest)
         return abs(slope) <= max(self._settings.speed_threshold, 4.0 * noise * gain), slope
+
+
+def _direction_index(sign: int) -> int:
+    """Index of a direction of motion in the per-direction archives: 0 forward, 1 backward."""
+    return 0 if sign > 0 else 1

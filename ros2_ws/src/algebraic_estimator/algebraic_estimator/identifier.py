@@ -360,6 +360,36 @@ def gamma_from_terms(terms: Tuple[float, ...], a_val: float,
     return float(gamma), float(max(var, 0.0))
 
 
+def gamma_moments(terms: Tuple[float, ...], b_val: float) -> Tuple[FloatArray, float]:
+    """Return a window's friction terms for an inverse-variance mean of Gamma over windows.
+
+    Gamma of one window is linear in its terms for given A and B (:func:`gamma_from_terms`),
+    so the weighted mean over windows, sum(Gamma_w / var_w) / sum(1 / var_w), is the same
+    formula applied to the sums of terms_w / (int w_w var_w): the windows can be pooled once
+    and their mean evaluated later at any A, B (:func:`gamma_from_moments`). The variance is
+    taken at ``b_val``.
+
+    Returns
+    -------
+    (moments, weight)
+        The 7 scaled terms and 1 / var_w; zeros and 0.0 when the variance is not positive.
+    """
+    w_v, d1_t, d1_c2, d1_c3, d2_t, d2_c2, d2_c3, int_w, g11, g12, g22 = terms
+    var = (b_val * b_val * g11 - 2.0 * b_val * g12 + g22) / int_w ** 2
+    if not (var > 0.0 and np.isfinite(var)):
+        return np.zeros(7), 0.0
+    linear = np.array([w_v, d1_t, d1_c2, d1_c3, d2_t, d2_c2, d2_c3])
+    return linear / (int_w * var), 1.0 / var
+
+
+def gamma_from_moments(moments: FloatArray, weight: float, a_val: float, b_val: float) -> float:
+    """Inverse-variance mean of Gamma (rad/s^2) over the windows pooled in ``moments``."""
+    w_v, d1_t, d1_c2, d1_c3, d2_t, d2_c2, d2_c3 = (float(m) for m in moments)
+    m_d1 = d1_t + a_val * (d1_c2 - b_val * d1_c3)
+    m_d2 = d2_t + a_val * (d2_c2 - b_val * d2_c3)
+    return float((a_val * w_v + b_val * m_d1 - m_d2) / weight)
+
+
 @dataclass(frozen=True)
 class WindowInformation:
     """The normal equations of one window, per unit variance of white position noise.

@@ -24,6 +24,7 @@ position beyond ``max_abs_position`` is no position: it reaches the core as a mi
 from __future__ import annotations
 
 from dataclasses import dataclass, Field, fields, replace
+import gc
 import inspect
 import math
 import sys
@@ -67,11 +68,12 @@ DIAGNOSTICS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 #: Channels of ~/estimate, in order (name[i] labels position[i]); ready as 1.0 / 0.0.
-#: Units: rad/(s^2 V), 1/s, rad/s^2, rad/s, rad/s^2, -, rad/(s^2 V), 1/s, rad, rad/s.
-#: ``velocity_std`` (the predicted deviation of ``velocity``) is read by the controller.
+#: Units: rad/(s^2 V), 1/s, rad/s^2, rad/s, rad/s^2, -, rad/(s^2 V), 1/s, rad, rad/s, rad/s^2.
+#: ``velocity_std`` (the predicted deviation of ``velocity``) is read by the controller; ``c``
+#: is the friction offset (0 unless the ``friction_offset`` setting is on).
 ESTIMATE_CHANNELS = (
     'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'A_std', 'B_std', 'noise_std',
-    'velocity_std')
+    'velocity_std', 'c')
 _DIAGNOSTICS_PERIOD = 1.0  # s, wall
 # Largest max_abs_position [rad]: the identifier's normal equations hold squares of weighted
 # sums of positions, which overflow above about 1e154 rad.
@@ -103,6 +105,8 @@ _FIELD_SPECS: Dict[str, Tuple[str, Optional[Tuple[float, float]], str]] = {
     'noise_floor': ('rad', (0.0, _INF), '> 0'),
     'time_restart_threshold': ('s', (0.0, _INF), '> 0'),
     'viscous_scale': ('1/s', (0.0, _INF), '> 0'),
+    'friction_offset': ('', None, 'true or false'),
+    'misfit_policy': ('', None, "one of 'reject', 'scale'"),
 }
 
 
@@ -179,8 +183,8 @@ def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
     Returns
     -------
     tuple of float
-        A, B, mu, velocity, acceleration, ready (1.0 / 0.0), A_std, B_std, noise_std and
-        velocity_std, as floats; a deviation that is not finite (or that the core does not
+        A, B, mu, velocity, acceleration, ready (1.0 / 0.0), A_std, B_std, noise_std,
+        velocity_std and c, as floats; a deviation that is not finite (or that the core does not
         give) is the core's ``UNKNOWN_STD``.
     """
     def std(value: float) -> float:
@@ -189,7 +193,8 @@ def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
     return (float(estimate.A), float(estimate.B), float(estimate.mu),
             float(estimate.velocity), float(estimate.acceleration),
             1.0 if estimate.ready else 0.0, std(estimate.A_std), std(estimate.B_std),
-            float(estimate.noise_std), std(getattr(estimate, 'velocity_std', UNKNOWN_STD)))
+            float(estimate.noise_std), std(getattr(estimate, 'velocity_std', UNKNOWN_STD)),
+            float(getattr(estimate, 'c', 0.0)))
 
 
 def _quiet_publisher() -> PublisherEventCallbacks:
@@ -632,6 +637,7 @@ class EstimatorNode(Node):
             'A': number('A'),
             'B': number('B'),
             'mu': number('mu'),
+            'c': number('c'),
             'noise_std': number('noise_std'),
             'identification_time': number('identification_time'),
             'last_rejection': self._estimator.last_rejection,
@@ -654,7 +660,20 @@ def main(args: Optional[List[str]] = None) -> int:
     int
         0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
     """
-    return run_node('estimator', EstimatorNode, args)
+    return run_node('estimator', _frozen_after_start, args)
+
+
+def _frozen_after_start() -> EstimatorNode:
+    """Build the node, then take what is alive out of the garbage collector's reach.
+
+    A full collection of this process (about 40 000 objects of rclpy, numpy and the message
+    types) stalls the executor 7-10 ms or more in the middle of a sample; ``gc.freeze()``
+    leaves only the loop's young garbage to collect (as ``dc_motor_sim.node``).
+    """
+    node = EstimatorNode()
+    gc.collect()
+    gc.freeze()
+    return node
 
 
 if __name__ == '__main__':

@@ -270,7 +270,8 @@ def test_one_read_only_parameter_per_settings_field_with_unit_and_range(
         assert descriptor.read_only, name
         assert descriptor.description and descriptor.additional_constraints, name
         assert node.get_parameter(name).value == getattr(EstimatorSettings(), name)
-        if isinstance(default, (int, float)):  # a unit and a range for every number
+        if isinstance(default, (int, float)) and not isinstance(default, bool):
+            # a unit and a range for every number
             assert descriptor.description.endswith(']'), name
             assert descriptor.floating_point_range or descriptor.integer_range, name
     assert '[s]' in descriptors['sample_time'].description

@@ -1,0 +1,136 @@
+"""What a real drive needs from the estimator: an offset, asymmetric friction, model error.
+
+An offset force, friction that differs between the directions, and a model that does not
+explain the data to the encoder's noise.
+
+Noise-free data are exact solutions of the model (``dc_motor_sim.DCMotor`` integrates each
+sample exactly), so the identities hold to rounding and quadrature error.
+"""
+
+import math
+from typing import Callable, List, Tuple
+
+from algebraic_estimator import AlgebraicEstimator
+from algebraic_estimator.estimator import DirectionEstimates
+from dc_motor_sim import DCMotor, MotorParameters
+import numpy as np
+import pytest
+
+H = 1e-3
+PAPER = MotorParameters()
+
+
+def back_and_forth(t: float) -> float:
+    """Return an exciting input that reverses the paper's motor every 0.3 s, V (within 9 V)."""
+    sign = 1.0 if int(t / 0.3) % 2 == 0 else -1.0
+    return sign * (6.0 + 3.0 * math.sin(30.0 * t))
+
+
+def simulate(law: Callable[[float], float], samples: int, offset: float = 0.0,
+             viscous: Tuple[float, float] = (PAPER.B, PAPER.B),
+             lag: float = 0.0) -> List[Tuple[float, float, float]]:
+    """Return (t, position, recorded voltage) of the paper's motor with a real drive's faults.
+
+    ``offset`` c adds a constant force: the motor is driven by V - c / A, which is exact for
+    theta'' + B theta' + mu sign(theta') + c = A V. ``viscous`` is B while moving forward
+    and backward (switched at the sample after the velocity changes sign). ``lag`` is the time
+    constant of a first-order lag between the recorded and the applied voltage, s: dynamics
+    that the model does not have.
+    """
+    motor = DCMotor(PAPER)
+    samples_out = [(0.0, 0.0, 0.0)]
+    applied = 0.0
+    for k in range(1, samples + 1):
+        command = law((k - 1) * H)
+        if lag > 0.0:
+            applied += (command - applied) * (1.0 - math.exp(-H / lag))
+        else:
+            applied = command
+        b_now = viscous[0] if motor.velocity >= 0.0 else viscous[1]
+        if b_now != motor.params.B:
+            motor.set_parameters(MotorParameters(A=PAPER.A, B=b_now, mu=PAPER.mu))
+        driven = motor.step(applied - offset / PAPER.A, H)
+        assert driven == applied - offset / PAPER.A, 'the amplifier saturated'
+        samples_out.append((k * H, motor.position, command))
+    return samples_out
+
+
+def run(estimator: AlgebraicEstimator, data: List[Tuple[float, float, float]]) -> List:
+    return [estimator.update(t, p, v) for t, p, v in data]
+
+
+def test_offset_and_coulomb_friction_are_separated_once_both_directions_are_seen() -> None:
+    offset = 6.0
+    data = simulate(back_and_forth, 1500, offset=offset)
+    with_offset = run(AlgebraicEstimator(sample_time=H, friction_offset=True), data)
+    without = run(AlgebraicEstimator(sample_time=H), data)
+    # Before the first reversal only mu + c is seen; it is reported as mu, with c = 0.
+    first = with_offset[250]
+    assert first.ready and first.c == 0.0
+    assert first.mu == pytest.approx(PAPER.mu + offset, rel=1e-4)
+    final = with_offset[-1]
+    assert final.ready
+    assert final.A == pytest.approx(PAPER.A, rel=1e-6)
+    assert final.B == pytest.approx(PAPER.B, rel=1e-6)
+    assert final.mu == pytest.approx(PAPER.mu, rel=1e-4)
+    assert final.c == pytest.approx(offset, rel=1e-3)
+    # Without the offset in the model, A and B are the same (each window eliminates its
+    # constant friction) but mu is a compromise and c is never reported.
+    assert all(e.c == 0.0 for e in without)
+    assert without[-1].A == pytest.approx(PAPER.A, rel=1e-6)
+    assert abs(without[-1].mu - PAPER.mu) > 0.5
+
+
+def test_direction_estimates_equal_the_symmetric_model_on_a_symmetric_motor() -> None:
+    estimator = AlgebraicEstimator(sample_time=H)
+    assert estimator.direction_estimates() is None
+    data = simulate(back_and_forth, 1000)
+    run(estimator, data[:250])
+    assert estimator.direction_estimates() is None  # one direction only so far
+    run(estimator, data[250:])
+    directions = estimator.direction_estimates()
+    assert isinstance(directions, DirectionEstimates)
+    np.testing.assert_allclose(
+        [directions.A, directions.B_pos, directions.B_neg, directions.mu_pos,
+         directions.mu_neg], [PAPER.A, PAPER.B, PAPER.B, PAPER.mu, PAPER.mu], rtol=1e-5)
+
+
+def test_direction_estimates_recover_asymmetric_viscous_friction() -> None:
+    viscous = (12.0, 18.0)
+    data = simulate(back_and_forth, 1500, viscous=viscous)
+    # misfit_policy 'scale': under 'reject' the second direction is a changed motor.
+    estimator = AlgebraicEstimator(sample_time=H, misfit_policy='scale')
+    run(estimator, data)
+    directions = estimator.direction_estimates()
+    assert directions is not None
+    np.testing.assert_allclose(
+        [directions.A, directions.B_pos, directions.B_neg, directions.mu_pos,
+         directions.mu_neg], [PAPER.A, *viscous, PAPER.mu, PAPER.mu], rtol=1e-4)
+
+
+def test_scale_policy_identifies_what_the_reject_policy_refuses() -> None:
+    # A 0.5 ms lag between command and voltage: invisible to the model, and far above the
+    # zero noise, so that the 'reject' policy restarts window after window.
+    data = simulate(back_and_forth, 1500, lag=0.0005)
+    reject = AlgebraicEstimator(sample_time=H)
+    scale = AlgebraicEstimator(sample_time=H, misfit_policy='scale', ready_rel_std=0.01)
+    run(reject, data)
+    final = run(scale, data)[-1]
+    assert reject.counters['model_violations'] > 10
+    assert scale.counters['model_violations'] == 0
+    assert final.ready
+    # The lag biases the estimates (by 0.2 % and 0.8 % here); the deviation scaled by the
+    # misfit is no longer the zero noise's but that of the model error. It is a random-error
+    # estimate and understates a bias (here by about six): a lower bound, not a guarantee.
+    for value, truth, std in ((final.A, PAPER.A, final.A_std), (final.B, PAPER.B, final.B_std)):
+        assert abs(value / truth - 1.0) < 0.02
+        assert 1e-4 * truth < std < abs(value - truth)
+
+
+@pytest.mark.parametrize('policy', ['reject', 'scale'])
+def test_noise_free_data_are_identified_exactly_under_either_policy(policy: str) -> None:
+    data = simulate(back_and_forth, 700)
+    final = run(AlgebraicEstimator(sample_time=H, misfit_policy=policy), data)[-1]
+    assert final.ready
+    np.testing.assert_allclose([final.A, final.B, final.mu], [PAPER.A, PAPER.B, PAPER.mu],
+                               rtol=1e-5)
