@@ -28,6 +28,10 @@ __all__ = [
     'pole_placement_gains',
 ]
 
+#: A predicted velocity deviation this large or larger means "unknown", rad/s (the estimator
+#: reports 1e9 then): the velocity gain is 0, and kp is not lowered with it.
+UNKNOWN_VELOCITY_STD = 1e6
+
 ReferenceLike = Callable[[float], tuple[float, float]]
 """A position reference: ``t`` in s -> ``(theta*, theta*')`` in rad and rad/s."""
 
@@ -214,6 +218,10 @@ class AdaptivePDParameters:
         the velocity estimate puts at most this much noise on the command:
         ``kv = min(kv0, velocity_noise_budget / velocity_std)``, V; >= 0, 0 disables the
         limit (the paper's kv0 always). Default 0.5 V. See Notes.
+    kp_budget_power : float
+        When the budget lowers kv below kv0, kp is lowered with it:
+        ``kp = kp0 (kv / kv0) ** kp_budget_power``; >= 0, 0 keeps kp0 (the paper's). Default
+        0.5. See Notes.
 
     Raises
     ------
@@ -242,6 +250,19 @@ class AdaptivePDParameters:
     damps the loop enough where it is not (kv = 0.5 / 0.5 = 1 V s/rad gives the true loop a
     damping of about 0.5), until the identified gains take over.
 
+    A damping of 0.5 still overshoots: with kp0 alone the noisy loop (1e-3 rad) passed the
+    0.2 rad offset, reversed and stuck for 50 ms before the reference moved on, and every
+    reversal or stop closes an identification window (the rows assume one friction sign), so
+    the information of the start was lost. Lowering kp with kv (``kp_budget_power`` 0.5:
+    kp falls like the square root of the kv cut, which keeps the true loop's damping about
+    constant, since it goes as A kv / sqrt(A kp)) makes the approach monotonic: on 30 noise
+    seeds the motor then followed the reference in one window from about 0.01 s, and the
+    switch came on every seed (median 0.64 s, worst 0.76 s, with ``ready_rel_std`` 0.0035),
+    where kp0 alone never switched within 1 s on 10 of 30. Where the velocity is known well
+    (noise-free data) kv is not cut and neither is kp. While the velocity is not known at all
+    (its deviation is infinite or the estimator's 'unknown' 1e9) kv is 0 and kp stays kp0, so
+    that the first samples move the motor as the paper's loop does.
+
     Bands, for the paper's motor with a = 10 (kp = 1.64 V/rad, kv = 0.079 V s/rad,
     mu/A = 0.568 V). With stiction the motor at rest stays stuck while :math:`|A V| \le \mu`;
     inside the command band the compensation is only :math:`(\mu/A)\, V_{pd}/V_b`, so the
@@ -262,6 +283,7 @@ class AdaptivePDParameters:
     velocity_band: float = 0.001
     command_band: float = 1e-5
     velocity_noise_budget: float = 0.5
+    kp_budget_power: float = 0.5
 
     def __post_init__(self) -> None:
         """Validate every parameter (see the class docstring)."""
@@ -283,6 +305,7 @@ class AdaptivePDParameters:
         _check_finite('command_band', self.command_band, 'V', 0.0, strict=False)
         _check_finite('velocity_noise_budget', self.velocity_noise_budget, 'V', 0.0,
                       strict=False)
+        _check_finite('kp_budget_power', self.kp_budget_power, '-', 0.0, strict=False)
 
     @property
     def initial_gains(self) -> tuple[float, float]:
@@ -464,11 +487,12 @@ class AdaptivePD:
         velocity_band: float = 0.001,
         command_band: float = 1e-5,
         velocity_noise_budget: float = 0.5,
+        kp_budget_power: float = 0.5,
     ) -> None:
         self._parameters = AdaptivePDParameters(
             a=a, A0=A0, B0=B0, voltage_limit=voltage_limit, compensation=compensation,
             velocity_band=velocity_band, command_band=command_band,
-            velocity_noise_budget=velocity_noise_budget)
+            velocity_noise_budget=velocity_noise_budget, kp_budget_power=kp_budget_power)
         self._reference: ReferenceLike = (
             reference if reference is not None else BezierReference())
         self._kp0, self._kv0 = self._parameters.initial_gains
@@ -496,7 +520,8 @@ class AdaptivePD:
             a=parameters.a, A0=parameters.A0, B0=parameters.B0, reference=reference,
             voltage_limit=parameters.voltage_limit, compensation=parameters.compensation,
             velocity_band=parameters.velocity_band, command_band=parameters.command_band,
-            velocity_noise_budget=parameters.velocity_noise_budget)
+            velocity_noise_budget=parameters.velocity_noise_budget,
+            kp_budget_power=parameters.kp_budget_power)
 
     @property
     def parameters(self) -> AdaptivePDParameters:
@@ -586,7 +611,7 @@ class AdaptivePD:
 
         velocity = self._process_estimate(estimate)
         error = reference_position - position
-        kv = self._kv
+        kp, kv = self._kp, self._kv
         budget = self._parameters.velocity_noise_budget
         if not self._switched and budget > 0.0:
             velocity_std = float(getattr(estimate, 'velocity_std', 0.0)) if estimate is not None \
@@ -595,7 +620,9 @@ class AdaptivePD:
                 velocity_std = math.inf
             if velocity_std * kv > budget:
                 kv = budget / velocity_std
-        pd_voltage = self._kp * error + kv * (reference_velocity - velocity)
+                if velocity_std < UNKNOWN_VELOCITY_STD:
+                    kp = self._kp0 * (kv / self._kv0) ** self._parameters.kp_budget_power
+        pd_voltage = kp * error + kv * (reference_velocity - velocity)
         compensation_on = self._switched and self._parameters.compensation
         compensation_voltage = 0.0
         if compensation_on:
@@ -616,8 +643,8 @@ class AdaptivePD:
             switch_count=self._switch_count, reason=self._reason,
             voltage_unsaturated=unsaturated, voltage=voltage,
             saturated=abs(unsaturated) > limit, held=False, hold_reason=''))
-        # The velocity gain actually used (the noise budget may lower it before the switch).
-        self._state = replace(self._state, kv=kv)
+        # The gains actually used (the noise budget may lower them before the switch).
+        self._state = replace(self._state, kp=kp, kv=kv)
         return voltage
 
     def _bands(self, estimate: Optional[EstimateLike], kv: float) -> tuple[float, float]:

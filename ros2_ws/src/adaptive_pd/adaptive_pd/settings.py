@@ -59,8 +59,8 @@ class ControllerSettings:
     law : AdaptivePDParameters
         One ROS parameter per field, of the same name: ``a`` [1/s], ``A0`` [rad/(V s^2)],
         ``B0`` [1/s], ``voltage_limit`` [V], ``compensation``, ``velocity_band`` [rad/s],
-        ``command_band`` [V], ``velocity_noise_budget`` [V]. The paper's values by default
-        (a = 10 1/s, A0 = B0 = 1).
+        ``command_band`` [V], ``velocity_noise_budget`` [V], ``kp_budget_power``. The paper's
+        values by default (a = 10 1/s, A0 = B0 = 1).
     reference : BezierReference
         ROS parameters ``reference.start`` [rad], ``reference.end`` [rad],
         ``reference.start_time`` [s], ``reference.duration`` [s]. The paper's move from
@@ -241,6 +241,9 @@ _LAW_SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in (
                   'velocity_noise_budget / velocity_std so that the noise of the velocity '
                   'estimate puts at most this much noise on the command [V]; 0 disables the '
                   "limit (the paper's kv0 always).", 0.0, _INF),
+    ParameterSpec('kp_budget_power', 'Before the switch, when the budget lowers kv, kp is '
+                  'lowered with it: kp = kp0 (kv / kv0)^kp_budget_power, so that the loop does '
+                  'not overshoot and reverse [dimensionless]; 0 keeps kp0.', 0.0, _INF),
 )}
 
 

@@ -633,16 +633,24 @@ class NoisyEstimate(FakeEstimate):
     noise_std: float = 0.0
 
 
-@pytest.mark.parametrize(('velocity_std', 'expected_kv'), [
-    (0.0, 19.0), (0.01, 19.0), (0.5, 1.0), (1e9, 0.5e-9)],
+@pytest.mark.parametrize(('velocity_std', 'expected_kv', 'expected_kp'), [
+    (0.0, 19.0, 100.0), (0.01, 19.0, 100.0), (0.5, 1.0, 100.0 * math.sqrt(1.0 / 19.0)),
+    (1e9, 0.5e-9, 100.0)],
     ids=['exact', 'small-noise', 'paper-noise', 'unknown'])
 def test_velocity_noise_budget_limits_the_initial_velocity_gain(
-        velocity_std: float, expected_kv: float) -> None:
+        velocity_std: float, expected_kv: float, expected_kp: float) -> None:
+    # kp0 = 100 V/rad, kv0 = 19 V s/rad; a cut of kv lowers kp by its square root
+    # (kp_budget_power 0.5), except while the velocity is unknown.
     controller = AdaptivePD(reference=constant_reference(0.01, 0.5))
     estimate = NoisyEstimate(ready=False, velocity=0.2, velocity_std=velocity_std)
     voltage = controller.update(0.0, 0.0, estimate)
     assert_allclose(controller.state.kv, expected_kv, rtol=1e-12)
-    assert_allclose(voltage, 100.0 * 0.01 + expected_kv * (0.5 - 0.2), rtol=1e-12)
+    assert_allclose(controller.state.kp, expected_kp, rtol=1e-12)
+    assert_allclose(voltage, expected_kp * 0.01 + expected_kv * (0.5 - 0.2), rtol=1e-12)
+    # kp_budget_power 0 is the paper's kp0 whatever the cut of kv.
+    plain = AdaptivePD(reference=constant_reference(0.01, 0.5), kp_budget_power=0.0)
+    plain.update(0.0, 0.0, estimate)
+    assert plain.state.kp == 100.0
     # Once switched, the identified gains are used as designed, whatever the noise.
     controller.update(0.001, 0.0, NoisyEstimate(velocity_std=velocity_std))
     assert (controller.state.kp, controller.state.kv) == kp_kv()

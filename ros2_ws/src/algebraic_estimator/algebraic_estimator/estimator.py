@@ -88,7 +88,9 @@ class EstimatorSettings:
         stop is known before the samples around it are integrated.
     ready_rel_std : float
         Readiness: the predicted standard deviations of A and B, relative to their values,
-        must both be below this (dimensionless). 0.0025 puts 2 % at eight standard deviations.
+        must both be below this (dimensionless). 0.0035 puts 2 % at 5.7 standard deviations
+        (0.0025 switched the noisy closed loop later and on fewer seeds; README, "What has
+        been measured").
     consistency_window : int
         Readiness: the estimates of the last this many samples must agree, samples.
     consistency_tol : float
@@ -142,7 +144,7 @@ class EstimatorSettings:
     state_window: float = 0.05
     initial_state_window: float = 0.04
     sign_window: int = 10
-    ready_rel_std: float = 0.0025
+    ready_rel_std: float = 0.0035
     consistency_window: int = 10
     consistency_tol: float = 0.002
     min_identification_time: float = 0.004
