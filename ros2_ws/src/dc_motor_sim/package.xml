@@ -19,9 +19,9 @@
   <exec_depend>adaptive_pd</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-scipy</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-yaml</test_depend>
 

@@ -31,6 +31,7 @@ setup(
             'motor_sim = dc_motor_sim.node:main',
             'bringup = dc_motor_sim.bringup:main',
             'review = dc_motor_sim.review:main',
+            'player = dc_motor_sim.player:main',
         ],
     },
 )

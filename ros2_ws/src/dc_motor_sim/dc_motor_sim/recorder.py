@@ -52,8 +52,8 @@ from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.store import Typestore
 
 __all__ = [
-    'GRAPH_TOPICS', 'STORAGES', 'BagMessage', 'Recorder', 'TopicSpec', 'main',
-    'read_partial_bag', 'reindex']
+    'GRAPH_TOPICS', 'STORAGES', 'TYPESTORE', 'BagMessage', 'Recorder', 'TopicSpec', 'bag_qos',
+    'main', 'read_partial_bag', 'reindex']
 
 #: Storage plugins by their ``ros2 bag record -s`` name.
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
@@ -68,7 +68,7 @@ _SIM_TIME_MARGIN_NS = _NS_PER_S
 _GATE_PERIOD = 0.01
 _DISCOVERY_PERIOD = 0.2
 _FLUSH_PERIOD = 0.5
-_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
 def _quiet_subscription() -> SubscriptionEventCallbacks:
@@ -161,7 +161,7 @@ def _qos_time(duration_ns: int) -> QosTime:
     return QosTime(*divmod(int(duration_ns), _NS_PER_S))
 
 
-def _bag_qos(profile: QoSProfile, spec: Optional[TopicSpec]) -> Qos:
+def bag_qos(profile: QoSProfile, spec: Optional[TopicSpec]) -> Qos:
     """Convert the offered QoS of one publisher to what rosbag2 writes in the metadata.
 
     Discovery does not carry the history (DDS does not announce it): it comes back UNKNOWN
@@ -294,13 +294,13 @@ class Recorder(Node):
             return
         try:
             message_class = _message_class(msgtype)
-            _TYPESTORE.hash_rihs01(msgtype)
+            TYPESTORE.hash_rihs01(msgtype)
         except Exception as error:  # noqa: B902 - any unknown type is skipped the same way
             self._skipped.add(name)
             self.get_logger().warning(f'not recording {name} ({msgtype}): {error}')
             return
         topic = _Topic(name=name, msgtype=msgtype, spec=spec,
-                       leading_stamp=_has_leading_stamp(_TYPESTORE, msgtype))
+                       leading_stamp=_has_leading_stamp(TYPESTORE, msgtype))
         self._topics[name] = topic
         topic.subscription = self.create_subscription(
             message_class, name, lambda data, topic=topic: self._on_message(topic, data),
@@ -378,13 +378,13 @@ class Recorder(Node):
             # No publisher known (a topic that never published): the graph's profile.
             durability = (DurabilityPolicy.TRANSIENT_LOCAL if topic.spec.latched
                           else DurabilityPolicy.VOLATILE)
-            return [_bag_qos(QoSProfile(depth=topic.spec.depth, durability=durability,
-                                        reliability=ReliabilityPolicy.RELIABLE), topic.spec)]
-        return [_bag_qos(info.qos_profile, topic.spec) for info in infos]
+            return [bag_qos(QoSProfile(depth=topic.spec.depth, durability=durability,
+                                       reliability=ReliabilityPolicy.RELIABLE), topic.spec)]
+        return [bag_qos(info.qos_profile, topic.spec) for info in infos]
 
     def _add_connection(self, writer: Writer, topic: _Topic) -> Any:
         return writer.add_connection(
-            topic.name, topic.msgtype, typestore=_TYPESTORE, serialization_format='cdr',
+            topic.name, topic.msgtype, typestore=TYPESTORE, serialization_format='cdr',
             offered_qos_profiles=self._offered_qos(topic))
 
     def flush(self) -> None:
@@ -624,7 +624,7 @@ def reindex(bag: 'str | os.PathLike[str]') -> Dict[str, int]:
         connections = {}
         for name, msgtype, qos in topics:
             connections[name] = writer.add_connection(
-                name, msgtype, typestore=_TYPESTORE, offered_qos_profiles=qos)
+                name, msgtype, typestore=TYPESTORE, offered_qos_profiles=qos)
             counts[name] = 0
         for message in messages:
             writer.write(connections[message.topic], message.timestamp, message.data)
