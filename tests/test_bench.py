@@ -36,3 +36,18 @@ def test_bench_quick_writes_tables_and_json(tmp_path: Path,
         assert 'from' in run['states']
     assert raw['targets']
     assert raw['cost']['t_1s_us'] > 0.0
+
+
+def test_emps_bench_quick_writes_the_table_and_json(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(ROOT / 'scripts'))
+    import emps_bench
+    if not (emps_bench.DEFAULT_DATA / 'DATA_EMPS.mat').exists():
+        pytest.skip(f'the EMPS recordings are not in {emps_bench.DEFAULT_DATA}')
+    assert emps_bench.main(['--quick', '--out', str(tmp_path)]) == 0
+    raw = json.loads((tmp_path / 'emps.json').read_text())
+    assert set(raw['files']) == {'DATA_EMPS'}
+    final = raw['files']['DATA_EMPS']['final']
+    assert set(final) >= {'A', 'B', 'mu', 'c'}
+    assert raw['published']['A'] == pytest.approx(35.150652 / 95.1089)
+    assert (tmp_path / 'DATA_EMPS' / 'identification.json').exists()
