@@ -3,7 +3,9 @@
 Run with ``./scripts/bench`` (``--quick`` for a smoke run of a few seconds). Writes ``--out``
 (default ``out/bench``): ``bench.md`` with the tables and ``bench.json`` with every raw
 figure. No benchmark is a test; the test suite only checks that ``--quick`` runs and writes
-both files.
+both files. ``--sections`` chooses the suites: ``estimator`` (below) and ``graph`` (the node
+graph's loop rate, real-time latency and scale: :mod:`graph_bench`); the full run has both,
+``--quick`` only the estimator unless ``--sections`` says otherwise.
 
 Data sets, at 1 kHz, on the paper's motor (A = 61.13, B = 15.15, mu = 34.74) and two others
 ('slow' A = 12, B = 3, mu = 4; 'fast' A = 250, B = 40, mu = 80), each noise-free, with 1e-3 rad
@@ -119,6 +121,8 @@ class BenchConfig:
     motors: Tuple[str, ...]
     cost_seconds: float
     jobs: int
+    sections: Tuple[str, ...] = ('estimator',)
+    out: str = 'out/bench'
 
 
 @dataclass
@@ -824,21 +828,39 @@ def _states_note() -> str:
             f'best degree of {", ".join(str(o) for o in SAVGOL_ORDERS)} on each run.')
 
 
-#: The benchmark suites, in report order. Each takes the configuration and returns its
-#: sections; graph, latency and scale benchmarks are added here.
-BENCHMARKS: Tuple[Callable[[BenchConfig], List[Section]], ...] = (estimator_benchmarks,)
+def graph_benchmarks(config: BenchConfig) -> List[Section]:
+    """Run the graph's benchmarks (:mod:`graph_bench`): loop rate, real time, scale."""
+    graph_bench = importlib.import_module('graph_bench')
+    result = graph_bench.run_benchmarks(config.quick, Path(config.out))
+    sections = [Section(title, markdown, {}) for title, markdown, _ in result.sections]
+    targets: Dict[str, object] = {}
+    for _, _, figures in result.sections:
+        targets.update(figures)
+    sections[0].raw = {'graph': result.raw, 'graph_targets': targets}
+    return sections
+
+
+#: The benchmark suites by name, in report order. Each takes the configuration and returns
+#: its sections.
+BENCHMARKS: Tuple[Tuple[str, Callable[[BenchConfig], List[Section]]], ...] = (
+    ('estimator', estimator_benchmarks), ('graph', graph_benchmarks))
 
 
 def render(config: BenchConfig, sections: List[Section], elapsed: float) -> str:
     """Return the Markdown report."""
-    lines = [
-        f'# Estimator benchmark ({"quick" if config.quick else "full"})',
-        '',
-        f'1 kHz, {config.duration:g} s per run, motors {", ".join(config.motors)}, open loop '
-        f'V = 5 + 2 sin(20 t) V and the closed loop; {config.seeds} noise seeds. Machine: '
-        f'{platform.machine()}, {platform.python_implementation()} {platform.python_version()}'
-        f', numpy {np.__version__}; {elapsed:.0f} s with {config.jobs} job(s).',
-    ]
+    machine = (f'Machine: {platform.machine()}, {platform.python_implementation()} '
+               f'{platform.python_version()}, numpy {np.__version__}; {elapsed:.0f} s with '
+               f'{config.jobs} job(s).')
+    if 'estimator' not in config.sections:
+        lines = [f'# Graph benchmark ({"quick" if config.quick else "full"})', '', machine]
+    else:
+        lines = [
+            f'# Estimator benchmark ({"quick" if config.quick else "full"})',
+            '',
+            f'1 kHz, {config.duration:g} s per run, motors {", ".join(config.motors)}, open '
+            f'loop V = 5 + 2 sin(20 t) V and the closed loop; {config.seeds} noise seeds. '
+            + machine,
+        ]
     for section in sections:
         lines += ['', f'## {section.title}', ''] + section.markdown
     return '\n'.join(lines)
@@ -850,23 +872,34 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--out', default='out/bench', help='output folder')
     parser.add_argument('--jobs', type=int, default=None,
                         help='worker processes for the data sets (default 1 quick, 2 full)')
+    parser.add_argument('--sections', default=None,
+                        help='comma-separated suites: estimator, graph (default both; '
+                        'estimator only with --quick)')
     args = parser.parse_args(argv)
+    names = [name for name, _ in BENCHMARKS]
+    sections = (tuple(args.sections.split(',')) if args.sections
+                else ('estimator',) if args.quick else tuple(names))
+    unknown = [name for name in sections if name not in names]
+    if unknown:
+        parser.error(f'unknown section(s) {", ".join(unknown)}: choose from {", ".join(names)}')
     config = BenchConfig(
         quick=args.quick, seeds=2 if args.quick else 10, duration=0.5 if args.quick else 1.2,
         motors=('paper',) if args.quick else tuple(MOTORS),
         cost_seconds=5.0 if args.quick else 600.0,
-        jobs=args.jobs if args.jobs is not None else (1 if args.quick else 2))
+        jobs=args.jobs if args.jobs is not None else (1 if args.quick else 2),
+        sections=sections, out=args.out)
     begin = time.perf_counter()
-    sections: List[Section] = []
-    for bench in BENCHMARKS:
-        sections += bench(config)
-    report = render(config, sections, time.perf_counter() - begin)
+    results: List[Section] = []
+    for name, bench in BENCHMARKS:
+        if name in config.sections:
+            results += bench(config)
+    report = render(config, results, time.perf_counter() - begin)
     print(report)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / 'bench.md').write_text(report + '\n')
     raw: Dict[str, object] = {'config': asdict(config)}
-    for section in sections:
+    for section in results:
         raw.update(section.raw)
     (out / 'bench.json').write_text(json.dumps(raw, indent=1, allow_nan=False))
     print(f'[bench] wrote {out / "bench.md"} and {out / "bench.json"}', file=sys.stderr)

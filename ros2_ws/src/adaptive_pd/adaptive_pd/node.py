@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import collections
 from dataclasses import dataclass
-import gc
 import math
 import sys
 import time
@@ -625,20 +624,7 @@ def main(args: Optional[List[str]] = None) -> int:
     int
         0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
     """
-    return run_node('controller', _frozen_after_start, args)
-
-
-def _frozen_after_start() -> ControllerNode:
-    """Build the node, then take what is alive out of the garbage collector's reach.
-
-    A full collection of this process (about 40 000 objects of rclpy, numpy and the message
-    types) stalls the executor 7-10 ms or more in the middle of a sample; ``gc.freeze()``
-    leaves only the loop's young garbage to collect (as ``dc_motor_sim.node``).
-    """
-    node = ControllerNode()
-    gc.collect()
-    gc.freeze()
-    return node
+    return run_node('controller', ControllerNode, args)
 
 
 if __name__ == '__main__':

@@ -24,7 +24,6 @@ position beyond ``max_abs_position`` is no position: it reaches the core as a mi
 from __future__ import annotations
 
 from dataclasses import dataclass, Field, fields, replace
-import gc
 import inspect
 import math
 import sys
@@ -660,20 +659,7 @@ def main(args: Optional[List[str]] = None) -> int:
     int
         0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
     """
-    return run_node('estimator', _frozen_after_start, args)
-
-
-def _frozen_after_start() -> EstimatorNode:
-    """Build the node, then take what is alive out of the garbage collector's reach.
-
-    A full collection of this process (about 40 000 objects of rclpy, numpy and the message
-    types) stalls the executor 7-10 ms or more in the middle of a sample; ``gc.freeze()``
-    leaves only the loop's young garbage to collect (as ``dc_motor_sim.node``).
-    """
-    node = EstimatorNode()
-    gc.collect()
-    gc.freeze()
-    return node
+    return run_node('estimator', EstimatorNode, args)
 
 
 if __name__ == '__main__':

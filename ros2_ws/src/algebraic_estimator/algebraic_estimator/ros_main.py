@@ -12,7 +12,8 @@ down at once, in the middle of whatever callback is running. A publisher then ra
 taking a message, and the process exits with a traceback and status 1 instead of 0 (both
 were seen in CI when SIGINT hit a node in the middle of a lock-step run). Here the signal only
 sets a flag; the executor finishes the callback it is in, and the node is destroyed and the
-context shut down after spinning has stopped.
+context shut down after spinning has stopped. After start-up the objects alive are frozen out
+of the garbage collector (``gc.freeze``): a full collection would stall a sample by 10 ms.
 
 Exit status: 0 after SIGINT, SIGTERM or an external shutdown; 2 if a parameter is invalid (the
 message names it, on stderr).
@@ -20,6 +21,7 @@ message names it, on stderr).
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 from types import FrameType
@@ -82,6 +84,12 @@ def _spin(name: str, make_node: Callable[[], Node], stop_signals: List[int]) -> 
     except (ValueError, ParameterException) as error:
         print(f'{name}: invalid parameter: {error}', file=sys.stderr)
         return EXIT_INVALID_PARAMETER
+    # A full collection of a node process (rclpy, numpy, the message types: about 40 000
+    # objects) takes 7-10 ms here, and longer inside a running loop; the loop's own garbage is
+    # young and cheap to collect. Freezing what is alive after start-up moves it into the
+    # permanent generation, so that a collection no longer stalls a sample.
+    gc.collect()
+    gc.freeze()
     executor = SingleThreadedExecutor()
     try:
         executor.add_node(node)

@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import asdict, dataclass, field
 import functools
+import gc
 import json
 import math
 import os
@@ -238,8 +239,13 @@ def node_overrides(node_name: str, duration_s: float, realtime: bool,
             values['lockstep.wait_for_subscribers'] = (
                 _LOCKSTEP_SUBSCRIBERS if recorder else _LOCKSTEP_SUBSCRIBERS - 1)
         return values
-    # Stamps of /diagnostics and /rosout on the simulated clock; the laws use the stamps.
-    values = {'use_sim_time': True}
+    # No use_sim_time for the estimator and the controller: their laws use the stamps, and
+    # a node on sim time takes every sample's /clock message too, one more executor wake-up
+    # and callback per sample and node in the hot path (0.26 ms of CPU per sample of the
+    # three processes in lock-step here, a tenth). Their /diagnostics and /rosout are stamped
+    # with the wall clock, as the simulator's are; the recorder files such messages at the
+    # latest /clock.
+    values: Dict[str, Any] = {}
     if node_name == 'controller' and not realtime:
         values['estimate_timeout'] = LOCKSTEP_ESTIMATE_TIMEOUT
     return values
@@ -736,6 +742,11 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
                 if node_plan is not simulator:
                     start(node_plan)
         monitor = _Monitor(recorder, plan, progress, children)
+        # What is alive now (rclpy, the nodes, the recorder) leaves the garbage collector: a
+        # full collection of it stalls the loop by 10 ms and more (see
+        # algebraic_estimator.ros_main.run_node). Undone in the finally clause.
+        gc.collect()
+        gc.freeze()
         deadline = started + timeout_s
         while monitor.result is None and not stop.requested:
             if time.monotonic() > deadline:
@@ -775,6 +786,7 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
             recorder.destroy_node()
         executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown(context=context)
+        gc.unfreeze()
     loop_wall = math.nan
     if monitor is not None and monitor.first_sample_wall is not None:
         assert monitor.last_sample_wall is not None

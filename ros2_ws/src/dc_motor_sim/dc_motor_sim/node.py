@@ -6,8 +6,9 @@ place that steps the motor and publishes a sample.
 
 Topics (relative names; units rad, rad/s, V; every stamp is the sample time t_k):
 
-- publishes ``applied_voltage``, ``ground_truth``, ``/clock``, ``encoder`` (in that order for
-  each sample), ``ground_truth/parameters`` (latched) and ``/diagnostics`` (1 Hz wall time);
+- publishes ``applied_voltage``, ``encoder``, ``ground_truth``, ``/clock`` (in that order for
+  each sample: the two that the estimator and the controller wait for first),
+  ``ground_truth/parameters`` (latched) and ``/diagnostics`` (1 Hz wall time);
 - subscribes ``voltage_command`` (effort[0] in V, stamp = the encoder sample it answers).
 """
 
@@ -17,7 +18,7 @@ import collections
 import math
 import sys
 import time
-from typing import Any, Deque, List, Optional, Sequence
+from typing import Any, Counter, Deque, List, Optional, Sequence
 
 from algebraic_estimator.ros_main import run_node
 from builtin_interfaces.msg import Time as TimeMsg
@@ -70,6 +71,9 @@ _RESEND_CHECKS_PER_PERIOD = 5
 _PUBLISH_TIME_RING = 256
 # Latencies [ns] kept for one diagnostics window (1 s of 1 kHz, with a margin).
 _LATENCY_WINDOW = 10000
+# Bin width [ns] of the histogram of every latency since the start (the run's percentiles):
+# 10 us, a tenth of the finest figure worth reporting at 1 kHz; bounded memory in a long run.
+_LATENCY_BIN_NS = 10_000
 _NS_PER_S = 1_000_000_000
 _PARAMETER_NAMES = ('A', 'B', 'mu', 'voltage_limit')
 
@@ -102,6 +106,17 @@ def _percentile(ordered: Sequence[int], fraction: float) -> int:
     return ordered[rank - 1]
 
 
+def _histogram_percentile(histogram: Counter[int], total: int, fraction: float) -> int:
+    """Nearest-rank percentile [ns] of a latency histogram: the upper edge of its bin."""
+    rank = max(1, math.ceil(fraction * total))
+    seen = 0
+    for index in sorted(histogram):
+        seen += histogram[index]
+        if seen >= rank:
+            return (index + 1) * _LATENCY_BIN_NS
+    raise ValueError('empty histogram')
+
+
 def _quiet_publisher() -> PublisherEventCallbacks:
     """Return event callbacks without rclpy's default QoS-event handler for a publisher.
 
@@ -124,6 +139,9 @@ class _Counters:
         self.missed_deadlines = 0
         self.command_timeouts = 0
         self.resends = 0
+        # Real time: samples whose first command came before the sample's deadline (the
+        # tick of the next sample); the others had theirs late or never.
+        self.answered_in_time = 0
 
     def problems(self) -> dict[str, int]:
         """Counters whose increase deserves a warning."""
@@ -191,6 +209,14 @@ class MotorSimNode(Node):
         self._timed_out = False
         self._publish_ns = [0] * _PUBLISH_TIME_RING
         self._latencies_ns: Deque[int] = collections.deque(maxlen=_LATENCY_WINDOW)
+        # Every latency since the start, in bins of _LATENCY_BIN_NS, and the largest [ns].
+        self._latency_histogram: Counter[int] = collections.Counter()
+        self._latency_max_ns = 0
+        # Per sample index modulo _PUBLISH_TIME_RING: the index of the latest sample that had a
+        # command (-1: none), so that only the first answer of a sample counts as in time.
+        self._answered = [-1] * _PUBLISH_TIME_RING
+        self._latest_step_ns = 0  # monotonic time [ns] of the latest sample's publish
+        self._first_answered: Optional[int] = None  # k of the first sample with a command
         self._sample_messages: List[object] = []
         self._counters = _Counters()
         self._reported_problems = self._counters.problems()
@@ -300,8 +326,13 @@ class MotorSimNode(Node):
                 self._lockstep and answered != self._sample):
             counters.commands_stale += 1
             return
+        slot = answered % _PUBLISH_TIME_RING
+        first = self._answered[slot] != answered
         if self._sample - answered < _PUBLISH_TIME_RING:
-            self._latencies_ns.append(now_ns - self._publish_ns[answered % _PUBLISH_TIME_RING])
+            self._record_latency(now_ns - self._publish_ns[slot])
+            self._answered[slot] = answered
+            if self._first_answered is None:
+                self._first_answered = answered
         voltage, valid = self._command_voltage(msg.effort)
         if self._lockstep:
             self._advance(voltage)
@@ -309,9 +340,18 @@ class MotorSimNode(Node):
         due_ns = self._start_ns + (answered + 1) * self._period_ns
         if now_ns > due_ns:
             counters.late_commands += 1
+        elif first:
+            counters.answered_in_time += 1
         if valid:
             self._last_command_ns = now_ns
             self._timed_out = False
+
+    def _record_latency(self, latency_ns: int) -> None:
+        """Keep a sample-to-command latency [ns] for the window and for the whole run."""
+        self._latencies_ns.append(latency_ns)
+        self._latency_histogram[latency_ns // _LATENCY_BIN_NS] += 1
+        if latency_ns > self._latency_max_ns:
+            self._latency_max_ns = latency_ns
 
     def _command_voltage(self, effort: Sequence[float]) -> tuple[float, bool]:
         """Voltage to hold for a command: clamped if valid, else the last valid one [V]."""
@@ -350,7 +390,7 @@ class MotorSimNode(Node):
             self._finish()
 
     def _publish_sample(self) -> None:
-        """Publish sample k: applied_voltage, ground_truth, /clock, then encoder."""
+        """Publish sample k: applied_voltage, encoder, then ground_truth and /clock."""
         stamp = _time_msg(self._sample * self._period_ns)
         joint = [self._settings.joint_name]
         applied = JointState(name=joint, effort=[self._applied_voltage])
@@ -364,16 +404,22 @@ class MotorSimNode(Node):
         self._sample_messages = [applied, truth, ClockMsg(clock=stamp), encoder]
         now_ns = time.monotonic_ns()
         self._publish_ns[self._sample % _PUBLISH_TIME_RING] = now_ns
+        self._latest_step_ns = now_ns
         self._publish_cached_sample(now_ns)
 
     def _publish_cached_sample(self, now_ns: int) -> None:
-        """(Re)publish the messages of the current sample, unchanged."""
+        """(Re)publish the messages of the current sample, unchanged.
+
+        The two halves of the sample that the estimator pairs, and that the controller's
+        answer waits for, go first; the review-only ground truth and the clock after them
+        (each publish to a subscriber of another process costs 0.05-0.2 ms here).
+        """
         applied, truth, clock, encoder = self._sample_messages
         self._applied_publisher.publish(applied)
+        self._encoder_publisher.publish(encoder)
         self._truth_publisher.publish(truth)
         if self._clock_publisher is not None:
             self._clock_publisher.publish(clock)
-        self._encoder_publisher.publish(encoder)
         self._last_publish_ns = now_ns
 
     def _start(self, now_ns: int) -> None:
@@ -430,10 +476,17 @@ class MotorSimNode(Node):
         command held, and counts each sample that was not stepped at its own tick as a missed
         deadline. The command timeout is checked at the deadline of each step, so a late timer
         does not change which samples get 0 V.
+
+        The first call also restarts the loop timer, so that its ticks fall just after the
+        deadlines (start + k * sample_time plus the wake-up delay) instead of at the phase of
+        the node's construction: with that phase a tick that woke a little earlier than the
+        first one found nothing due, and the next tick stepped two samples at once, one of
+        them a whole period late (half the samples at 1 kHz here).
         """
         if self._finished:
             return
         if not self._started:
+            self._loop_timer.reset()
             self._start(now_ns)
             return
         due = (now_ns - self._start_ns) // self._period_ns
@@ -484,7 +537,14 @@ class MotorSimNode(Node):
         self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        """Publish one DiagnosticStatus with the counters and the latency of the window."""
+        """Publish one DiagnosticStatus with the counters and the latency.
+
+        ``latency_*``: sample-to-command latency over the window since the previous report;
+        ``run_latency_*``: over the whole run (10 us bins; p99 is the upper edge of its bin).
+        ``answered_in_time`` (real time): samples whose command came before the next sample
+        was due, counted from ``first_answered_sample`` on; ``loop_wall_time``: monotonic
+        seconds from sample 0 to the latest sample (``sample / loop_wall_time`` is the rate).
+        """
         counters = self._counters
         settings = self._settings
         problems = counters.problems()
@@ -520,6 +580,20 @@ class MotorSimNode(Node):
         else:
             latency = dict.fromkeys(
                 ('latency_median_ms', 'latency_p99_ms', 'latency_max_ms'), 'nan')
+        total = sum(self._latency_histogram.values())
+        if total:
+            latency.update({
+                'run_latency_median_ms':
+                    f'{_histogram_percentile(self._latency_histogram, total, 0.5) / 1e6:.3f}',
+                'run_latency_p99_ms':
+                    f'{_histogram_percentile(self._latency_histogram, total, 0.99) / 1e6:.3f}',
+                'run_latency_max_ms': f'{self._latency_max_ns / 1e6:.3f}',
+            })
+        else:
+            latency.update(dict.fromkeys(
+                ('run_latency_median_ms', 'run_latency_p99_ms', 'run_latency_max_ms'), 'nan'))
+        loop_wall_s = ((self._latest_step_ns - self._start_ns) / _NS_PER_S
+                       if self._started else 0.0)
         values = {
             'mode': settings.mode,
             'sample': str(self._sample),
@@ -533,7 +607,12 @@ class MotorSimNode(Node):
             'missed_deadlines': str(counters.missed_deadlines),
             'command_timeouts': str(counters.command_timeouts),
             'resends': str(counters.resends),
+            'answered_in_time': str(counters.answered_in_time),
+            'first_answered_sample': str(
+                -1 if self._first_answered is None else self._first_answered),
+            'loop_wall_time': repr(loop_wall_s),
             'latency_samples': str(len(latencies)),
+            'run_latency_samples': str(total),
             **latency,
             'A': repr(settings.motor.A),
             'B': repr(settings.motor.B),
