@@ -3,8 +3,9 @@
 Run with ``./scripts/bench`` (``--quick`` for a smoke run of a few seconds). Writes ``--out``
 (default ``out/bench``): ``bench.md`` with the tables and ``bench.json`` with every raw
 figure. No benchmark is a test; the test suite only checks that ``--quick`` runs and writes
-both files. ``--sections`` chooses the suites: ``estimator`` (below) and ``graph`` (the node
-graph's loop rate, real-time latency and scale: :mod:`graph_bench`); the full run has both,
+both files. ``--sections`` chooses the suites: ``estimator`` (below), ``graph`` (the node
+graph's loop rate, real-time latency and scale: :mod:`graph_bench`) and ``emps`` (the real
+EMPS drive against its published parameters: :mod:`emps_bench`); the full run has all three,
 ``--quick`` only the estimator unless ``--sections`` says otherwise.
 
 Data sets, at 1 kHz, on the paper's motor (A = 61.13, B = 15.15, mu = 34.74) and two others
@@ -840,10 +841,19 @@ def graph_benchmarks(config: BenchConfig) -> List[Section]:
     return sections
 
 
+def emps_benchmarks(config: BenchConfig) -> List[Section]:
+    """Run the estimator on the real EMPS drive (:mod:`emps_bench`) beside the published data."""
+    emps_bench = importlib.import_module('emps_bench')
+    markdown, raw = emps_bench.run(emps_bench.DEFAULT_DATA, Path(config.out) / 'emps',
+                                   config.quick)
+    return [Section('A real drive: EMPS, against the published parameters', markdown,
+                    {'emps': raw})]
+
+
 #: The benchmark suites by name, in report order. Each takes the configuration and returns
 #: its sections.
 BENCHMARKS: Tuple[Tuple[str, Callable[[BenchConfig], List[Section]]], ...] = (
-    ('estimator', estimator_benchmarks), ('graph', graph_benchmarks))
+    ('estimator', estimator_benchmarks), ('graph', graph_benchmarks), ('emps', emps_benchmarks))
 
 
 def render(config: BenchConfig, sections: List[Section], elapsed: float) -> str:
@@ -852,7 +862,8 @@ def render(config: BenchConfig, sections: List[Section], elapsed: float) -> str:
                f'{platform.python_version()}, numpy {np.__version__}; {elapsed:.0f} s with '
                f'{config.jobs} job(s).')
     if 'estimator' not in config.sections:
-        lines = [f'# Graph benchmark ({"quick" if config.quick else "full"})', '', machine]
+        lines = [f'# Benchmark: {", ".join(config.sections)} '
+                 f'({"quick" if config.quick else "full"})', '', machine]
     else:
         lines = [
             f'# Estimator benchmark ({"quick" if config.quick else "full"})',
@@ -873,7 +884,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--jobs', type=int, default=None,
                         help='worker processes for the data sets (default 1 quick, 2 full)')
     parser.add_argument('--sections', default=None,
-                        help='comma-separated suites: estimator, graph (default both; '
+                        help='comma-separated suites: estimator, graph, emps (default all; '
                         'estimator only with --quick)')
     args = parser.parse_args(argv)
     names = [name for name, _ in BENCHMARKS]
