@@ -400,10 +400,16 @@ def test_killed_bringup_leaves_a_bag_that_reindexes(tmp_path) -> None:
          str(tmp_path), '--namespace', namespace], stderr=subprocess.PIPE, text=True)
     try:
         assert process.stderr is not None
-        # Wait for the first progress line after the first samples (then a flush has run).
+        # Wait for two progress lines after the first samples: progress and flush both run
+        # every 0.5 s of wall time, on their own timers, so only the second line is sure to
+        # follow a flush of some samples (the first one alone failed under load in CI).
+        seen = 0
         for line in process.stderr:
             if ' t=' in line and 'estimator' in line:
-                break
+                sim_time = float(line.split(' t=', 1)[1].split('/', 1)[0])
+                seen += sim_time > 0.0
+                if seen >= 2:
+                    break
         children = processes_with(f'__ns:={namespace}')
         process.kill()
         process.communicate(timeout=RUN_TIMEOUT)

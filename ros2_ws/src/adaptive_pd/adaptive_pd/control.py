@@ -255,10 +255,10 @@ class AdaptivePDParameters:
     reversal or stop closes an identification window (the rows assume one friction sign), so
     the information of the start was lost. Lowering kp with kv (``kp_budget_power`` 0.5:
     kp falls like the square root of the kv cut, which keeps the true loop's damping about
-    constant, since it goes as A kv / sqrt(A kp)) makes the approach monotonic: on 30 noise
-    seeds the motor then followed the reference in one window from about 0.01 s, and the
-    switch came on every seed (median 0.64 s, worst 0.76 s, with ``ready_rel_std`` 0.0035),
-    where kp0 alone never switched within 1 s on 10 of 30. Where the velocity is known well
+    constant, since it goes as A kv / sqrt(A kp)) makes the approach monotonic: the motor
+    then follows the reference in one window from about 0.01 s, and on 30 noise seeds the
+    switch came on every one (median 0.74 s, worst 0.78 s, with ``ready_rel_std`` 0.0035),
+    where kp0 alone never switched within 1.2 s on 10 of 30. Where the velocity is known well
     (noise-free data) kv is not cut and neither is kp. While the velocity is not known at all
     (its deviation is infinite or the estimator's 'unknown' 1e9) kv is 0 and kp stays kp0, so
     that the first samples move the motor as the paper's loop does.
