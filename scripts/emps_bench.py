@@ -1,8 +1,9 @@
 """Benchmark: the estimator on the real EMPS drive, beside the published parameters.
 
-``./scripts/bench --emps`` (or ``python scripts/emps_bench.py [--out DIR] [--quick]``) runs the
-offline identification (``dc_motor_sim.identify``, the estimator node's core with
-``algebraic_estimator/config/emps.yaml``) on both EMPS recordings, and prints:
+``./scripts/bench --sections emps`` (or ``python scripts/emps_bench.py [--out DIR]
+[--quick]``) runs the offline identification (``dc_motor_sim.identify``, the estimator
+node's core with ``algebraic_estimator/config/emps.yaml``) on both EMPS recordings, and
+prints:
 
 1. A, B, mu and c against the values published by the benchmark's authors (IDIM-LS, the
    symmetric model), with the relative errors and the issue's targets (A and B within 5 %, mu
@@ -13,9 +14,9 @@ offline identification (``dc_motor_sim.identify``, the estimator node's core wit
 4. the sensitivity to the window length (``max_window`` 0.5, 1 and 2 s): the figure that
    decides the result on this data (docs/derivation.md, section 9).
 
-The data are in ``../shared/data/real/emps`` of this project's environment (or
-``EMPS_DATA_DIR``); without them the benchmark says so and skips. ``--quick`` runs the first
-6 s of DATA_EMPS only, at one window length.
+The data are looked for in ``$EMPS_DATA_DIR``, ``../shared/data/real/emps`` next to the clone
+and ``/work/shared/data/real/emps``; without them the benchmark says so and skips.
+``--quick`` runs the first 6 s of DATA_EMPS only, at one window length.
 """
 
 from __future__ import annotations
@@ -30,7 +31,13 @@ import time
 from typing import Any, Dict, List, Optional, Tuple
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / 'shared' / 'data' / 'real' / 'emps'
+#: Where the recordings are looked for: $EMPS_DATA_DIR, then next to the clone, then where
+#: this project's machines keep them.
+DATA_CANDIDATES = tuple(Path(p) for p in (
+    os.environ.get('EMPS_DATA_DIR', ''), ROOT.parent / 'shared' / 'data' / 'real' / 'emps',
+    '/work/shared/data/real/emps') if str(p))
+DEFAULT_DATA = next((p for p in DATA_CANDIDATES if (p / 'DATA_EMPS.mat').exists()),
+                    DATA_CANDIDATES[0])
 CONFIG = ROOT / 'ros2_ws' / 'src' / 'algebraic_estimator' / 'config' / 'emps.yaml'
 FILES = ('DATA_EMPS', 'DATA_EMPS_PULSES')
 GTAU = 35.150652  # N/V, the drive gain (the data's gtau)
@@ -163,8 +170,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     """Command line; see the module docstring."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--out', type=Path, default=Path('out/bench/emps'))
-    parser.add_argument('--data', type=Path,
-                        default=Path(os.environ.get('EMPS_DATA_DIR', DEFAULT_DATA)))
+    parser.add_argument('--data', type=Path, default=DEFAULT_DATA,
+                        help='folder of DATA_EMPS.mat and DATA_EMPS_PULSES.mat '
+                        '(default: $EMPS_DATA_DIR, ../shared/data/real/emps, '
+                        '/work/shared/data/real/emps, the first that has them)')
     parser.add_argument('--quick', action='store_true')
     options = parser.parse_args(argv)
     start = time.monotonic()

@@ -44,7 +44,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 
-EMPS = Path('/work/shared/data/real/emps/DATA_EMPS.mat')
+# The EMPS estimation record: $EMPS_DATA_DIR, else where this project's machines keep it.
+EMPS = Path(os.environ.get('EMPS_DATA_DIR', '/work/shared/data/real/emps')) / 'DATA_EMPS.mat'
 PAPER = MotorParameters(A=61.13, B=15.15, mu=34.74)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 NS_PER_S = 1_000_000_000
