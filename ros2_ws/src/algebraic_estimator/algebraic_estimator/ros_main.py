@@ -25,7 +25,7 @@ import gc
 import signal
 import sys
 from types import FrameType
-from typing import Callable, List, Optional
+from typing import Callable, List, Optional, TypeVar
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -42,8 +42,12 @@ EXIT_OK = 0
 EXIT_INVALID_PARAMETER = 2
 
 
-def run_node(name: str, make_node: Callable[[], Node],
-             args: Optional[List[str]] = None) -> int:
+NodeT = TypeVar('NodeT', bound=Node)
+
+
+def run_node(name: str, make_node: Callable[[], NodeT], args: Optional[List[str]] = None,
+             outcome: Optional[Callable[[NodeT], Optional[int]]] = None,
+             on_signal: Optional[Callable[[NodeT], None]] = None) -> int:
     """Create the node with ``make_node()`` and spin it on a single-threaded executor.
 
     Parameters
@@ -55,11 +59,16 @@ def run_node(name: str, make_node: Callable[[], Node],
         parameter.
     args
         Command-line arguments for ``rclpy.init`` (``sys.argv`` if None).
+    outcome
+        For a node that finishes by itself (the bag player): called after every spin; an int
+        ends the run with that exit status, None spins on.
+    on_signal
+        Called with the node when SIGINT or SIGTERM stopped it (before it is destroyed).
 
     Returns
     -------
     int
-        The exit status (see the module docstring).
+        The exit status (see the module docstring), or what ``outcome`` returned.
     """
     stop_signals: List[int] = []
 
@@ -70,7 +79,7 @@ def run_node(name: str, make_node: Callable[[], Node],
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         try:
-            return _spin(name, make_node, stop_signals)
+            return _spin(name, make_node, stop_signals, outcome, on_signal)
         finally:
             rclpy.try_shutdown()
     finally:
@@ -78,7 +87,9 @@ def run_node(name: str, make_node: Callable[[], Node],
             signal.signal(sig, handler)
 
 
-def _spin(name: str, make_node: Callable[[], Node], stop_signals: List[int]) -> int:
+def _spin(name: str, make_node: Callable[[], NodeT], stop_signals: List[int],
+          outcome: Optional[Callable[[NodeT], Optional[int]]],
+          on_signal: Optional[Callable[[NodeT], None]]) -> int:
     try:
         node = make_node()
     except (ValueError, ParameterException) as error:
@@ -91,13 +102,18 @@ def _spin(name: str, make_node: Callable[[], Node], stop_signals: List[int]) -> 
     gc.collect()
     gc.freeze()
     executor = SingleThreadedExecutor()
+    status: Optional[int] = None
     try:
         executor.add_node(node)
-        while not stop_signals and rclpy.ok():
+        while not stop_signals and rclpy.ok() and status is None:
             executor.spin_once(timeout_sec=STOP_POLL_PERIOD)
+            if outcome is not None:
+                status = outcome(node)
+        if stop_signals and on_signal is not None:
+            on_signal(node)
     except ExternalShutdownException:
         pass
     finally:
         executor.shutdown()
         node.destroy_node()
-    return EXIT_OK
+    return EXIT_OK if status is None else status

@@ -36,24 +36,18 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass
 import math
-import signal
 import sys
 import time
-from types import FrameType
 from typing import Any, IO, List, Optional, Sequence
 
-from algebraic_estimator.ros_main import EXIT_INVALID_PARAMETER, EXIT_OK, STOP_POLL_PERIOD
+from algebraic_estimator.ros_main import EXIT_INVALID_PARAMETER, EXIT_OK, run_node
 from builtin_interfaces.msg import Time as TimeMsg
 from dc_motor_sim.node import CLOCK_QOS, SAMPLE_QOS
 from dc_motor_sim.recording import add_source_arguments, load_from_options, Record
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -464,45 +458,22 @@ def main(args: Optional[List[str]] = None) -> int:
 
 def _run(argv: Sequence[str], record: Record, settings: PlayerSettings,
          progress: Optional[IO[str]]) -> int:
-    """Spin the player until it is done or SIGINT / SIGTERM (as ``ros_main.run_node``)."""
-    stop_signals: List[int] = []
+    """Spin the player until it is done or SIGINT / SIGTERM (``ros_main.run_node``)."""
+    def outcome(node: PlayerNode) -> Optional[int]:
+        if not node.done.done():
+            return None
+        code = int(node.done.result())
+        if code != EXIT_OK:
+            print(f'player: {node.failure}', file=sys.stderr)
+        return code
 
-    def request_stop(signum: int, frame: Optional[FrameType]) -> None:
-        stop_signals.append(signum)
+    def on_signal(node: PlayerNode) -> None:
+        if progress is not None:
+            print(f'player: stopped after {node.published} of {len(record)} samples',
+                  file=progress, flush=True)
 
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        rclpy.init(args=list(argv), signal_handler_options=SignalHandlerOptions.NO)
-        try:
-            try:
-                node = PlayerNode(record, settings, progress)
-            except (ValueError, ParameterException) as error:
-                print(f'player: invalid parameter: {error}', file=sys.stderr)
-                return EXIT_INVALID_PARAMETER
-            executor = SingleThreadedExecutor()
-            try:
-                executor.add_node(node)
-                while not stop_signals and rclpy.ok() and not node.done.done():
-                    executor.spin_once(timeout_sec=STOP_POLL_PERIOD)
-            except ExternalShutdownException:
-                pass
-            finally:
-                executor.shutdown()
-                node.destroy_node()
-            if node.done.done():
-                code = node.done.result()
-                if code != EXIT_OK:
-                    print(f'player: {node.failure}', file=sys.stderr)
-                return int(code)
-            if progress is not None:
-                print(f'player: stopped after {node.published} of {len(record)} samples',
-                      file=progress, flush=True)
-            return EXIT_OK
-        finally:
-            rclpy.try_shutdown()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    return run_node('player', lambda: PlayerNode(record, settings, progress), list(argv),
+                    outcome=outcome, on_signal=on_signal)
 
 
 if __name__ == '__main__':
