@@ -34,10 +34,16 @@ MISFIT_POLICIES = ('reject', 'scale')
 CHI2_READY = 9.0
 MODEL_VIOLATION = 100.0
 #: Standstill is possible while |A V| <= mu (1 + STANDSTILL_MARGIN): the compensation at rest
-#: holds |A V| a few 1e-5 of mu above mu, where the motor creeps too slowly for the positions
-#: to show it. Wider is worse with noise: at 10 % a motor still moving at 0.2 rad/s near the
-#: end of a move passed for stuck within the 0.4 rad/s the noisy slope cannot resolve.
-STANDSTILL_MARGIN = 0.01
+#: holds |A V| a few 1e-5 of mu above mu noise-free, where the motor creeps too slowly for the
+#: positions to show it; with 1e-3 rad noise the controller's dead zone of three noise
+#: deviations lets the PD command at rest reach about 0.03 V, 2-5 % of mu over A, and the
+#: motor creeps in stick-slip there (a few mrad/s). At 1 % those samples were not standstill,
+#: and the window filters misread the stick-slip by up to 0.3 rad/s (noisy closed loop,
+#: 12 seeds: velocity RMS after the switch 0.065 rad/s median; 0.026 at 3 %, 0.038 at 5 %;
+#: noise-free and quantized unchanged). Wider is worse: at 10 % a motor still moving at
+#: 0.2 rad/s near the end of a move passed for stuck within the 0.4 rad/s the noisy slope
+#: cannot resolve.
+STANDSTILL_MARGIN = 0.03
 #: The misfit test never assumes less position error than this, rad: on exact data the rows
 #: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
 MISFIT_FLOOR = 1e-8
