@@ -40,7 +40,8 @@ MODEL_VIOLATION = 100.0
 #: motor creeps in stick-slip there (a few mrad/s). At 1 % those samples were not standstill,
 #: and the window filters misread the stick-slip by up to 0.3 rad/s (noisy closed loop,
 #: 12 seeds: velocity RMS after the switch 0.065 rad/s median; 0.026 at 3 %, 0.038 at 5 %;
-#: noise-free and quantized unchanged). Wider is worse: at 10 % a motor still moving at
+#: noise-free and quantized unchanged; over the move's end, ready to 1.2 s, the bench's
+#: figure went from 0.037 to 0.046). Wider is worse: at 10 % a motor still moving at
 #: 0.2 rad/s near the end of a move passed for stuck within the 0.4 rad/s the noisy slope
 #: cannot resolve.
 STANDSTILL_MARGIN = 0.03
