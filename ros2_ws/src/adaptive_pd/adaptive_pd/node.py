@@ -34,13 +34,14 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, OrderedDict, Tuple
 
+from algebraic_estimator.ros_common import (
+    DIAGNOSTICS_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher, SAMPLE_QOS,
+    stamp_text, stamp_to_ns, time_msg, with_new_problems)
 from algebraic_estimator.ros_main import run_node
-from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import (
     FloatingPointRange, ParameterDescriptor, SetParametersResult)
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -54,23 +55,12 @@ __all__ = [
     'DIAGNOSTICS_QOS', 'EVENTS_QOS', 'ESTIMATE_CHANNELS', 'EstimateSample', 'SAMPLE_QOS',
     'STATE_CHANNELS', 'ControllerNode', 'estimate_from_message', 'main']
 
-# encoder, estimator/estimate, voltage_command and ~/state: the same profile as the motor
-# sim's samples. RELIABLE: lock-step needs every sample answered and the recorder must not
-# lose any (a RELIABLE subscriber never connects to a BEST_EFFORT publisher). VOLATILE: old
-# samples are of no use to a late joiner. KEEP_LAST 100: absorbs a real-time catch-up burst.
-SAMPLE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # ~/events: the history of mode changes is latched. TRANSIENT_LOCAL depth 20 hands a
 # subscriber that joins late (a recorder, a review tool) the last 20 changes; it must ask
 # for TRANSIENT_LOCAL as well to get them.
 EVENTS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=20,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# /diagnostics: the default profile, as diagnostic_updater and the aggregator use it.
-DIAGNOSTICS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 #: Channels of the estimate the law reads (the estimator publishes more).
 ESTIMATE_CHANNELS = (
@@ -88,33 +78,6 @@ _DIAGNOSTICS_PERIOD = 1.0
 # samples waiting for their estimate, and answers kept to repeat them for a resent sample.
 # 100, the depth of SAMPLE_QOS: more cannot be in flight.
 _MAX_BUFFERED = 100
-_NS_PER_S = 1_000_000_000
-
-
-def _stamp_ns(stamp: TimeMsg) -> int:
-    """Integer time [ns] of a stamp message."""
-    return stamp.sec * _NS_PER_S + stamp.nanosec
-
-
-def _time_msg(stamp_ns: int) -> TimeMsg:
-    """Stamp message for an integer time [ns] >= 0."""
-    return TimeMsg(sec=stamp_ns // _NS_PER_S, nanosec=stamp_ns % _NS_PER_S)
-
-
-def _stamp_text(stamp_ns: int) -> str:
-    """Exact decimal seconds of a stamp [ns], e.g. '0.024000000'."""
-    seconds, nanoseconds = divmod(stamp_ns, _NS_PER_S)
-    return f'{seconds}.{nanoseconds:09d}'
-
-
-def _quiet_publisher() -> PublisherEventCallbacks:
-    """Return event callbacks without rclpy's default QoS-event handler for a publisher.
-
-    Each default handler is a waitable that every executor iteration visits: about 20 us per
-    handler per sample in the lock-step loop, which doubled its cost. The subscriptions keep
-    theirs: they warn about an incompatible publisher, which is where a QoS mismatch shows.
-    """
-    return PublisherEventCallbacks(use_default_callbacks=False)
 
 
 @dataclass(frozen=True)
@@ -288,13 +251,13 @@ class ControllerNode(Node):
         self._last_answer_timed_out = False
 
         self._command_publisher = self.create_publisher(
-            JointState, 'voltage_command', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+            JointState, 'voltage_command', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._state_publisher = self.create_publisher(
-            JointState, '~/state', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+            JointState, '~/state', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._events_publisher = self.create_publisher(
-            String, '~/events', EVENTS_QOS, event_callbacks=_quiet_publisher())
+            String, '~/events', EVENTS_QOS, event_callbacks=quiet_publisher())
         self._diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=_quiet_publisher())
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
         self._encoder_subscription = self.create_subscription(
             JointState, 'encoder', self._on_encoder, SAMPLE_QOS)
         self._estimate_subscription = self.create_subscription(
@@ -370,14 +333,14 @@ class ControllerNode(Node):
         """Store an encoder sample, or answer it at once if it can be answered now."""
         counters = self._counters
         counters.samples += 1
-        stamp = _stamp_ns(msg.header.stamp)
+        stamp = stamp_to_ns(msg.header.stamp)
         newest = self._newest_encoder_ns
-        threshold_ns = round(self._settings.time_restart_threshold * _NS_PER_S)
+        threshold_ns = round(self._settings.time_restart_threshold * NS_PER_S)
         if newest is not None and stamp <= newest - threshold_ns:
             counters.time_reversals += 1
             self._log_once('time_reversal', (
-                f'encoder time went back from {_stamp_text(newest)} s to '
-                f'{_stamp_text(stamp)} s: restarted the controller'))
+                f'encoder time went back from {stamp_text(newest)} s to '
+                f'{stamp_text(stamp)} s: restarted the controller'))
             self._restart(stamp, newest, threshold_ns)
             newest = None
         elif stamp in self._answered:
@@ -390,7 +353,7 @@ class ControllerNode(Node):
         elif newest is not None and stamp < newest:
             counters.out_of_order += 1
             self._log_once('out_of_order', (
-                f'encoder sample at {_stamp_text(stamp)} s came after {_stamp_text(newest)} s: '
+                f'encoder sample at {stamp_text(stamp)} s came after {stamp_text(newest)} s: '
                 'answered with the held command'))
             self._answer(stamp, self._controller.state.voltage)
             return
@@ -402,14 +365,14 @@ class ControllerNode(Node):
 
         if len(msg.position) == 0:
             counters.rejected_malformed += 1
-            self._log_once('malformed', f'encoder sample at {_stamp_text(stamp)} s has no '
+            self._log_once('malformed', f'encoder sample at {stamp_text(stamp)} s has no '
                            'position: answered with the held command')
             self._compute(stamp, math.nan, None, used_estimate=False)
             return
         position = float(msg.position[0])
         if not math.isfinite(position):
             counters.rejected_non_finite += 1
-            self._log_once('non_finite', f'encoder sample at {_stamp_text(stamp)} s has '
+            self._log_once('non_finite', f'encoder sample at {stamp_text(stamp)} s has '
                            f'position {position!r}: answered with the held command')
             self._compute(stamp, position, None, used_estimate=False)
             return
@@ -417,7 +380,7 @@ class ControllerNode(Node):
         if abs(position) > limit:
             counters.position_out_of_range += 1
             self._log_once('position_out_of_range', (
-                f'encoder sample at {_stamp_text(stamp)} s has position {position!r} rad, '
+                f'encoder sample at {stamp_text(stamp)} s has position {position!r} rad, '
                 f'beyond max_abs_position = {limit:g} rad: answered with the held command'))
             self._compute(stamp, math.nan, None, used_estimate=False)
             return
@@ -435,14 +398,14 @@ class ControllerNode(Node):
         """Answer the sample waiting for this estimate, or keep it for its sample."""
         counters = self._counters
         counters.estimates += 1
-        stamp = _stamp_ns(msg.header.stamp)
+        stamp = stamp_to_ns(msg.header.stamp)
         estimate = estimate_from_message(msg)
         waiting = self._pending.pop(stamp, None)
         if waiting is not None:
             self._compute(stamp, waiting[0], estimate, used_estimate=True)
             return
         newest = self._newest_encoder_ns
-        threshold_ns = round(self._settings.time_restart_threshold * _NS_PER_S)
+        threshold_ns = round(self._settings.time_restart_threshold * NS_PER_S)
         if newest is not None and newest - threshold_ns < stamp <= newest:
             counters.late_estimates += 1  # its sample is answered (or was never received)
             return
@@ -466,7 +429,7 @@ class ControllerNode(Node):
             it are answered without an estimate, oldest first; buffered estimates that waited
             as long for their sample are dropped.
         """
-        timeout_ns = round(self._settings.estimate_timeout * _NS_PER_S)
+        timeout_ns = round(self._settings.estimate_timeout * NS_PER_S)
         expired = [stamp for stamp, (_, arrival) in self._pending.items()
                    if now_ns - arrival >= timeout_ns]
         for stamp in sorted(expired):
@@ -481,7 +444,7 @@ class ControllerNode(Node):
         """Answer a sample whose estimate never came: the law falls back to initial gains."""
         self._counters.estimate_timeouts += 1
         timeout = self._settings.estimate_timeout
-        self._log_once('timeout', f'no estimate for the sample at {_stamp_text(stamp)} s '
+        self._log_once('timeout', f'no estimate for the sample at {stamp_text(stamp)} s '
                        f'within {timeout:g} s: answered with the initial gains')
         self._compute(stamp, position, None, used_estimate=False,
                       stale_reason=f'no estimate within {timeout:g} s')
@@ -517,16 +480,16 @@ class ControllerNode(Node):
         if stale_reason:
             self._controller.mark_stale(stale_reason)
         try:
-            voltage = self._controller.update(stamp / _NS_PER_S, position, estimate)
+            voltage = self._controller.update(stamp / NS_PER_S, position, estimate)
         except Exception as error:  # noqa: B902 - a bug in the law must not stall the loop
             self._counters.core_errors += 1
             self._log_once('core_error', f'the control law raised {error!r} at '
-                           f'{_stamp_text(stamp)} s: held the previous command')
+                           f'{stamp_text(stamp)} s: held the previous command')
             voltage = before.voltage
         if not math.isfinite(voltage):
             self._counters.core_errors += 1
             self._log_once('core_non_finite', f'the control law returned {voltage!r} at '
-                           f'{_stamp_text(stamp)} s: held the previous command')
+                           f'{stamp_text(stamp)} s: held the previous command')
             voltage = before.voltage if math.isfinite(before.voltage) else 0.0
         self._last_answer_timed_out = bool(stale_reason)
         self._answer(stamp, voltage)
@@ -546,7 +509,7 @@ class ControllerNode(Node):
 
     def _publish_command(self, stamp: int, voltage: float) -> None:
         msg = JointState(name=[self._settings.joint_name], effort=[voltage])
-        msg.header.stamp = _time_msg(stamp)
+        msg.header.stamp = time_msg(stamp)
         self._command_publisher.publish(msg)
         self._counters.commands += 1
 
@@ -561,13 +524,13 @@ class ControllerNode(Node):
         if not all(math.isfinite(value) for value in values):
             return
         msg = JointState(name=list(STATE_CHANNELS), position=[float(v) for v in values])
-        msg.header.stamp = _time_msg(stamp)
+        msg.header.stamp = time_msg(stamp)
         self._state_publisher.publish(msg)
 
     def _publish_event(self, stamp: Optional[int], cause: str) -> None:
         """Publish the mode after a change (or at start) with the law's reason."""
         state = self._controller.state
-        when = 'start' if stamp is None else _stamp_text(stamp)
+        when = 'start' if stamp is None else stamp_text(stamp)
         text = (f'stamp={when} mode={_mode(state.switched)} switch_count={state.switch_count}'
                 f' cause={cause}: {state.reason}')
         self._events_publisher.publish(String(data=text))
@@ -580,8 +543,7 @@ class ControllerNode(Node):
         """Publish one DiagnosticStatus with the counters and the mode of the law."""
         counters = self._counters
         problems = counters.problems()
-        new = {key: value - self._reported_problems[key] for key, value in problems.items()
-               if value > self._reported_problems[key]}
+        new = new_problems(problems, self._reported_problems)
         self._reported_problems = problems
         state = self._controller.state
         level = DiagnosticStatus.OK
@@ -592,10 +554,7 @@ class ControllerNode(Node):
             message = 'no estimate: answering with the initial gains after the timeout'
         else:
             message = f'{_mode(state.switched)} gains'
-        if new:
-            if level == DiagnosticStatus.OK:
-                level = DiagnosticStatus.WARN
-            message += '; ' + ', '.join(f'{key} +{value}' for key, value in new.items())
+        level, message = with_new_problems(level, message, new)
         values = {key: str(value) for key, value in counters.as_dict().items()}
         values.update({
             'switch_count': str(state.switch_count),
@@ -607,13 +566,7 @@ class ControllerNode(Node):
             'estimate_timeout': repr(self._settings.estimate_timeout),
             'waiting_samples': str(len(self._pending)),
         })
-        status = DiagnosticStatus(
-            level=level, name=self.get_fully_qualified_name(), message=message,
-            hardware_id='adaptive_pd',
-            values=[KeyValue(key=key, value=value) for key, value in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics_publisher.publish(array)
+        publish_status(self, self._diagnostics_publisher, level, message, 'adaptive_pd', values)
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -29,42 +29,26 @@ import math
 import sys
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
-from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from .estimator import AlgebraicEstimator, Estimate, EstimatorSettings, UNKNOWN_STD
+from .ros_common import (
+    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher,
+    SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
 from .ros_main import run_node
 
 __all__ = [
     'DIAGNOSTICS_QOS', 'ESTIMATE_CHANNELS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD',
     'EstimatorNode', 'NodeSettings', 'estimate_values', 'main', 'settings_parameters']
 
-# encoder, applied_voltage and ~/estimate: the same profile as the motor sim's samples.
-# RELIABLE: lock-step needs every sample answered and the controller waits for the estimate
-# of each one (a RELIABLE subscriber never connects to a BEST_EFFORT publisher). VOLATILE:
-# old samples are of no use to a late joiner. KEEP_LAST 100: absorbs a real-time burst.
-SAMPLE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-# ~/ready: latched state. TRANSIENT_LOCAL depth 1 hands the current readiness to a subscriber
-# that joins late; it must ask for TRANSIENT_LOCAL as well to get it.
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# /diagnostics: the default profile, as diagnostic_updater and the aggregator use it.
-DIAGNOSTICS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 #: Channels of ~/estimate, in order (name[i] labels position[i]); ready as 1.0 / 0.0.
 #: Units: rad/(s^2 V), 1/s, rad/s^2, rad/s, rad/s^2, -, rad/(s^2 V), 1/s, rad, rad/s, rad/s^2.
@@ -77,7 +61,6 @@ _DIAGNOSTICS_PERIOD = 1.0  # s, wall
 # Largest max_abs_position [rad]: the identifier's normal equations hold squares of weighted
 # sums of positions, which overflow above about 1e154 rad.
 _MAX_POSITION_LIMIT = 1e100
-_NS_PER_S = 1_000_000_000
 _INF = math.inf
 
 ParameterValue = Union[bool, int, float, str]
@@ -196,16 +179,6 @@ def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
             float(getattr(estimate, 'c', 0.0)))
 
 
-def _quiet_publisher() -> PublisherEventCallbacks:
-    """Return event callbacks without rclpy's default QoS-event handler for a publisher.
-
-    Each default handler is a waitable that every executor iteration visits: about 20 us per
-    handler per sample in the lock-step loop, which doubled its cost. The subscriptions keep
-    theirs: they warn about an incompatible publisher, which is where a QoS mismatch shows.
-    """
-    return PublisherEventCallbacks(use_default_callbacks=False)
-
-
 @dataclass(frozen=True)
 class NodeSettings:
     """Parameters of the node itself (the core's are EstimatorSettings).
@@ -267,22 +240,6 @@ _NODE_PARAMETERS: Tuple[Tuple[str, str, Tuple[float, float]], ...] = (
 )
 
 
-def _stamp_ns(stamp: TimeMsg) -> int:
-    """Integer time [ns] of a stamp message."""
-    return stamp.sec * _NS_PER_S + stamp.nanosec
-
-
-def _time_msg(stamp_ns: int) -> TimeMsg:
-    """Stamp message for an integer time [ns] >= 0."""
-    return TimeMsg(sec=stamp_ns // _NS_PER_S, nanosec=stamp_ns % _NS_PER_S)
-
-
-def _stamp_text(stamp_ns: int) -> str:
-    """Exact decimal seconds of a stamp [ns], e.g. '0.024000000'."""
-    seconds, nanoseconds = divmod(stamp_ns, _NS_PER_S)
-    return f'{seconds}.{nanoseconds:09d}'
-
-
 class EstimatorNode(Node):
     """The on-line algebraic estimator (``AlgebraicEstimator``) as a ROS 2 node.
 
@@ -321,8 +278,8 @@ class EstimatorNode(Node):
             self.destroy_node()
             raise
         self._estimator = AlgebraicEstimator(self._core_settings)
-        self._period_ns = round(self._core_settings.sample_time * _NS_PER_S)
-        self._restart_ns = round(self._core_settings.time_restart_threshold * _NS_PER_S)
+        self._period_ns = round(self._core_settings.sample_time * NS_PER_S)
+        self._restart_ns = round(self._core_settings.time_restart_threshold * NS_PER_S)
 
         # Pairing buffer: stamp [ns] -> position [rad] / voltage [V], and the newest stamp.
         self._positions: Dict[int, float] = {}
@@ -344,11 +301,11 @@ class EstimatorNode(Node):
         self._not_ready_since: Optional[float] = None  # s, sample time
 
         self._estimate_publisher = self.create_publisher(
-            JointState, '~/estimate', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+            JointState, '~/estimate', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._ready_publisher = self.create_publisher(
-            Bool, '~/ready', LATCHED_QOS, event_callbacks=_quiet_publisher())
+            Bool, '~/ready', LATCHED_QOS, event_callbacks=quiet_publisher())
         self._diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=_quiet_publisher())
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
         self._encoder_subscription = self.create_subscription(
             JointState, 'encoder', self._on_encoder, SAMPLE_QOS)
         self._applied_subscription = self.create_subscription(
@@ -431,7 +388,7 @@ class EstimatorNode(Node):
         if len(values) > 0 and math.isfinite(values[0]) and abs(values[0]) > limit:
             self._node_counters['position_out_of_range'] += 1
             self._log_once('position_out_of_range', (
-                f'encoder sample at {_stamp_text(_stamp_ns(msg.header.stamp))} s has position '
+                f'encoder sample at {stamp_text(stamp_to_ns(msg.header.stamp))} s has position '
                 f'{values[0]!r} rad, beyond max_abs_position = {limit:g} rad: taken as '
                 'missing'))
             values = [math.nan]
@@ -443,10 +400,10 @@ class EstimatorNode(Node):
     def _store(self, buffer: Dict[int, float], topic: str, array: str, msg: JointState,
                values: Sequence[float]) -> None:
         """Keep one half of a sample under its stamp, then process the sample if complete."""
-        stamp = _stamp_ns(msg.header.stamp)
+        stamp = stamp_to_ns(msg.header.stamp)
         if len(values) == 0:
             self._node_counters['rejected_malformed'] += 1
-            self._log_once(f'malformed_{topic}', f'{topic} sample at {_stamp_text(stamp)} s '
+            self._log_once(f'malformed_{topic}', f'{topic} sample at {stamp_text(stamp)} s '
                            f'has an empty {array}: dropped')
             return
         newest = self._newest_ns
@@ -463,7 +420,7 @@ class EstimatorNode(Node):
             return
         if stamp in buffer:
             self._node_counters['duplicate_halves'] += 1
-            self._log_once(f'duplicate_{topic}', f'{topic} sample at {_stamp_text(stamp)} s '
+            self._log_once(f'duplicate_{topic}', f'{topic} sample at {stamp_text(stamp)} s '
                            'came twice before its other half: the second copy is dropped')
         else:
             buffer[stamp] = float(values[0])
@@ -487,7 +444,7 @@ class EstimatorNode(Node):
         if stamps:
             self._node_counters['unpaired'] += len(stamps)
             self._log_once('unpaired', f'{len(stamps)} sample half(s) never met the other '
-                           f'half (first at {_stamp_text(min(stamps))} s): discarded')
+                           f'half (first at {stamp_text(min(stamps))} s): discarded')
 
     # The one place that runs the core ---------------------------------------------------
 
@@ -511,19 +468,19 @@ class EstimatorNode(Node):
         voltage = self._voltages.pop(stamp_ns)
         counters = self._estimator.counters
         before = dict(counters)
-        t = stamp_ns / _NS_PER_S
+        t = stamp_ns / NS_PER_S
         try:
             estimate = self._estimator.update(t, position, voltage)
         except Exception as error:  # noqa: B902 - a bug in the core must not stop the node
             self._node_counters['core_errors'] += 1
             self._log_once('core_error', f'the estimator raised {error!r} at '
-                           f'{_stamp_text(stamp_ns)} s: sample dropped')
+                           f'{stamp_text(stamp_ns)} s: sample dropped')
             return None
         if counters.get('bridged', 0) > before.get('bridged', 0):
-            self._log_once('bridged', f'encoder sample at {_stamp_text(stamp_ns)} s has no '
+            self._log_once('bridged', f'encoder sample at {stamp_text(stamp_ns)} s has no '
                            f'usable position: {self._estimator.last_rejection}')
         if counters.get('time_reversals', 0) > before.get('time_reversals', 0):
-            self._log_once('time_reversal', f'time went back to {_stamp_text(stamp_ns)} s: '
+            self._log_once('time_reversal', f'time went back to {stamp_text(stamp_ns)} s: '
                            'identification restarted')
             self._restart_identification(force_ready=True)
         if not estimate.accepted:
@@ -538,17 +495,17 @@ class EstimatorNode(Node):
             kinds = [key for key, value in counters.items()
                      if key.startswith('rejected') and value > before.get(key, 0)]
             for kind in kinds or ['rejected']:
-                self._log_once(kind, f'sample at {_stamp_text(stamp_ns)} s rejected: '
+                self._log_once(kind, f'sample at {stamp_text(stamp_ns)} s rejected: '
                                f'{self._estimator.last_rejection}')
             return estimate
         values = estimate_values(estimate)
         if not all(math.isfinite(value) for value in values):
             self._node_counters['suppressed_non_finite'] += 1
             self._log_once('suppressed', f'the estimator returned a non-finite value at '
-                           f'{_stamp_text(stamp_ns)} s: {values}; not published')
+                           f'{stamp_text(stamp_ns)} s: {values}; not published')
             return estimate
         msg = JointState(name=list(ESTIMATE_CHANNELS), position=list(values))
-        msg.header.stamp = _time_msg(stamp_ns)
+        msg.header.stamp = time_msg(stamp_ns)
         self._estimate_publisher.publish(msg)
         self._last_message = msg
         self._last_message_stamp = stamp_ns
@@ -557,9 +514,9 @@ class EstimatorNode(Node):
         if estimate.ready != self._ready:
             self._publish_ready(estimate.ready)
             self.get_logger().info(
-                f'ready at {_stamp_text(stamp_ns)} s: A={estimate.A:g} B={estimate.B:g} '
+                f'ready at {stamp_text(stamp_ns)} s: A={estimate.A:g} B={estimate.B:g} '
                 f'mu={estimate.mu:g}' if estimate.ready
-                else f'not ready any more at {_stamp_text(stamp_ns)} s: {estimate.status}')
+                else f'not ready any more at {stamp_text(stamp_ns)} s: {estimate.status}')
         if estimate.ready:
             self._not_ready_since = None
         elif self._not_ready_since is None:
@@ -605,8 +562,7 @@ class EstimatorNode(Node):
     def publish_diagnostics(self) -> None:
         """Publish one DiagnosticStatus with every counter and the latest estimate."""
         problems = self._problems()
-        new = {key: value - self._reported_problems.get(key, 0)
-               for key, value in problems.items() if value > self._reported_problems.get(key, 0)}
+        new = new_problems(problems, self._reported_problems)
         self._reported_problems = problems
         estimate = self._last_estimate
         level = DiagnosticStatus.OK
@@ -621,10 +577,7 @@ class EstimatorNode(Node):
               and self._last_t - self._not_ready_since > self._node_settings.ready_warn_time):
             level = DiagnosticStatus.WARN
             message += f'; not ready after {self._last_t - self._not_ready_since:.3f} s'
-        if new:
-            if level == DiagnosticStatus.OK:
-                level = DiagnosticStatus.WARN
-            message += '; ' + ', '.join(f'{key} +{value}' for key, value in new.items())
+        level, message = with_new_problems(level, message, new)
         values = {key: str(value) for key, value in self.counters.items()}
 
         def number(name: str) -> str:
@@ -642,13 +595,8 @@ class EstimatorNode(Node):
             'last_rejection': self._estimator.last_rejection,
             'last_sample_time': 'nan' if self._last_t is None else repr(self._last_t),
         })
-        status = DiagnosticStatus(
-            level=level, name=self.get_fully_qualified_name(), message=message,
-            hardware_id='algebraic_estimator',
-            values=[KeyValue(key=key, value=value) for key, value in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics_publisher.publish(array)
+        publish_status(self, self._diagnostics_publisher, level, message, 'algebraic_estimator',
+                       values)
 
 
 def main(args: Optional[List[str]] = None) -> int:

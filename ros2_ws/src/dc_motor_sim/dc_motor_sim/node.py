@@ -20,15 +20,16 @@ import sys
 import time
 from typing import Any, Counter, Deque, List, Optional, Sequence
 
+from algebraic_estimator.ros_common import (
+    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher,
+    SAMPLE_QOS, time_msg, with_new_problems)
 from algebraic_estimator.ros_main import run_node
-from builtin_interfaces.msg import Time as TimeMsg
 from dc_motor_sim.motor import DCMotor, Encoder
 from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, ParameterSpec, SimSettings
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -38,27 +39,10 @@ from sensor_msgs.msg import JointState
 __all__ = [
     'CLOCK_QOS', 'DIAGNOSTICS_QOS', 'LATCHED_QOS', 'MotorSimNode', 'SAMPLE_QOS', 'main']
 
-# Samples (encoder, applied_voltage, ground_truth) and voltage_command. RELIABLE: lock-step
-# needs every sample answered and the recorder must not lose any. VOLATILE: a late joiner has
-# no use for old samples. KEEP_LAST 100: absorbs a real-time catch-up burst or a slow reader
-# without blocking the publisher. Subscribers must be RELIABLE too, or they never connect.
-SAMPLE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-# ground_truth/parameters: latched state. TRANSIENT_LOCAL depth 1 hands the parameters in
-# effect to a subscriber that joins late (a recorder, a review tool); it must ask for
-# TRANSIENT_LOCAL as well to get them.
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # /clock: only the latest time matters. A RELIABLE writer also serves rclpy's TimeSource,
 # which subscribes BEST_EFFORT depth 1.
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-# /diagnostics: the default profile, as diagnostic_updater and the aggregator use it.
-DIAGNOSTICS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 # Wall-clock periods [s] of the housekeeping timers (never in the lock-step hot path).
@@ -74,13 +58,7 @@ _LATENCY_WINDOW = 10000
 # Bin width [ns] of the histogram of every latency since the start (the run's percentiles):
 # 10 us, a tenth of the finest figure worth reporting at 1 kHz; bounded memory in a long run.
 _LATENCY_BIN_NS = 10_000
-_NS_PER_S = 1_000_000_000
 _PARAMETER_NAMES = ('A', 'B', 'mu', 'voltage_limit')
-
-
-def _time_msg(stamp_ns: int) -> TimeMsg:
-    """Stamp message for an integer time [ns] >= 0."""
-    return TimeMsg(sec=stamp_ns // _NS_PER_S, nanosec=stamp_ns % _NS_PER_S)
 
 
 def _descriptor(spec: ParameterSpec, default: object) -> ParameterDescriptor:
@@ -115,16 +93,6 @@ def _histogram_percentile(histogram: Counter[int], total: int, fraction: float) 
         if seen >= rank:
             return (index + 1) * _LATENCY_BIN_NS
     raise ValueError('empty histogram')
-
-
-def _quiet_publisher() -> PublisherEventCallbacks:
-    """Return event callbacks without rclpy's default QoS-event handler for a publisher.
-
-    Each default handler is a waitable that every executor iteration visits: about 20 us per
-    handler per sample in the lock-step loop, which doubled its cost. The subscriptions keep
-    theirs: they warn about an incompatible publisher, which is where a QoS mismatch shows.
-    """
-    return PublisherEventCallbacks(use_default_callbacks=False)
 
 
 class _Counters:
@@ -225,19 +193,19 @@ class MotorSimNode(Node):
         self._logged_timeout = False
 
         self._applied_publisher = self.create_publisher(
-            JointState, 'applied_voltage', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+            JointState, 'applied_voltage', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._truth_publisher = self.create_publisher(
-            JointState, 'ground_truth', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+            JointState, 'ground_truth', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._clock_publisher = (
             self.create_publisher(
-                ClockMsg, '/clock', CLOCK_QOS, event_callbacks=_quiet_publisher())
+                ClockMsg, '/clock', CLOCK_QOS, event_callbacks=quiet_publisher())
             if settings.publish_clock else None)
         self._encoder_publisher = self.create_publisher(
-            JointState, 'encoder', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+            JointState, 'encoder', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._parameters_publisher = self.create_publisher(
-            JointState, 'ground_truth/parameters', LATCHED_QOS, event_callbacks=_quiet_publisher())
+            JointState, 'ground_truth/parameters', LATCHED_QOS, event_callbacks=quiet_publisher())
         self._diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=_quiet_publisher())
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
         self._command_subscription = self.create_subscription(
             JointState, 'voltage_command', self._on_voltage_command, SAMPLE_QOS)
 
@@ -308,7 +276,7 @@ class MotorSimNode(Node):
             self._motor.set_parameters(settings.motor)
             self._publish_parameters()
             self.get_logger().info(
-                f'load change at t={self._sample * self._period_ns / _NS_PER_S:.6f} s: '
+                f'load change at t={self._sample * self._period_ns / NS_PER_S:.6f} s: '
                 f'A={settings.motor.A:g} B={settings.motor.B:g} mu={settings.motor.mu:g}')
 
     # Commands ---------------------------------------------------------------------------
@@ -320,7 +288,7 @@ class MotorSimNode(Node):
         counters.commands_received += 1
         if self._finished:
             return
-        stamp_ns = msg.header.stamp.sec * _NS_PER_S + msg.header.stamp.nanosec
+        stamp_ns = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         answered, remainder = divmod(stamp_ns, self._period_ns)
         if not self._started or remainder or answered > self._sample or (
                 self._lockstep and answered != self._sample):
@@ -391,7 +359,7 @@ class MotorSimNode(Node):
 
     def _publish_sample(self) -> None:
         """Publish sample k: applied_voltage, encoder, then ground_truth and /clock."""
-        stamp = _time_msg(self._sample * self._period_ns)
+        stamp = time_msg(self._sample * self._period_ns)
         joint = [self._settings.joint_name]
         applied = JointState(name=joint, effort=[self._applied_voltage])
         applied.header.stamp = stamp
@@ -437,7 +405,7 @@ class MotorSimNode(Node):
         if self._resend_timer is not None:
             self._resend_timer.cancel()
         self.get_logger().info(
-            f'finished at t={self._sample * self._period_ns / _NS_PER_S:.6f} s after '
+            f'finished at t={self._sample * self._period_ns / NS_PER_S:.6f} s after '
             f'{self._sample + 1} samples (k = 0..{self._sample})')
         self._publish_diagnostics()
 
@@ -454,7 +422,7 @@ class MotorSimNode(Node):
     def _on_resend_timer(self) -> None:
         """Lock-step safety net: publish sample k again if its answer has not come."""
         now_ns = time.monotonic_ns()
-        if now_ns - self._last_publish_ns >= self._settings.resend_period * _NS_PER_S:
+        if now_ns - self._last_publish_ns >= self._settings.resend_period * NS_PER_S:
             self._counters.resends += 1
             self._publish_cached_sample(now_ns)
 
@@ -512,7 +480,7 @@ class MotorSimNode(Node):
         timeout_s = self._settings.command_timeout
         if timeout_s <= 0.0 or self._last_command_ns is None or self._timed_out:
             return
-        if now_ns - self._last_command_ns > timeout_s * _NS_PER_S:
+        if now_ns - self._last_command_ns > timeout_s * NS_PER_S:
             self._timed_out = True
             self._held_voltage = 0.0
             self._counters.command_timeouts += 1
@@ -530,7 +498,7 @@ class MotorSimNode(Node):
         msg = JointState(
             name=list(_PARAMETER_NAMES),
             position=[float(getattr(motor, name)) for name in _PARAMETER_NAMES])
-        msg.header.stamp = _time_msg(self._sample * self._period_ns)
+        msg.header.stamp = time_msg(self._sample * self._period_ns)
         self._parameters_publisher.publish(msg)
 
     def _on_diagnostics_timer(self) -> None:
@@ -548,10 +516,9 @@ class MotorSimNode(Node):
         counters = self._counters
         settings = self._settings
         problems = counters.problems()
-        new = {key: value - self._reported_problems[key] for key, value in problems.items()
-               if value > self._reported_problems[key]}
+        new = new_problems(problems, self._reported_problems)
         self._reported_problems = problems
-        sim_time = self._sample * self._period_ns / _NS_PER_S
+        sim_time = self._sample * self._period_ns / NS_PER_S
         level = DiagnosticStatus.OK
         if self._finished:
             message = f'finished at t={sim_time:.6f} s after {self._sample + 1} samples'
@@ -565,10 +532,7 @@ class MotorSimNode(Node):
             message = f'stalled: no answer to sample {self._sample}'
         else:
             message = 'running'
-        if new:
-            if level == DiagnosticStatus.OK:
-                level = DiagnosticStatus.WARN
-            message += '; ' + ', '.join(f'{key} +{value}' for key, value in new.items())
+        level, message = with_new_problems(level, message, new)
         latencies = sorted(self._latencies_ns)
         self._latencies_ns.clear()
         if latencies:
@@ -592,7 +556,7 @@ class MotorSimNode(Node):
         else:
             latency.update(dict.fromkeys(
                 ('run_latency_median_ms', 'run_latency_p99_ms', 'run_latency_max_ms'), 'nan'))
-        loop_wall_s = ((self._latest_step_ns - self._start_ns) / _NS_PER_S
+        loop_wall_s = ((self._latest_step_ns - self._start_ns) / NS_PER_S
                        if self._started else 0.0)
         values = {
             'mode': settings.mode,
@@ -619,13 +583,7 @@ class MotorSimNode(Node):
             'mu': repr(settings.motor.mu),
             'voltage_limit': repr(settings.motor.voltage_limit),
         }
-        status = DiagnosticStatus(
-            level=level, name=self.get_fully_qualified_name(), message=message,
-            hardware_id='dc_motor_sim',
-            values=[KeyValue(key=key, value=value) for key, value in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics_publisher.publish(array)
+        publish_status(self, self._diagnostics_publisher, level, message, 'dc_motor_sim', values)
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -40,13 +40,12 @@ import sys
 import time
 from typing import Any, IO, List, Optional, Sequence
 
+from algebraic_estimator.ros_common import NS_PER_S, quiet_publisher, time_msg
 from algebraic_estimator.ros_main import EXIT_INVALID_PARAMETER, EXIT_OK, run_node
-from builtin_interfaces.msg import Time as TimeMsg
 from dc_motor_sim.node import CLOCK_QOS, SAMPLE_QOS
 from dc_motor_sim.recording import add_source_arguments, load_from_options, Record
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
@@ -56,7 +55,6 @@ from sensor_msgs.msg import JointState
 __all__ = ['EXIT_FAILED', 'PlayerNode', 'PlayerSettings', 'main']
 
 EXIT_FAILED = 1
-_NS_PER_S = 1_000_000_000
 # Wall periods [s]: the start-up check, the resend / timeout check, the shortest fixed-rate
 # timer period (a faster rate publishes several samples per tick).
 _STARTUP_CHECK_PERIOD = 0.01
@@ -141,15 +139,6 @@ class PlayerSettings:
         return self.rate is None
 
 
-def _quiet_publisher() -> PublisherEventCallbacks:
-    """Return publisher event callbacks without rclpy's default handler (as motor_sim's)."""
-    return PublisherEventCallbacks(use_default_callbacks=False)
-
-
-def _time_msg(stamp_ns: int) -> TimeMsg:
-    return TimeMsg(sec=stamp_ns // _NS_PER_S, nanosec=stamp_ns % _NS_PER_S)
-
-
 class PlayerNode(Node):
     """Publish a Record's samples in lock-step with the estimator or at a fixed rate.
 
@@ -211,13 +200,13 @@ class PlayerNode(Node):
         self._started = False
 
         self._applied_publisher = self.create_publisher(
-            JointState, 'applied_voltage', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+            JointState, 'applied_voltage', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._clock_publisher = (
             self.create_publisher(ClockMsg, '/clock', CLOCK_QOS,
-                                  event_callbacks=_quiet_publisher())
+                                  event_callbacks=quiet_publisher())
             if settings.publish_clock else None)
         self._encoder_publisher = self.create_publisher(
-            JointState, 'encoder', SAMPLE_QOS, event_callbacks=_quiet_publisher())
+            JointState, 'encoder', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._estimate_subscription = (
             self.create_subscription(JointState, 'estimator/estimate', self._on_estimate,
                                      SAMPLE_QOS)
@@ -236,7 +225,7 @@ class PlayerNode(Node):
             self._loop_timer = self.create_timer(period, self._on_rate_timer, clock=wall,
                                                  autostart=False)
         self._say(f'{len(record)} samples of {record.source}, step {record.sample_time:g} s, '
-                  f't = {self._stamps[0] / _NS_PER_S:g} to {self._stamps[-1] / _NS_PER_S:g} s; '
+                  f't = {self._stamps[0] / NS_PER_S:g} to {self._stamps[-1] / NS_PER_S:g} s; '
                   + ('lock-step on estimator/estimate' if settings.lockstep
                      else f'{settings.rate:g} x real time')
                   + f'; waiting for {self._waiting_for()}')
@@ -272,7 +261,7 @@ class PlayerNode(Node):
                 self._on_rate_timer()
             return
         timeout = self._settings.start_timeout
-        if timeout > 0.0 and now_ns - self._created_ns > timeout * _NS_PER_S:
+        if timeout > 0.0 and now_ns - self._created_ns > timeout * NS_PER_S:
             self._startup_timer.cancel()
             self._fail(f'nothing to play to after {timeout:g} s: waiting for '
                        f'{self._waiting_for()}'
@@ -283,7 +272,7 @@ class PlayerNode(Node):
 
     def _publish_sample(self, index: int, now_ns: int) -> None:
         """Publish sample ``index``: applied_voltage, /clock, encoder (motor_sim's order)."""
-        stamp = _time_msg(self._stamps[index])
+        stamp = time_msg(self._stamps[index])
         joint = [self._settings.joint_name]
         applied = JointState(name=joint, effort=[self._voltages[index]])
         applied.header.stamp = stamp
@@ -308,7 +297,7 @@ class PlayerNode(Node):
     def _on_estimate(self, msg: JointState) -> None:
         if self.done.done() or self._current < 0:
             return
-        stamp_ns = msg.header.stamp.sec * _NS_PER_S + msg.header.stamp.nanosec
+        stamp_ns = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         if stamp_ns != self._stamps[self._current]:
             self.stale_answers += 1  # an answer to a resend of an earlier sample
             return
@@ -326,14 +315,14 @@ class PlayerNode(Node):
             return
         now_ns = time.monotonic_ns()
         settings = self._settings
-        if now_ns - self._first_publish_ns > settings.answer_timeout * _NS_PER_S:
-            stamp = self._stamps[self._current] / _NS_PER_S
+        if now_ns - self._first_publish_ns > settings.answer_timeout * NS_PER_S:
+            stamp = self._stamps[self._current] / NS_PER_S
             self._fail(f'no estimator/estimate for sample {self._current} (t = {stamp:.9f} s) '
                        f'within {settings.answer_timeout:g} s after {self.resends} resend(s) in '
                        'all: is the estimator running, with sample_time = '
                        f'{self._record.sample_time:g} s?')
             return
-        if now_ns - self._last_publish_ns >= settings.resend_period * _NS_PER_S:
+        if now_ns - self._last_publish_ns >= settings.resend_period * NS_PER_S:
             self.resends += 1
             self._send(now_ns)
         self._report(now_ns)
@@ -346,8 +335,8 @@ class PlayerNode(Node):
         now_ns = time.monotonic_ns()
         rate = self._settings.rate
         assert rate is not None
-        elapsed_s = (now_ns - self._start_ns) / _NS_PER_S * rate
-        due_ns = self._stamps[0] + elapsed_s * _NS_PER_S
+        elapsed_s = (now_ns - self._start_ns) / NS_PER_S * rate
+        due_ns = self._stamps[0] + elapsed_s * NS_PER_S
         burst = 0
         while (self._current + 1 < len(self._stamps) and burst < _MAX_BURST
                and self._stamps[self._current + 1] <= due_ns):
@@ -369,18 +358,18 @@ class PlayerNode(Node):
 
     def _status(self, now_ns: int) -> str:
         index = max(self._current, 0)
-        sim_s = (self._stamps[index] - self._stamps[0]) / _NS_PER_S
-        wall_s = max((now_ns - self._start_ns) / _NS_PER_S, 1e-9) if self._started else 0.0
+        sim_s = (self._stamps[index] - self._stamps[0]) / NS_PER_S
+        wall_s = max((now_ns - self._start_ns) / NS_PER_S, 1e-9) if self._started else 0.0
         factor = f'{sim_s / wall_s:.2f} x real time' if wall_s > 0.0 else 'not started'
         text = (f'{self.published}/{len(self._stamps)} samples '
                 f'({100.0 * self.published / len(self._stamps):.1f} %), '
-                f't = {self._stamps[index] / _NS_PER_S:.3f} s, {factor}')
+                f't = {self._stamps[index] / NS_PER_S:.3f} s, {factor}')
         if self._settings.lockstep:
             text += f', answered {self.answered}, resends {self.resends}'
         return text
 
     def _report(self, now_ns: int) -> None:
-        if now_ns - self._last_progress_ns >= self._settings.progress_period * _NS_PER_S:
+        if now_ns - self._last_progress_ns >= self._settings.progress_period * NS_PER_S:
             self._last_progress_ns = now_ns
             self._say(self._status(now_ns))
 
@@ -391,7 +380,7 @@ class PlayerNode(Node):
     def _finish(self, now_ns: int) -> None:
         self._loop_timer.cancel()
         self._say(f'done: {self._status(now_ns)}, '
-                  f'{(now_ns - self._start_ns) / _NS_PER_S:.1f} s wall')
+                  f'{(now_ns - self._start_ns) / NS_PER_S:.1f} s wall')
         if not self.done.done():
             self.done.set_result(EXIT_OK)
 

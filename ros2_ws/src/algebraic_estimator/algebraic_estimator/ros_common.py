@@ -1,0 +1,96 @@
+"""ROS plumbing shared by the nodes of the three packages: QoS, stamps, publishers, diagnostics.
+
+``adaptive_pd`` and ``dc_motor_sim`` depend on this package already (as for ``ros_main``), so
+the profiles every node of the graph must agree on, and the way each publishes its
+``/diagnostics`` status, are defined once here.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, Mapping, Tuple
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+NS_PER_S = 1_000_000_000
+
+# Samples (encoder, applied_voltage, ground_truth, estimator/estimate, voltage_command,
+# controller/state). RELIABLE: lock-step needs every sample answered and the recorder must not
+# lose any (a RELIABLE subscriber never connects to a BEST_EFFORT publisher). VOLATILE: a late
+# joiner has no use for old samples. KEEP_LAST 100: absorbs a real-time catch-up burst or a
+# slow reader without blocking the publisher.
+SAMPLE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# Latched state (ground_truth/parameters, estimator/ready). TRANSIENT_LOCAL depth 1 hands the
+# state in effect to a subscriber that joins late (a recorder, a review tool); it must ask
+# for TRANSIENT_LOCAL as well to get it.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /diagnostics: the default profile, as diagnostic_updater and the aggregator use it.
+DIAGNOSTICS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def stamp_to_ns(stamp: TimeMsg) -> int:
+    """Return the integer time [ns] of a stamp message."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def time_msg(stamp_ns: int) -> TimeMsg:
+    """Return the stamp message of an integer time [ns] >= 0."""
+    return TimeMsg(sec=stamp_ns // NS_PER_S, nanosec=stamp_ns % NS_PER_S)
+
+
+def stamp_text(stamp_ns: int) -> str:
+    """Return the exact decimal seconds of a stamp [ns], e.g. '0.024000000'."""
+    seconds, nanoseconds = divmod(stamp_ns, NS_PER_S)
+    return f'{seconds}.{nanoseconds:09d}'
+
+
+def quiet_publisher() -> PublisherEventCallbacks:
+    """Return event callbacks without rclpy's default QoS-event handler for a publisher.
+
+    Each default handler is a waitable that every executor iteration visits: about 20 us per
+    handler per sample in the lock-step loop, which doubled its cost. The subscriptions keep
+    theirs: they warn about an incompatible publisher, which is where a QoS mismatch shows.
+    """
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def new_problems(problems: Mapping[str, int], reported: Mapping[str, int]) -> Dict[str, int]:
+    """Return how much each problem counter grew since the last report (only those that did)."""
+    return {key: value - reported.get(key, 0) for key, value in problems.items()
+            if value > reported.get(key, 0)}
+
+
+def with_new_problems(level: int, message: str,
+                      new: Mapping[str, int]) -> Tuple[int, str]:
+    """Return the status level and message once the new problems are told.
+
+    New problems raise an OK status to WARN (an ERROR stays ERROR) and are appended to the
+    message as ``key +increase``.
+    """
+    if not new:
+        return level, message
+    if level == DiagnosticStatus.OK:
+        level = DiagnosticStatus.WARN
+    return level, message + '; ' + ', '.join(f'{key} +{value}' for key, value in new.items())
+
+
+def publish_status(node: Node, publisher: Publisher, level: int, message: str,
+                   hardware_id: str, values: Mapping[str, str]) -> None:
+    """Publish the node's one DiagnosticStatus, stamped with the node's clock."""
+    status = DiagnosticStatus(
+        level=level, name=node.get_fully_qualified_name(), message=message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=key, value=value) for key, value in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = node.get_clock().now().to_msg()
+    publisher.publish(array)
