@@ -35,12 +35,11 @@ import time
 from typing import Any, Dict, List, Optional, OrderedDict, Tuple
 
 from algebraic_estimator.ros_common import (
-    DIAGNOSTICS_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher, SAMPLE_QOS,
-    stamp_text, stamp_to_ns, time_msg, with_new_problems)
+    DIAGNOSTICS_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
+    quiet_publisher, SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
 from algebraic_estimator.ros_main import run_node
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import (
-    FloatingPointRange, ParameterDescriptor, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -49,7 +48,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from .control import ControllerState
-from .settings import ControllerSettings, PARAMETERS, ParameterSpec
+from .settings import ControllerSettings, PARAMETERS
 
 __all__ = [
     'DIAGNOSTICS_QOS', 'EVENTS_QOS', 'ESTIMATE_CHANNELS', 'EstimateSample', 'SAMPLE_QOS',
@@ -152,17 +151,6 @@ def estimate_from_message(msg: JointState) -> EstimateSample:
         ready=math.isfinite(ready) and ready >= 0.5,
         noise_std=values.get('noise_std', math.nan),
         velocity_std=values.get('velocity_std', math.nan), c=values.get('c', 0.0))
-
-
-def _descriptor(spec: ParameterSpec, default: object) -> ParameterDescriptor:
-    """Return the ParameterDescriptor of one entry of ``PARAMETERS``."""
-    descriptor = ParameterDescriptor(
-        name=spec.name, description=spec.description, read_only=spec.read_only,
-        additional_constraints=spec.constraints)
-    if (spec.lower is not None and spec.upper is not None and isinstance(default, float)):
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.lower), to_value=float(spec.upper), step=0.0)]
-    return descriptor
 
 
 def _mode(switched: bool) -> str:
@@ -288,7 +276,9 @@ class ControllerNode(Node):
         values = {}
         for spec in PARAMETERS:
             default = defaults[spec.name]
-            parameter = self.declare_parameter(spec.name, default, _descriptor(spec, default))
+            parameter = self.declare_parameter(spec.name, default, parameter_descriptor(
+                spec.name, spec.description, default, spec.lower, spec.upper, spec.read_only,
+                spec.constraints))
             values[spec.name] = parameter.value
         return ControllerSettings.from_parameters(values)
 

@@ -30,8 +30,7 @@ import sys
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -41,7 +40,8 @@ from std_srvs.srv import Trigger
 
 from .estimator import AlgebraicEstimator, Estimate, EstimatorSettings, UNKNOWN_STD
 from .ros_common import (
-    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher,
+    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
+    quiet_publisher,
     SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
 from .ros_main import run_node
 
@@ -132,16 +132,9 @@ def settings_parameters() -> List[Tuple[str, ParameterValue, ParameterDescriptor
         description = docs.get(field.name, f'EstimatorSettings.{field.name}')
         if unit:
             description += f' [{unit}]'
-        descriptor = ParameterDescriptor(
-            name=field.name, description=description, read_only=True,
-            additional_constraints=constraints)
-        if bounds is not None and not isinstance(default, bool):
-            if isinstance(default, int):
-                descriptor.integer_range = [IntegerRange(
-                    from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
-            elif isinstance(default, float):
-                descriptor.floating_point_range = [FloatingPointRange(
-                    from_value=float(bounds[0]), to_value=float(bounds[1]), step=0.0)]
+        lower, upper = bounds if bounds is not None else (None, None)
+        descriptor = parameter_descriptor(field.name, description, default, lower, upper,
+                                          read_only=True, constraints=constraints)
         declared.append((field.name, default, descriptor))
     return declared
 
@@ -336,13 +329,8 @@ class EstimatorNode(Node):
         node_values = {}
         for name, description, (lower, upper) in _NODE_PARAMETERS:
             default = getattr(defaults, name)
-            descriptor = ParameterDescriptor(name=name, description=description)
-            if isinstance(default, int):
-                descriptor.integer_range = [
-                    IntegerRange(from_value=int(lower), to_value=int(upper), step=1)]
-            else:
-                descriptor.floating_point_range = [FloatingPointRange(
-                    from_value=float(lower), to_value=float(upper), step=0.0)]
+            descriptor = parameter_descriptor(name, description, default, lower, upper,
+                                              read_only=False)
             node_values[name] = self.declare_parameter(name, default, descriptor).value
         return EstimatorSettings(**core_values), NodeSettings(**node_values)
 

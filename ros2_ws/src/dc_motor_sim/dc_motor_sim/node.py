@@ -21,14 +21,14 @@ import time
 from typing import Any, Counter, Deque, List, Optional, Sequence
 
 from algebraic_estimator.ros_common import (
-    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher,
+    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
+    quiet_publisher,
     SAMPLE_QOS, time_msg, with_new_problems)
 from algebraic_estimator.ros_main import run_node
 from dc_motor_sim.motor import DCMotor, Encoder
-from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, ParameterSpec, SimSettings
+from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, SimSettings
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -59,23 +59,6 @@ _LATENCY_WINDOW = 10000
 # 10 us, a tenth of the finest figure worth reporting at 1 kHz; bounded memory in a long run.
 _LATENCY_BIN_NS = 10_000
 _PARAMETER_NAMES = ('A', 'B', 'mu', 'voltage_limit')
-
-
-def _descriptor(spec: ParameterSpec, default: object) -> ParameterDescriptor:
-    """Build the ParameterDescriptor of one entry of ``PARAMETERS``."""
-    descriptor = ParameterDescriptor(
-        name=spec.name, description=spec.description, read_only=spec.read_only,
-        additional_constraints=spec.constraints)
-    if spec.lower is not None and spec.upper is not None:
-        if isinstance(default, bool):
-            pass
-        elif isinstance(default, int):
-            descriptor.integer_range = [IntegerRange(
-                from_value=int(spec.lower), to_value=int(spec.upper), step=1)]
-        elif isinstance(default, float):
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(spec.lower), to_value=float(spec.upper), step=0.0)]
-    return descriptor
 
 
 def _percentile(ordered: Sequence[int], fraction: float) -> int:
@@ -246,8 +229,9 @@ class MotorSimNode(Node):
         values = {}
         for spec in PARAMETERS:
             default = defaults[spec.name]
-            parameter = self.declare_parameter(
-                spec.name, default, _descriptor(spec, default))
+            parameter = self.declare_parameter(spec.name, default, parameter_descriptor(
+                spec.name, spec.description, default, spec.lower, spec.upper, spec.read_only,
+                spec.constraints))
             values[spec.name] = parameter.value
         return SimSettings.from_parameters(values)
 
