@@ -35,6 +35,7 @@ from adaptive_pd.node import ControllerNode, EVENTS_QOS
 from algebraic_estimator.node import EstimatorNode
 from dc_motor_sim.motor import MotorParameters
 from dc_motor_sim.node import DIAGNOSTICS_QOS, LATCHED_QOS, MotorSimNode, SAMPLE_QOS
+from dc_motor_sim.testing import joint_state, stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rcl_interfaces.msg import SetParametersResult
@@ -65,17 +66,6 @@ SAMPLE_TOPICS = ('encoder', 'applied_voltage', 'ground_truth', 'estimator/estima
 
 def unique(prefix: str) -> str:
     return f'{prefix}_{uuid.uuid4().hex[:8]}'
-
-
-def stamp_ns(msg: Any) -> int:
-    return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
-
-
-def joint_state(stamp: int, position: Sequence[float] = (),
-                effort: Sequence[float] = ()) -> JointState:
-    msg = JointState(name=['motor'], position=list(position), effort=list(effort))
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, NS_PER_S)
-    return msg
 
 
 def numbers(msg: JointState) -> List[float]:

@@ -30,6 +30,7 @@ from adaptive_pd.settings import ControllerSettings, PARAMETERS
 from algebraic_estimator.node import EstimatorNode
 from ament_index_python.packages import get_package_prefix
 from dc_motor_sim.node import MotorSimNode
+from dc_motor_sim.testing import stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rclpy.exceptions import ParameterException
@@ -46,10 +47,6 @@ PERIOD_NS = 1_000_000  # 1 kHz, the motor sim's default
 NodeT = TypeVar('NodeT', bound=Node)
 
 # Helpers ----------------------------------------------------------------------------------
-
-
-def stamp_ns(msg: Any) -> int:
-    return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
 
 
 def stamped(msg: JointState, stamp: int) -> JointState:

@@ -25,6 +25,7 @@ from algebraic_estimator.node import (
 from ament_index_python.packages import get_package_prefix
 from dc_motor_sim.motor import DCMotor, MotorParameters
 from dc_motor_sim.node import MotorSimNode
+from dc_motor_sim.testing import joint_state, stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rclpy.exceptions import ParameterException
@@ -47,17 +48,6 @@ Sample = Tuple[int, float, float]  # stamp [ns], position [rad], applied voltage
 def paper_voltage(t_s: float) -> float:
     """5 + 2 sin(20 t) V, the open-loop input of the estimator notes."""
     return 5.0 + 2.0 * math.sin(20.0 * t_s)
-
-
-def stamp_ns(msg: Any) -> int:
-    return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
-
-
-def joint_state(stamp: int, position: Sequence[float] = (),
-                effort: Sequence[float] = ()) -> JointState:
-    msg = JointState(name=['motor'], position=list(position), effort=list(effort))
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, NS_PER_S)
-    return msg
 
 
 def open_loop_samples(count: int, start_ns: int = 0) -> List[Sample]:

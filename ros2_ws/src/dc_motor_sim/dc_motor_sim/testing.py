@@ -22,14 +22,18 @@ tests (it needs pytest). Usage::
   the test naming ``what``. The timeout only bounds a hang; nothing is asserted about time.
 - ``wait_until(predicate, what, timeout_sec=20.0)``: completes a Future from a 10 ms wall
   timer once ``predicate()`` is true (discovery, graph changes), spinning meanwhile.
+
+Helpers for the tests' own messages: ``stamp_ns(msg)`` (a stamped message's time, ns) and
+``joint_state(stamp, position=(), effort=())`` (a JointState of the joint ``motor``).
 """
 
 from __future__ import annotations
 
 import gc
 import os
-from typing import Callable, Iterator, List, TypeVar
+from typing import Any, Callable, Iterator, List, Sequence, TypeVar
 
+from algebraic_estimator.ros_common import stamp_to_ns, time_msg
 import pytest
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -37,8 +41,23 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
+from sensor_msgs.msg import JointState
 
 NodeT = TypeVar('NodeT', bound=Node)
+
+
+def stamp_ns(msg: Any) -> int:
+    """Return the header stamp of a message as an integer time [ns]."""
+    return stamp_to_ns(msg.header.stamp)
+
+
+def joint_state(stamp: int, position: Sequence[float] = (),
+                effort: Sequence[float] = ()) -> JointState:
+    """Return a JointState of the joint ``motor`` stamped ``stamp`` [ns]."""
+    msg = JointState(name=['motor'], position=list(position), effort=list(effort))
+    msg.header.stamp = time_msg(stamp)
+    return msg
+
 
 # Period [s] of the wall timer that polls a wait_until predicate.
 _POLL_PERIOD = 0.01

@@ -17,6 +17,7 @@ from dc_motor_sim.motor import DCMotor, Encoder, MotorParameters
 from dc_motor_sim.node import (
     CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, MotorSimNode, SAMPLE_QOS)
 from dc_motor_sim.settings import PARAMETERS, SimSettings
+from dc_motor_sim.testing import stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rclpy.exceptions import ParameterException
@@ -53,10 +54,6 @@ Sample = Tuple[int, Tuple[str, ...], Tuple[float, ...], Tuple[float, ...], Tuple
 def paper_voltage(k: int) -> Effort:
     """5 + 2 sin(20 t) V at t = k ms, the open-loop input of the estimator notes."""
     return [5.0 + 2.0 * math.sin(20.0 * k * 1e-3)]
-
-
-def stamp_ns(msg: JointState) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def as_sample(msg: JointState) -> Sample:
