@@ -29,6 +29,7 @@ from adaptive_pd.node import (
 from adaptive_pd.settings import ControllerSettings, PARAMETERS
 from algebraic_estimator.node import EstimatorNode
 from ament_index_python.packages import get_package_prefix
+from dc_motor_sim.bringup import node_parameters
 from dc_motor_sim.node import MotorSimNode
 from dc_motor_sim.testing import stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray
@@ -39,7 +40,6 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-import yaml
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'controller.yaml'
 NS_PER_S = 1_000_000_000
@@ -202,17 +202,7 @@ def test_defaults_are_the_papers() -> None:
 
 
 def test_config_file_is_valid_and_matches_defaults() -> None:
-    document = yaml.safe_load(CONFIG.read_text())
-    values: Dict[str, object] = {}
-
-    def flatten(prefix: str, tree: Dict[str, object]) -> None:
-        for key, value in tree.items():
-            if isinstance(value, dict):
-                flatten(f'{prefix}{key}.', value)
-            else:
-                values[prefix + key] = value
-
-    flatten('', document['/**']['ros__parameters'])
+    values = node_parameters([CONFIG], '/controller')  # flat names, as rcl applies them
     assert set(values) <= {spec.name for spec in PARAMETERS}
     defaults = ControllerSettings().parameter_values()
     for name, value in values.items():

@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
+from dc_motor_sim.bringup import node_parameters
 from dc_motor_sim.motor import DCMotor, Encoder, MotorParameters
 from dc_motor_sim.node import (
     CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, MotorSimNode, SAMPLE_QOS)
@@ -27,7 +28,6 @@ from rclpy.publisher import Publisher
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-import yaml
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'motor_sim.yaml'
 
@@ -278,17 +278,7 @@ def test_defaults_are_table_1_at_1_khz() -> None:
 
 
 def test_config_file_is_valid_and_matches_defaults() -> None:
-    document = yaml.safe_load(CONFIG.read_text())
-    values: Dict[str, object] = {}
-
-    def flatten(prefix: str, tree: Dict[str, object]) -> None:
-        for key, value in tree.items():
-            if isinstance(value, dict):
-                flatten(f'{prefix}{key}.', value)
-            else:
-                values[prefix + key] = value
-
-    flatten('', document['/**']['ros__parameters'])
+    values = node_parameters([CONFIG], '/motor_sim')  # flat names, as rcl applies them
     assert set(values) == {spec.name for spec in PARAMETERS}
     defaults = SimSettings().parameter_values()
     for name, value in values.items():
