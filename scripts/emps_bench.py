@@ -66,15 +66,18 @@ def published_asymmetric() -> Dict[str, float]:
             'mu_neg': PUBLISHED_ASYMMETRIC['Fc-'] / mass}
 
 
-def identify_file(path: Path, out: Path, max_window: Optional[float],
-                  duration: Optional[float] = None) -> Dict[str, Any]:
-    """Run the offline identification of one recording; return identification.json."""
-    from dc_motor_sim.identify import estimator_settings, identify
+def load_recording(path: Path, duration: Optional[float] = None) -> Any:
+    """Load an EMPS recording (its first ``duration`` seconds if given) as a Record."""
     from dc_motor_sim.recording import load
 
     record = load(path, time='t', position='qm', voltage='vir')
-    if duration is not None:
-        record = record.piece(None, duration)
+    return record if duration is None else record.piece(None, duration)
+
+
+def identify_file(record: Any, out: Path, max_window: Optional[float]) -> Dict[str, Any]:
+    """Run the offline identification of one recording; return identification.json."""
+    from dc_motor_sim.identify import estimator_settings, identify
+
     settings, _, _ = estimator_settings([CONFIG], record.sample_time)
     if max_window is not None:
         settings = replace(settings, max_window=max_window)
@@ -115,7 +118,8 @@ def run(data_dir: Path, out: Path, quick: bool) -> Tuple[List[str], Dict[str, An
     for name in files:
         path = data_dir / f'{name}.mat'
         print(f'emps: {name} (emps.yaml)', file=sys.stderr, flush=True)
-        result = identify_file(path, out / name, None, duration)
+        record = load_recording(path, duration)
+        result = identify_file(record, out / name, None)
         final = result['final']
         errors = {key: _rel(final[key], truth[key]) for key in ('A', 'B', 'mu', 'c')}
         met = all(abs(errors[key]) <= limit for key, limit in TARGETS.items())
@@ -148,7 +152,7 @@ def run(data_dir: Path, out: Path, quick: bool) -> Tuple[List[str], Dict[str, An
                             f'{fit["fit_percent_vs_constant_velocity"]:.1f} |')
         for window in (() if quick else WINDOWS):
             print(f'emps: {name} max_window {window:g} s', file=sys.stderr, flush=True)
-            sens = identify_file(path, out / f'{name}-window-{window:g}', window)['final']
+            sens = identify_file(record, out / f'{name}-window-{window:g}', window)['final']
             raw['files'][name].setdefault('max_window', {})[f'{window:g}'] = sens
             windows.append(
                 f'| {name} | {window:g} | {_pct(_rel(sens["A"], truth["A"]))} | '
