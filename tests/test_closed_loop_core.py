@@ -19,11 +19,12 @@ H = 1e-3
 TRUE = MotorParameters()
 
 
-def closed_loop(duration: float, noise: float = 0.0, seed: int = 0) -> Dict[str, object]:
+def closed_loop(duration: float, noise: float = 0.0, seed: int = 0,
+                position_source: str = 'estimate') -> Dict[str, object]:
     motor = DCMotor(TRUE)
     encoder = Encoder(EncoderParameters(noise_std=noise, seed=seed))
     estimator = AlgebraicEstimator(sample_time=H)
-    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0, position_source=position_source)
     applied = 0.0
     log: Dict[str, List[float]] = {key: [] for key in ('t', 'voltage', 'error', 'switched')}
     at_switch = None
@@ -74,6 +75,28 @@ def test_paper_noise_identifies_in_closed_loop_and_switches(seed: int) -> None:
     assert relative(estimate.mu, TRUE.mu) < 0.05
     log = run['log']
     assert np.all(np.abs(log['voltage'][log['t'] > t_switch]) < 10.0)
+
+
+@pytest.mark.parametrize('seed', range(2))
+def test_paper_noise_tracking_error_settles_within_the_noise(seed: int) -> None:
+    """After the move the true error settles inside the noise, not at the dead zone's edge.
+
+    At rest the estimator averages the position over the 50 samples since the stop, so the
+    command band is 3 kp noise / sqrt(50): the motor breaks away until the averaged error is
+    inside 3 noise / sqrt(50) = 0.42 mrad, and that mean is within noise / sqrt(50) = 0.14 mrad
+    of the truth. With the measured position (the paper's) the band is 3 kp noise and the
+    error stops near 3 noise.
+    """
+    noise = 1e-3
+    run = closed_loop(2.5, noise=noise, seed=seed)
+    log = run['log']
+    last = log['t'] > 2.0
+    rms = math.sqrt(np.mean(np.square(log['error'][last])))
+    assert rms < noise
+    assert np.all(np.abs(log['voltage'][log['t'] > 1.2]) < 10.0)
+    if seed == 0:
+        paper = closed_loop(2.5, noise=noise, seed=seed, position_source='measured')['log']
+        assert math.sqrt(np.mean(np.square(paper['error'][last]))) > 2.0 * noise
 
 
 def test_noise_free_velocity_stays_exact_at_standstill_under_compensation() -> None:

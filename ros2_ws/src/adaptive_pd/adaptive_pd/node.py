@@ -63,12 +63,13 @@ EVENTS_QOS = QoSProfile(
 
 #: Channels of the estimate the law reads (the estimator publishes more).
 ESTIMATE_CHANNELS = (
-    'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'noise_std', 'velocity_std')
+    'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'noise_std', 'velocity_std',
+    'position', 'position_std')
 #: Channels of ~/state, in order; booleans as 1.0 / 0.0.
 STATE_CHANNELS = (
     'reference_position', 'reference_velocity', 'error', 'kp', 'kv', 'compensation_voltage',
     'compensation_on', 'switched', 'switch_count', 'pd_voltage', 'voltage_unsaturated',
-    'voltage', 'saturated', 'velocity_used', 'held', 'estimate_used')
+    'voltage', 'saturated', 'velocity_used', 'held', 'estimate_used', 'position_used')
 
 # Wall-clock periods [s] of the housekeeping timers.
 _TIMEOUT_CHECK_PERIOD = 0.005
@@ -104,6 +105,10 @@ class EstimateSample:
     c : float
         Constant friction offset [rad/s^2]; 0 when missing (an estimator without an offset
         model), and a non-finite one is taken as 0 by the law.
+    position : float
+        Estimated position [rad]; NaN when missing (the law then uses the measured one).
+    position_std : float
+        Predicted deviation of ``position`` [rad]; NaN when missing.
 
     Notes
     -----
@@ -123,6 +128,8 @@ class EstimateSample:
     noise_std: float = math.nan
     velocity_std: float = math.nan
     c: float = 0.0
+    position: float = math.nan
+    position_std: float = math.nan
 
 
 def estimate_from_message(msg: JointState) -> EstimateSample:
@@ -150,7 +157,9 @@ def estimate_from_message(msg: JointState) -> EstimateSample:
         acceleration=values.get('acceleration', math.nan),
         ready=math.isfinite(ready) and ready >= 0.5,
         noise_std=values.get('noise_std', math.nan),
-        velocity_std=values.get('velocity_std', math.nan), c=values.get('c', 0.0))
+        velocity_std=values.get('velocity_std', math.nan), c=values.get('c', 0.0),
+        position=values.get('position', math.nan),
+        position_std=values.get('position_std', math.nan))
 
 
 def _mode(switched: bool) -> str:
@@ -510,7 +519,7 @@ class ControllerNode(Node):
             state.kv, state.compensation_voltage, float(state.compensation_on),
             float(state.switched), float(state.switch_count), state.pd_voltage,
             state.voltage_unsaturated, state.voltage, float(state.saturated), state.velocity,
-            float(state.held), float(used_estimate))
+            float(state.held), float(used_estimate), state.position)
         if not all(math.isfinite(value) for value in values):
             return
         msg = JointState(name=list(STATE_CHANNELS), position=[float(v) for v in values])

@@ -59,7 +59,8 @@ class ControllerSettings:
     law : AdaptivePDParameters
         One ROS parameter per field, of the same name: ``a`` [1/s], ``A0`` [rad/(V s^2)],
         ``B0`` [1/s], ``voltage_limit`` [V], ``compensation``, ``velocity_band`` [rad/s],
-        ``command_band`` [V], ``velocity_noise_budget`` [V], ``kp_budget_power``. The paper's
+        ``command_band`` [V], ``velocity_noise_budget`` [V], ``kp_budget_power``,
+        ``position_source``. The paper's
         values by default (a = 10 1/s, A0 = B0 = 1).
     reference : BezierReference
         ROS parameters ``reference.start`` [rad], ``reference.end`` [rad],
@@ -244,6 +245,11 @@ _LAW_SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in (
     ParameterSpec('kp_budget_power', 'Before the switch, when the budget lowers kv, kp is '
                   'lowered with it: kp = kp0 (kv / kv0)^kp_budget_power, so that the loop does '
                   'not overshoot and reverse [dimensionless]; 0 keeps kp0.', 0.0, _INF),
+    ParameterSpec('position_source', "Position in the error: 'estimate', the estimator's "
+                  'position (the measurement, averaged over the samples since the stop at '
+                  'rest) when it is within six noise deviations of the measurement; '
+                  "'measured', the encoder sample always (the paper's).",
+                  constraints="'estimate' or 'measured'"),
 )}
 
 

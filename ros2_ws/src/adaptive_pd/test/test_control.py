@@ -116,9 +116,12 @@ def test_pole_placement_rejects(a: float, A: float, B: float, match: str) -> Non
         ({'velocity_band': -0.1}, r'velocity_band = -0\.1 rad/s must be >= 0'),
         ({'command_band': math.inf}, r'command_band = inf V must be finite'),
         ({'compensation': 1}, r'compensation = 1 must be a bool'),
+        ({'position_source': 'filtered'},
+         r"position_source = 'filtered' must be one of 'estimate', 'measured'"),
     ],
     ids=['a-zero', 'a-inf', 'A0-negative', 'B0-nan', 'a-below-B0/2', 'limit-zero',
-         'limit-nan', 'velocity-band-negative', 'command-band-inf', 'compensation-int'])
+         'limit-nan', 'velocity-band-negative', 'command-band-inf', 'compensation-int',
+         'position-source'])
 def test_parameters_are_validated(kwargs: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         AdaptivePDParameters(**kwargs)  # type: ignore[arg-type]
@@ -692,3 +695,52 @@ def test_a_friction_offset_is_compensated_with_the_gains() -> None:
     plain = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
     plain.update(0.0, 0.0, WithOffset(c=0.0))
     assert plain.state.compensation_voltage == pytest.approx(34.74 / 61.13, rel=1e-12)
+
+
+@dataclass(frozen=True)
+class RestEstimate(NoisyEstimate):
+    """An estimate at rest with the estimator's averaged position."""
+
+    position: float = math.nan
+    position_std: float = math.nan
+
+
+def test_estimated_position_at_rest_narrows_the_command_band() -> None:
+    kp, _ = kp_kv()
+    noise, n = 1e-3, 50
+    averaged_std = noise / math.sqrt(n)
+    # The error the measured sample shows is inside the raw band (3 kp noise), the averaged
+    # position's error is outside its own band (3 kp noise / sqrt(50)): full compensation.
+    measured, averaged = 1.2 - 2.0 * noise, 1.2 - 0.5 * noise
+    estimate = RestEstimate(velocity=0.0, noise_std=noise, velocity_std=0.0, position=averaged,
+                            position_std=averaged_std)
+    law = switched_controller()
+    voltage = law.update(2.0, measured, estimate)
+    state = law.state
+    assert (state.position, state.measured_position) == (averaged, measured)
+    assert state.error == pytest.approx(0.5 * noise, rel=1e-12)
+    assert 3.0 * kp * averaged_std < kp * state.error
+    assert state.compensation_voltage == pytest.approx(MU_TRUE / A_TRUE, rel=1e-12)
+    assert voltage == pytest.approx(kp * 0.5 * noise + MU_TRUE / A_TRUE, rel=1e-12)
+    # The paper's measured position: the sample's error, within the band of the raw noise.
+    paper = switched_controller(position_source='measured')
+    paper.update(2.0, measured, estimate)
+    assert paper.state.position == measured
+    band = 3.0 * kp * noise
+    assert paper.state.compensation_voltage == pytest.approx(
+        kp * 2.0 * noise / band * MU_TRUE / A_TRUE, rel=1e-12)
+
+
+@pytest.mark.parametrize(('position', 'position_std'), [
+    (math.nan, 1e-4), (1.2, math.nan), (1.2 - 7e-3, 1e-4), (1.2, 2e-3), (1.2, -1e-4)],
+    ids=['position-nan', 'std-nan', 'beyond-six-deviations', 'std-above-noise',
+         'std-negative'])
+def test_an_unbelievable_estimated_position_is_not_used(position: float,
+                                                        position_std: float) -> None:
+    law = switched_controller()
+    estimate = RestEstimate(noise_std=1e-3, position=position, position_std=position_std)
+    law.update(2.0, 1.2, estimate)
+    assert law.state.position == 1.2 and law.state.error == 0.0
+    # Without any estimate the measurement is used, too.
+    law.update(2.001, 1.1, None)
+    assert law.state.position == 1.1

@@ -245,12 +245,14 @@ def test_a_change_valid_only_in_combination_is_accepted() -> None:
 def test_estimate_message_conversion() -> None:
     full = estimate_from_message(estimate_message(
         0, A=61.0, B=15.0, mu=34.0, velocity=1.5, acceleration=-2.0, ready=1.0, A_std=0.1,
-        noise_std=1e-3, velocity_std=0.2))
+        noise_std=1e-3, velocity_std=0.2, position=0.7, position_std=1e-4))
     assert full == EstimateSample(A=61.0, B=15.0, mu=34.0, velocity=1.5, acceleration=-2.0,
-                                  ready=True, noise_std=1e-3, velocity_std=0.2)
+                                  ready=True, noise_std=1e-3, velocity_std=0.2, position=0.7,
+                                  position_std=1e-4)
     partial = estimate_from_message(estimate_message(0, A=61.0, ready=math.nan))
     assert partial.A == 61.0 and not partial.ready
-    missing = (partial.B, partial.mu, partial.velocity, partial.noise_std, partial.velocity_std)
+    missing = (partial.B, partial.mu, partial.velocity, partial.noise_std, partial.velocity_std,
+               partial.position, partial.position_std)
     assert all(math.isnan(value) for value in missing)
     # A name without a value counts as missing.
     short = estimate_from_message(stamped(JointState(name=['A', 'ready'], position=[3.0]), 0))

@@ -237,7 +237,8 @@ class Estimate:
         unknown).
     velocity_std : float
         Predicted standard deviation of ``velocity`` from the position noise, rad/s
-        (``UNKNOWN_STD`` while the noise or the window is not known yet).
+        (``UNKNOWN_STD`` while the noise or the window is not known yet; 0 at a standstill
+        decision, where the velocity is the model's 0, not a filter's output).
     noise_std : float
         Estimated standard deviation of the position noise, rad.
     identification_time : float
@@ -246,6 +247,14 @@ class Estimate:
         A short human-readable state.
     accepted : bool
         False when the sample was rejected (the previous values are repeated).
+    position : float
+        Estimated position at t, rad: the measurement itself (or the prediction that bridged
+        a missing one) while the motor may move; at a standstill decision the mean of the
+        measured positions since the motor stopped, over at most ``state_window``.
+    position_std : float
+        Predicted standard deviation of ``position`` from the position noise, rad:
+        ``noise_std``, or ``noise_std / sqrt(n)`` for the mean of n samples at rest
+        (``UNKNOWN_STD`` while the noise is not known yet).
 
     """
 
@@ -264,6 +273,8 @@ class Estimate:
     accepted: bool = True
     velocity_std: float = UNKNOWN_STD
     c: float = 0.0
+    position: float = math.nan
+    position_std: float = UNKNOWN_STD
 
 
 @dataclass(frozen=True)
@@ -350,7 +361,9 @@ class AlgebraicEstimator:
        filters designed for the current model: A0, B0 before identification and the
        identified A, B after (paper, note 1). At standstill (the motor cannot move because
        |A V| <= mu and the estimated speed is within the noise) they are exactly zero (paper,
-       eq. 40).
+       eq. 40), and the position is the mean of the samples since the stop: at rest the
+       position noise averages out, which a controller needs to decide the direction of
+       breakaway (``docs/derivation.md``, section 8).
     3. The identifier integrates the sample D = ``sign_window`` samples back, once a
        centered slope has told the direction of motion there. A window holds one direction of
        motion only: a reversal or a stop closes it and motion opens a new one, because the
@@ -447,6 +460,9 @@ class AlgebraicEstimator:
         self._omega1 = 0.0
         self._omega2 = 0.0
         self._since_origin = 0
+        # Measured positions since the motor was last found at rest (standstill decisions).
+        self._rest: Deque[float] = deque(maxlen=self._state_n)
+        self._at_rest = False
         self._close_window(archive=True)
 
     def _close_window(self, archive: bool = False) -> None:
@@ -914,21 +930,44 @@ class AlgebraicEstimator:
             status = 'identifying' if self._window_sign else 'waiting for motion'
         velocity, acceleration, gain = self._states(
             voltage, (mu, offset) if pub is not None else None, noise)
+        position, position_gain = self._position()
         velocity_std = noise * gain if math.isfinite(noise * gain) else UNKNOWN_STD
+        position_std = noise * position_gain if math.isfinite(noise) else UNKNOWN_STD
         velocity_std = max(velocity_std, self._model_doubt)
         a_std = a_std if math.isfinite(a_std) else UNKNOWN_STD
         b_std = b_std if math.isfinite(b_std) else UNKNOWN_STD
-        values = (a_val, b_val, mu, offset, velocity, acceleration)
+        values = (a_val, b_val, mu, offset, velocity, acceleration, position)
         if not all(math.isfinite(v) for v in values):
             # Never report a non-finite number: fall back to the model and zero states.
             a_val, b_val = self._model
             mu, offset, velocity, acceleration = 0.0, 0.0, 0.0, 0.0
+            position, position_std = self._recent[-1][0], UNKNOWN_STD
             status = 'numerical failure'
         return Estimate(t=t, A=a_val, B=b_val, mu=mu, velocity=velocity,
                         acceleration=acceleration, ready=pub is not None, A_std=a_std,
                         B_std=b_std, noise_std=noise if math.isfinite(noise) else 0.0,
                         identification_time=duration, status=status,
-                        velocity_std=velocity_std, c=offset)
+                        velocity_std=velocity_std, c=offset, position=position,
+                        position_std=position_std)
+
+    def _position(self) -> Tuple[float, float]:
+        """Position at the newest sample and its deviation per unit position noise.
+
+        While the motor may move it is the sample itself (gain 1). At a standstill decision
+        of :meth:`_states` the motor holds its position, so the mean of the n measured
+        samples since the stop (at most ``state_window`` of them: a motor that creeps at a
+        few mrad/s moves well under the noise in that time) estimates it with gain
+        1/sqrt(n). A bridged sample is a prediction, not a measurement: it is not averaged.
+        """
+        theta, _, _, measured = self._recent[-1]
+        if not self._at_rest:
+            self._rest.clear()
+            return theta, 1.0
+        if measured:
+            self._rest.append(theta)
+        if not self._rest:
+            return theta, 1.0
+        return math.fsum(self._rest) / len(self._rest), 1.0 / math.sqrt(len(self._rest))
 
     def _states(self, voltage: float, friction: Optional[Tuple[float, float]],
                 noise: float) -> Tuple[float, float, float]:
@@ -939,6 +978,7 @@ class AlgebraicEstimator:
             if numerical is None:
                 return 0.0, 0.0, math.inf
             return numerical[0], numerical[1], self._numerical.velocity_noise_gain
+        self._at_rest = False
         limit = self._state_n if self._identified else self._initial_n
         if not self._identified and s.initial_state_model == 'model-free':
             window = self._observer.window_samples(limit)
@@ -955,7 +995,9 @@ class AlgebraicEstimator:
             slope = self._rest_slope(voltage, friction, noise)
             if slope is not None:
                 if slope[0]:
-                    return 0.0, 0.0, gain
+                    # The model's standstill: 0 whatever the noise, hence no noise gain.
+                    self._at_rest = True
+                    return 0.0, 0.0, 0.0
                 # Near standstill the friction may change inside the window (stick, slip):
                 # the window filters' premise. Their disagreement with the model-free slope
                 # is reported as an uncertainty of the velocity (its sign, above all).

@@ -51,12 +51,13 @@ __all__ = [
 
 
 #: Channels of ~/estimate, in order (name[i] labels position[i]); ready as 1.0 / 0.0.
-#: Units: rad/(s^2 V), 1/s, rad/s^2, rad/s, rad/s^2, -, rad/(s^2 V), 1/s, rad, rad/s, rad/s^2.
-#: ``velocity_std`` (the predicted deviation of ``velocity``) is read by the controller; ``c``
+#: Units: rad/(s^2 V), 1/s, rad/s^2, rad/s, rad/s^2, -, rad/(s^2 V), 1/s, rad, rad/s, rad/s^2,
+#: rad, rad. ``velocity_std`` (the predicted deviation of ``velocity``), ``position`` (the
+#: measured position, averaged at rest) and ``position_std`` are read by the controller; ``c``
 #: is the friction offset (0 unless the ``friction_offset`` setting is on).
 ESTIMATE_CHANNELS = (
     'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'A_std', 'B_std', 'noise_std',
-    'velocity_std', 'c')
+    'velocity_std', 'c', 'position', 'position_std')
 _DIAGNOSTICS_PERIOD = 1.0  # s, wall
 # Largest max_abs_position [rad]: the identifier's normal equations hold squares of weighted
 # sums of positions, which overflow above about 1e154 rad.
@@ -159,8 +160,8 @@ def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
     -------
     tuple of float
         A, B, mu, velocity, acceleration, ready (1.0 / 0.0), A_std, B_std, noise_std,
-        velocity_std and c, as floats; a deviation that is not finite (or that the core does not
-        give) is the core's ``UNKNOWN_STD``.
+        velocity_std, c, position and position_std, as floats; a deviation that is not finite
+        (or that the core does not give) is the core's ``UNKNOWN_STD``.
     """
     def std(value: float) -> float:
         return float(value) if math.isfinite(value) else UNKNOWN_STD
@@ -169,7 +170,8 @@ def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
             float(estimate.velocity), float(estimate.acceleration),
             1.0 if estimate.ready else 0.0, std(estimate.A_std), std(estimate.B_std),
             float(estimate.noise_std), std(getattr(estimate, 'velocity_std', UNKNOWN_STD)),
-            float(getattr(estimate, 'c', 0.0)))
+            float(getattr(estimate, 'c', 0.0)), float(getattr(estimate, 'position', math.nan)),
+            std(getattr(estimate, 'position_std', UNKNOWN_STD)))
 
 
 @dataclass(frozen=True)

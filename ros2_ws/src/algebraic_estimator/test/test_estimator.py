@@ -9,6 +9,7 @@ from algebraic_estimator import (
     EstimatorSettings,
     NumericalDifferentiator,
     ParameterIdentifier,
+    UNKNOWN_STD,
 )
 from algebraic_estimator.numerical import backward_difference_weights
 from algebraic_estimator.states import model_free_states
@@ -223,6 +224,46 @@ def test_reversal_closes_the_window_and_stays_right() -> None:
     assert est.counters['windows'] >= 1
     assert all(e.ready for e in results[100:])
     assert_allclose([results[-1].A, results[-1].B], [PAPER.A, PAPER.B], rtol=1e-3)
+
+
+def move_then_stop(t: float) -> float:
+    """Return the exciting input for 0.4 s, then 0 V: the motor stops and stays stuck."""
+    return exciting(t) if t < 0.4 else 0.0
+
+
+@pytest.mark.parametrize('noise', [0.0, 1e-3], ids=['exact', 'paper-noise'])
+def test_position_is_the_sample_in_motion_and_the_mean_at_rest(noise: float) -> None:
+    data = simulate(PAPER, move_then_stop, 1500, noise=noise, seed=5)
+    times, measured, _, velocity = data
+    truth = simulate(PAPER, move_then_stop, 1500)[1]
+    results = run_estimator(AlgebraicEstimator(sample_time=H), data)
+    assert results[450].ready
+    at_rest = np.array([e.velocity == 0.0 for e in results])
+    # In motion (and before identification) the position is the sample, with the noise
+    # (unknown for the first samples, until the noise monitor has its first figure).
+    for k in np.flatnonzero(~at_rest):
+        assert results[k].position == measured[k]
+        if results[k].position_std != UNKNOWN_STD:
+            assert results[k].position_std == results[k].noise_std
+        else:
+            assert k < 50
+    # The motor stops about 60 ms after the voltage drops and is stuck from then on.
+    rest = np.flatnonzero(at_rest & (times > 0.6))
+    assert rest.size > 800 and np.all(velocity[rest] == 0.0)
+    window = 50  # samples: state_window 0.05 s
+    final = results[-1]
+    assert final.velocity_std == 0.0
+    assert final.position_std == pytest.approx(final.noise_std / math.sqrt(window), rel=1e-12)
+    assert final.position == pytest.approx(np.mean(measured[-window:]), rel=1e-15)
+    errors = np.array([results[k].position for k in rest]) - truth[rest]
+    if noise == 0.0:
+        # Exact data: the mean of the samples of a stuck motor is its position.
+        assert np.max(np.abs(errors)) < 1e-14
+    else:
+        # The error of a mean of 50 samples is noise / sqrt(50) = 1.4e-4 rad; the run has
+        # about 18 independent windows, so its RMS lies within a factor 2 of that.
+        rms = math.sqrt(np.mean(errors ** 2))
+        assert 0.5 * noise / math.sqrt(window) < rms < 2.0 * noise / math.sqrt(window)
 
 
 def test_bad_samples_are_rejected_and_counted() -> None:
