@@ -35,7 +35,8 @@ SAMPLE_TIME = 1e-3
 NOISE = 1e-3
 TRUE = MotorParameters()
 # (velocity_noise_budget V, kp_budget_power): the defaults first, then the alternatives.
-SETTINGS = ((0.5, 0.5), (0.5, 0.0), (1.0, 0.5), (2.0, 0.5), (0.0, 0.0))
+SETTINGS = ((0.5, 0.5), (0.5, 0.25), (0.5, 0.0), (0.1, 0.5), (1.0, 0.5), (2.0, 0.5),
+            (0.0, 0.0))
 
 
 def record(seed: int, duration: float, budget: float, power: float
