@@ -20,8 +20,9 @@ TRUE = MotorParameters()
 
 
 def closed_loop(duration: float, noise: float = 0.0, seed: int = 0,
-                position_source: str = 'estimate') -> Dict[str, object]:
-    motor = DCMotor(TRUE)
+                position_source: str = 'estimate',
+                params: MotorParameters = TRUE) -> Dict[str, object]:
+    motor = DCMotor(params)
     encoder = Encoder(EncoderParameters(noise_std=noise, seed=seed))
     estimator = AlgebraicEstimator(sample_time=H)
     controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0, position_source=position_source)
@@ -97,6 +98,22 @@ def test_paper_noise_tracking_error_settles_within_the_noise(seed: int) -> None:
     if seed == 0:
         paper = closed_loop(2.5, noise=noise, seed=seed, position_source='measured')['log']
         assert math.sqrt(np.mean(np.square(paper['error'][last]))) > 2.0 * noise
+
+
+def test_a_weaker_motor_settles_within_the_noise_too() -> None:
+    """A = 12, B = 3, mu = 4: the PD command at rest is 14 % of mu/A per mrad of error.
+
+    Its start from rest under the compensated command crawls (0.6 rad/s^2 net at 5 mrad of
+    error), well below the window filters' noise; with their velocity the compensation took a
+    random sign every other sample and the motor stayed 4-7 mrad short (six seeds; 2.5 mrad
+    on this one with the window origins of _moving_before). The
+    estimator's motion from rest keeps the sign, and the error settles inside the noise.
+    """
+    noise = 1e-3
+    log = closed_loop(3.0, noise=noise, seed=1,
+                      params=MotorParameters(A=12.0, B=3.0, mu=4.0))['log']
+    last = log['t'] > 2.5
+    assert math.sqrt(np.mean(np.square(log['error'][last]))) < noise
 
 
 def test_noise_free_velocity_stays_exact_at_standstill_under_compensation() -> None:

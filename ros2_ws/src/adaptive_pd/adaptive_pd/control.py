@@ -290,8 +290,9 @@ class AdaptivePDParameters:
     model's exact 0 (``velocity_std`` 0), so the command band at rest shrinks to three
     deviations of ``kp`` times the averaged position, and the motor breaks away towards the
     target as soon as that mean says it is off. On the paper's noisy scenario (six seeds,
-    pure cores) the steady-state error over the last 0.5 s fell from 6.0-7.0 mrad with the
-    measured position to 0.02-0.25 mrad, below the 1 mrad noise. While the motor moves the
+    pure cores) the steady-state error over the last 0.5 s is 0.1-0.3 mrad, below the 1 mrad
+    noise, against 2.7-3.0 mrad with the measured position (6-7 mrad before the estimator
+    reported its exact 0 velocity at rest). While the motor moves the
     estimate's position is the measurement itself, so the law is the paper's there.
     """
 

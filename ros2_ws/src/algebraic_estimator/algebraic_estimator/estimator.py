@@ -363,7 +363,9 @@ class AlgebraicEstimator:
        |A V| <= mu and the estimated speed is within the noise) they are exactly zero (paper,
        eq. 40), and the position is the mean of the samples since the stop: at rest the
        position noise averages out, which a controller needs to decide the direction of
-       breakaway (``docs/derivation.md``, section 8).
+       breakaway. From rest the motor starts at zero velocity under known voltages: until
+       the filters have a window wholly in the motion, velocity and position are the
+       model's response from rest (``docs/derivation.md``, section 8).
     3. The identifier integrates the sample D = ``sign_window`` samples back, once a
        centered slope has told the direction of motion there. A window holds one direction of
        motion only: a reversal or a stop closes it and motion opens a new one, because the
@@ -460,9 +462,13 @@ class AlgebraicEstimator:
         self._omega1 = 0.0
         self._omega2 = 0.0
         self._since_origin = 0
-        # Measured positions since the motor was last found at rest (standstill decisions).
+        # From rest (see _from_rest): the model's velocity and the samples since the last
+        # standstill decision (None outside a rest, and once the window filters have a window
+        # wholly in the motion), the model's displacement since the rest began, and the
+        # measured positions since then, less that displacement.
+        self._launch: Optional[Tuple[float, int]] = None
+        self._displacement = 0.0
         self._rest: Deque[float] = deque(maxlen=self._state_n)
-        self._at_rest = False
         self._close_window(archive=True)
 
     def _close_window(self, archive: bool = False) -> None:
@@ -688,10 +694,25 @@ class AlgebraicEstimator:
                 self._identifier.add(theta, volt)
                 self._solve()
                 return
-        if direction != 0:
+        if direction != 0 and self._moving_before(center, direction):
             # Open a window with this sample as its origin.
             self._identifier.restart(theta)
             self._window_sign = direction
+
+    def _moving_before(self, center: int, direction: int) -> bool:
+        """Whether the samples up to ``center`` move in ``direction``: a window's origin.
+
+        The centered slope turns as soon as the later half of its stencil moves, so right
+        after a rest it would put the origin a few samples before the start, and the window
+        would hold stuck intervals. A start from rest with static friction is then exactly
+        the response of another motor: under a voltage step V at the start, A' = (A V -
+        mu) / V with no friction fits every sample (on exact data the estimator was ready
+        with A 83 % low). The earlier half's slope must have the direction as well: on exact
+        data that puts the origin at the first sample of the motion.
+        """
+        d = self._settings.sign_window
+        earlier, _ = self._slope(max(0, center - d), center)
+        return earlier * direction > 0.0
 
     def _solve(self) -> None:
         """Update the current window, combine it with the closed ones, and judge."""
@@ -953,21 +974,24 @@ class AlgebraicEstimator:
     def _position(self) -> Tuple[float, float]:
         """Position at the newest sample and its deviation per unit position noise.
 
-        While the motor may move it is the sample itself (gain 1). At a standstill decision
-        of :meth:`_states` the motor holds its position, so the mean of the n measured
-        samples since the stop (at most ``state_window`` of them: a motor that creeps at a
-        few mrad/s moves well under the noise in that time) estimates it with gain
-        1/sqrt(n). A bridged sample is a prediction, not a measurement: it is not averaged.
+        While the motor moves it is the sample itself (gain 1). From a standstill decision
+        of :meth:`_states` on, until the window filters take over again, the model knows the
+        motion from rest: none while stuck, its displacement D since the rest began while it
+        starts (:meth:`_from_rest`). So each measured sample j gives the rest position
+        theta_j - D_j, and the position now is the mean of the last n of those (at most
+        ``state_window``) plus D: gain 1/sqrt(n), exact on exact data. A bridged sample is a
+        prediction, not a measurement: it is not averaged.
         """
         theta, _, _, measured = self._recent[-1]
-        if not self._at_rest:
+        if self._launch is None:
             self._rest.clear()
             return theta, 1.0
         if measured:
-            self._rest.append(theta)
+            self._rest.append(theta - self._displacement)
         if not self._rest:
             return theta, 1.0
-        return math.fsum(self._rest) / len(self._rest), 1.0 / math.sqrt(len(self._rest))
+        return (math.fsum(self._rest) / len(self._rest) + self._displacement,
+                1.0 / math.sqrt(len(self._rest)))
 
     def _states(self, voltage: float, friction: Optional[Tuple[float, float]],
                 noise: float) -> Tuple[float, float, float]:
@@ -978,7 +1002,6 @@ class AlgebraicEstimator:
             if numerical is None:
                 return 0.0, 0.0, math.inf
             return numerical[0], numerical[1], self._numerical.velocity_noise_gain
-        self._at_rest = False
         limit = self._state_n if self._identified else self._initial_n
         if not self._identified and s.initial_state_model == 'model-free':
             window = self._observer.window_samples(limit)
@@ -993,16 +1016,100 @@ class AlgebraicEstimator:
         self._model_doubt = 0.0
         if friction is not None and math.isfinite(noise):
             slope = self._rest_slope(voltage, friction, noise)
-            if slope is not None:
-                if slope[0]:
-                    # The model's standstill: 0 whatever the noise, hence no noise gain.
-                    self._at_rest = True
+            if slope is not None and slope[0]:
+                # The model's standstill: 0 whatever the noise, hence no noise gain.
+                last = self._last
+                if self._launch is None and last is not None and (
+                        abs(last.velocity) > 4.0 * last.velocity_std):
+                    # Right after a motion the filters saw clearly (four deviations) this may
+                    # be a slow coast that passed the slope test: no rest to start a motion
+                    # from rest with (it would say 0 while the motor coasts on). A real stop
+                    # is at rest on the next decision as well, and starts there.
                     return 0.0, 0.0, 0.0
+                if self._launch is None:
+                    self._rest.clear()
+                    self._displacement = 0.0
+                self._launch = (0.0, 0)
+                return 0.0, 0.0, 0.0
+            started = self._from_rest(voltage, friction)
+            if started is not None:
+                if self._rest_agrees(noise):
+                    return started
+                self._launch = None
+            if slope is not None:
                 # Near standstill the friction may change inside the window (stick, slip):
                 # the window filters' premise. Their disagreement with the model-free slope
                 # is reported as an uncertainty of the velocity (its sign, above all).
                 self._model_doubt = abs(velocity - slope[1])
         return velocity, acceleration, gain
+
+    def _from_rest(self, voltage: float,
+                   friction: Tuple[float, float]) -> Optional[Tuple[float, float, float]]:
+        """Velocity and acceleration from rest by the model, while the filters cannot tell.
+
+        After a standstill decision the motor starts from theta' = 0 under known voltages:
+        its velocity is the model's response from rest (exact ZOH step of theta'' = A V - c
+        - B theta' - mu sign), with no noise at all. The window filters instead straddle the
+        stop and the start, where the friction is not constant (their premise), and their
+        noise (tens of mrad/s at 1e-3 rad) hides a start that crawls at a few mrad/s under a
+        compensated PD command, so the controller's compensation would take a random sign
+        and keep the motor stuck short of its target. The prediction is used until the
+        filters' window lies wholly in the motion (``state_window`` samples), the next
+        standstill decision, or until the positions since the rest trend away from it
+        (:meth:`_rest_agrees`, checked by the caller). The filters are no check on it:
+        straddling the start, they were off by 0.15-0.35 rad/s on a crawl from rest under
+        1e-3 rad noise. Its deviation is reported from the identification's relative
+        deviation of A (the drive A V - c - mu is off by about that much of mu), times the
+        time since the start.
+        """
+        if self._launch is None:
+            return None
+        previous, count = self._launch
+        count += 1
+        if count > self._state_n:
+            self._launch = None
+            return None
+        mu, offset = friction
+        a_val, b_val = self._model
+        drive = a_val * voltage - offset
+        direction = 0.0
+        if previous != 0.0:
+            direction = math.copysign(1.0, previous)
+        elif abs(drive) > mu:
+            direction = math.copysign(1.0, drive)
+        velocity, step = _step_from(previous, drive - mu * direction, direction, b_val,
+                                    self._h)
+        self._displacement += step
+        acceleration = drive - mu * direction - b_val * velocity if velocity != 0.0 else 0.0
+        pub = self._published
+        relative = pub.A_std / abs(pub.A) if pub is not None and pub.A != 0.0 else 0.0
+        self._launch = (velocity, count)
+        self._model_doubt = count * self._h * max(mu, abs(drive)) * relative
+        return velocity, acceleration, 0.0
+
+    def _rest_agrees(self, noise: float) -> bool:
+        """Whether the samples since the rest agree with the model's motion from rest.
+
+        Each measured sample j since the rest began, less the model's displacement D_j,
+        should be the same rest position. A motor that was not at rest (a slow coast passes
+        the standstill slope test: up to four slope deviations, 0.4 rad/s at 1e-3 rad) shows
+        a trend in those values: their least-squares slope, against four of its deviations,
+        ends the motion from rest and hands the states back to the window filters. On exact
+        data a right model leaves no trend at all.
+        """
+        theta, _, _, measured = self._recent[-1]
+        values = list(self._rest)
+        if measured:
+            values.append(theta - self._displacement)
+        n = len(values)
+        if n < 3:
+            return True
+        index = np.arange(n, dtype=float)
+        index -= index.mean()
+        denom = float(index @ index)
+        trend = float(index @ (np.array(values) - np.mean(values))) / (denom * self._h)
+        deviation = noise / (self._h * math.sqrt(denom))
+        return abs(trend) <= max(self._settings.speed_threshold, 4.0 * deviation)
 
     def _rest_slope(self, voltage: float, friction: Tuple[float, float],
                     noise: float) -> Optional[Tuple[bool, float]]:
@@ -1025,6 +1132,32 @@ class AlgebraicEstimator:
         newest = len(self._recent) - 1
         slope, gain = self._slope(newest - count + 1, newest)
         return abs(slope) <= max(self._settings.speed_threshold, 4.0 * noise * gain), slope
+
+
+def _step_from(velocity: float, net: float, direction: float, viscous: float,
+               h: float) -> Tuple[float, float]:
+    """Velocity at the end of one held interval and the displacement over it (exact).
+
+    theta'' = net - B theta' with ``net`` the held drive less the friction of ``direction``
+    (0: stuck, no motion); the motor sticks where the velocity reaches 0 against the drive
+    (a restart the other way within the same interval is left to the next interval).
+    """
+    if direction == 0.0:
+        return 0.0, 0.0
+    if viscous * h <= 1e-12:
+        end = velocity + net * h
+        if end * direction >= 0.0:
+            return end, (velocity + end) * h / 2.0
+        stop = -velocity / net
+        return 0.0, velocity * stop / 2.0
+    terminal = net / viscous
+    decay = math.exp(-viscous * h)
+    end = terminal + (velocity - terminal) * decay
+    if end * direction >= 0.0:
+        return end, terminal * h + (velocity - terminal) * (1.0 - decay) / viscous
+    # Sticks within the interval, at exp(-B t) = -terminal / (velocity - terminal).
+    stop = math.log((velocity - terminal) / -terminal) / viscous
+    return 0.0, terminal * stop + velocity / viscous
 
 
 def _direction_index(sign: int) -> int:

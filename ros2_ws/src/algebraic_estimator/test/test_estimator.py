@@ -11,6 +11,7 @@ from algebraic_estimator import (
     ParameterIdentifier,
     UNKNOWN_STD,
 )
+from algebraic_estimator import estimator as estimator_module
 from algebraic_estimator.numerical import backward_difference_weights
 from algebraic_estimator.states import model_free_states
 from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
@@ -264,6 +265,65 @@ def test_position_is_the_sample_in_motion_and_the_mean_at_rest(noise: float) -> 
         # about 18 independent windows, so its RMS lies within a factor 2 of that.
         rms = math.sqrt(np.mean(errors ** 2))
         assert 0.5 * noise / math.sqrt(window) < rms < 2.0 * noise / math.sqrt(window)
+
+
+def stop_then_start(level: float) -> Callable[[float], float]:
+    """Return the exciting input for 0.4 s, 0 V to 0.9 s (the motor sticks), then ``level``."""
+    def law(t: float) -> float:
+        return exciting(t) if t < 0.4 else (0.0 if t < 0.9 else level)
+    return law
+
+
+def test_a_start_from_rest_is_the_models_response_from_zero_velocity() -> None:
+    # A V = 1.2 mu: the motor breaks away at 0.9 s with a net 0.2 mu of drive.
+    law = stop_then_start(1.2 * PAPER.mu / PAPER.A)
+    data = simulate(PAPER, law, 1100)
+    times, _, _, velocity = data
+    results = run_estimator(AlgebraicEstimator(sample_time=H), data)
+    start = int(np.flatnonzero((times > 0.9) & (velocity != 0.0))[0])
+    assert np.all(velocity[start - 100:start] == 0.0)
+    estimated = np.array([e.velocity for e in results])
+    # The first state_window samples of the motion, where the window filters would straddle
+    # the stop and the start: the model from rest, with the identified A, B, mu (exact to
+    # about 1e-8 relative here, hence 1e-7 rad/s of drift over the 50 ms).
+    assert_allclose(estimated[start:start + 50], velocity[start:start + 50], rtol=0, atol=1e-6)
+    # Then the window filters, wholly in the motion: exact.
+    assert_allclose(estimated[start + 50:], velocity[start + 50:], rtol=0, atol=1e-7)
+    # And the start, a step from rest with static friction, identifies nothing new: the
+    # window's origin is after the start (else A' = (A V - mu) / V, no friction, fits too).
+    assert all(e.ready and abs(e.A / PAPER.A - 1.0) < 1e-6 for e in results[450:])
+
+
+def test_a_slow_start_under_noise_has_the_sign_of_the_motion() -> None:
+    # A V = 1.05 mu: the motor crawls away at 1.7 rad/s^2; the filters' noise is 0.03 rad/s.
+    law = stop_then_start(1.05 * PAPER.mu / PAPER.A)
+    data = simulate(PAPER, law, 1100, noise=1e-3, seed=2)
+    times, _, _, velocity = data
+    results = run_estimator(AlgebraicEstimator(sample_time=H), data)
+    start = int(np.flatnonzero((times > 0.9) & (velocity != 0.0))[0])
+    launch = results[start:start + 50]
+    assert all(e.velocity > 0.0 for e in launch)
+    errors = np.array([e.velocity for e in launch]) - velocity[start:start + 50]
+    # Off by the identified mu's error times the time since the start (mu within 0.1 % here:
+    # 0.035 rad/s^2 over 50 ms), far below the 0.03 rad/s noise of the filters.
+    assert np.max(np.abs(errors)) < 5e-3
+    assert all(e.velocity_std < 0.01 for e in launch)
+
+
+@pytest.mark.parametrize(('velocity', 'voltage'), [
+    (0.0, 0.8), (0.5, 0.7), (0.5, 0.2), (-0.3, -0.2), (0.02, 0.0), (-0.02, 0.3)],
+    ids=['start', 'accelerate', 'coast', 'coast-backwards', 'stop', 'stop-backwards'])
+def test_one_step_from_rest_matches_the_simulator(velocity: float, voltage: float) -> None:
+    """The estimator's exact interval of the model against the simulator's, sticking too."""
+    motor = DCMotor(PAPER, position=0.0, velocity=velocity)
+    motor.step(voltage, H)
+    drive = PAPER.A * voltage
+    direction = math.copysign(1.0, velocity) if velocity != 0.0 else (
+        math.copysign(1.0, drive) if abs(drive) > PAPER.mu else 0.0)
+    end, step = estimator_module._step_from(velocity, drive - PAPER.mu * direction,
+                                            direction, PAPER.B, H)
+    assert end == pytest.approx(motor.velocity, abs=1e-12)
+    assert step == pytest.approx(motor.position, abs=1e-14)
 
 
 def test_bad_samples_are_rejected_and_counted() -> None:
