@@ -231,6 +231,11 @@ class AdaptivePDParameters:
         Position in the error: ``'estimate'`` (default), the estimate's ``position`` when it
         has a finite one within six noise deviations of the measurement, else the
         measurement; ``'measured'``, the measurement always (the paper's). See Notes.
+    refine_tolerance : float
+        Once switched, a ready estimate whose A, B, mu and c are each within this relative
+        distance of the latched ones replaces them (gains and compensation follow the
+        estimator's refinements); one further away is ignored, as the paper's single latch
+        ignores everything. >= 0, 0 latches once (the paper's). Default 0.05. See Notes.
 
     Raises
     ------
@@ -294,6 +299,16 @@ class AdaptivePDParameters:
     noise, against 2.7-3.0 mrad with the measured position (6-7 mrad before the estimator
     reported its exact 0 velocity at rest). While the motor moves the
     estimate's position is the measurement itself, so the law is the paper's there.
+
+    ``refine_tolerance`` is a departure too. With a PD and Coulomb compensation the motor at
+    rest stays stuck while the under-compensated friction exceeds the PD command: a latched
+    mu that is low by d mu leaves a dead zone of d mu / (A kp) = d mu / a^2 around the
+    target (1 mrad per 0.3 % of the paper's mu with a = 10). The estimator only changes a
+    ready estimate for a more precise, consistent one (a changed motor drops ``ready``
+    first), so following those refinements is safe; the tolerance keeps a single wild
+    estimate on the topic from retuning the loop. On the quantized scenario the switch
+    latched mu 0.12 % low and the motor stopped 0.32 mrad (five counts) short; following
+    the refinements (mu within 3e-6 by the end) it settles within a count.
     """
 
     a: float = 10.0
@@ -306,6 +321,7 @@ class AdaptivePDParameters:
     velocity_noise_budget: float = 0.5
     kp_budget_power: float = 0.5
     position_source: str = 'estimate'
+    refine_tolerance: float = 0.05
 
     def __post_init__(self) -> None:
         """Validate every parameter (see the class docstring)."""
@@ -328,6 +344,7 @@ class AdaptivePDParameters:
         _check_finite('velocity_noise_budget', self.velocity_noise_budget, 'V', 0.0,
                       strict=False)
         _check_finite('kp_budget_power', self.kp_budget_power, '-', 0.0, strict=False)
+        _check_finite('refine_tolerance', self.refine_tolerance, '-', 0.0, strict=False)
         if self.position_source not in POSITION_SOURCES:
             raise ValueError(f'position_source = {self.position_source!r} must be one of '
                              f'{", ".join(repr(x) for x in POSITION_SOURCES)}')
@@ -462,7 +479,8 @@ class AdaptivePD:
     compensation is off. The first update at which the estimate is *usable* (not None,
     ``ready`` true, A, B, mu and velocity finite) while the initial gains are active computes
     kp, kv once from that estimate's A, B, latches them together with mu and turns the
-    compensation on: the later wandering of A, B, mu while ``ready`` stays true is ignored.
+    compensation on: while ``ready`` stays true, later estimates replace them only as
+    refinements within ``refine_tolerance`` (0: never, the paper's), the rest is ignored.
     If those A, B give no valid gains (:func:`pole_placement_gains` raises) the controller
     keeps its gains, records ``'refused identified gains: ...'`` and tries again at the
     next usable update. When the estimate stops being usable (ready falls, a field turns
@@ -518,12 +536,13 @@ class AdaptivePD:
         velocity_noise_budget: float = 0.5,
         kp_budget_power: float = 0.5,
         position_source: str = 'estimate',
+        refine_tolerance: float = 0.05,
     ) -> None:
         self._parameters = AdaptivePDParameters(
             a=a, A0=A0, B0=B0, voltage_limit=voltage_limit, compensation=compensation,
             velocity_band=velocity_band, command_band=command_band,
             velocity_noise_budget=velocity_noise_budget, kp_budget_power=kp_budget_power,
-            position_source=position_source)
+            position_source=position_source, refine_tolerance=refine_tolerance)
         self._reference: ReferenceLike = (
             reference if reference is not None else BezierReference())
         self._kp0, self._kv0 = self._parameters.initial_gains
@@ -553,7 +572,8 @@ class AdaptivePD:
             velocity_band=parameters.velocity_band, command_band=parameters.command_band,
             velocity_noise_budget=parameters.velocity_noise_budget,
             kp_budget_power=parameters.kp_budget_power,
-            position_source=parameters.position_source)
+            position_source=parameters.position_source,
+            refine_tolerance=parameters.refine_tolerance)
 
     @property
     def parameters(self) -> AdaptivePDParameters:
@@ -578,6 +598,7 @@ class AdaptivePD:
             self._parameters.A0, self._parameters.B0, 0.0)
         self._compensation_scale = 0.0
         self._offset_voltage = 0.0
+        self._model_c = 0.0
         self._switch_count = 0
         self._reason = (
             f'initial gains from A0, B0: A0 = {self._parameters.A0:g}, '
@@ -742,40 +763,59 @@ class AdaptivePD:
             self._reason = (
                 'fallback: ' if self._fall_back() else 'refused identified gains: ') + text
             return velocity
+        offset = float(getattr(estimate, 'c', 0.0))
+        offset = offset if math.isfinite(offset) else 0.0
         if not self._switched:
-            offset = float(getattr(estimate, 'c', 0.0))
-            self._switch(fields[0][1], fields[1][1], fields[2][1],
-                         offset if math.isfinite(offset) else 0.0)
+            self._switch(fields[0][1], fields[1][1], fields[2][1], offset)
+        elif self._refines(fields[0][1], fields[1][1], fields[2][1], offset):
+            self._switch(fields[0][1], fields[1][1], fields[2][1], offset, refinement=True)
         return velocity
 
-    def _switch(self, A: float, B: float, mu: float, offset: float = 0.0) -> None:
+    def _refines(self, A: float, B: float, mu: float, offset: float) -> bool:
+        """Whether a ready estimate is a refinement of the latched one (``refine_tolerance``)."""
+        tolerance = self._parameters.refine_tolerance
+        latched = (self._model_A, self._model_B, self._model_mu, self._model_c)
+        if tolerance <= 0.0 or (A, B, max(mu, 0.0), offset) == latched:
+            return False
+        return all(abs(new - old) <= tolerance * abs(old)
+                   for new, old in zip((A, B, max(mu, 0.0)), latched[:3])) and (
+            abs(offset - latched[3]) <= tolerance * max(abs(latched[3]), latched[2]))
+
+    def _switch(self, A: float, B: float, mu: float, offset: float = 0.0,
+                refinement: bool = False) -> None:
         """Latch gains and compensation from an identified A, B, mu, or record a refusal.
 
         ``offset`` is the estimator's constant friction offset c (rad/s^2, 0 unless it
-        identifies one): the compensation adds c/A to cancel it.
+        identifies one): the compensation adds c/A to cancel it. A ``refinement`` replaces
+        the latched values without counting a switch; one that gives no valid gains is
+        ignored (the latched ones stay).
         """
         try:
             kp, kv = pole_placement_gains(self._parameters.a, A, B)
         except ValueError as error:
-            self._reason = f'refused identified gains: {error}'
+            if not refinement:
+                self._reason = f'refused identified gains: {error}'
             return
         model_mu = max(mu, 0.0)
         scale = model_mu / A
         if not math.isfinite(scale):
-            self._reason = (
-                f'refused identified gains: compensation mu/A = {scale!r} V is non-finite '
-                f'(mu = {mu!r}, A = {A!r})')
+            if not refinement:
+                self._reason = (
+                    f'refused identified gains: compensation mu/A = {scale!r} V is non-finite '
+                    f'(mu = {mu!r}, A = {A!r})')
             return
         self._switched = True
         self._kp, self._kv = kp, kv
         self._model_A, self._model_B, self._model_mu = A, B, model_mu
+        self._model_c = offset
         self._compensation_scale = scale
         self._offset_voltage = offset / A
-        self._switch_count += 1
         clipped = ' (mu < 0 clipped to 0)' if mu < 0.0 else ''
+        if not refinement:
+            self._switch_count += 1
         self._reason = (
-            f'switched: estimator ready with A = {A:g}, B = {B:g}, mu = {mu:g}{clipped}: '
-            f'kp = {kp:g} V/rad, kv = {kv:g} V s/rad')
+            f'{"refined" if refinement else "switched"}: estimator ready with A = {A:g}, '
+            f'B = {B:g}, mu = {mu:g}{clipped}: kp = {kp:g} V/rad, kv = {kv:g} V s/rad')
 
     def _fall_back(self) -> bool:
         """Restore the initial gains, compensation off; return True if the mode changed."""
@@ -787,6 +827,7 @@ class AdaptivePD:
             self._parameters.A0, self._parameters.B0, 0.0)
         self._compensation_scale = 0.0
         self._offset_voltage = 0.0
+        self._model_c = 0.0
         return True
 
     def _with_mode(self, state: ControllerState) -> ControllerState:

@@ -118,10 +118,11 @@ def test_pole_placement_rejects(a: float, A: float, B: float, match: str) -> Non
         ({'compensation': 1}, r'compensation = 1 must be a bool'),
         ({'position_source': 'filtered'},
          r"position_source = 'filtered' must be one of 'estimate', 'measured'"),
+        ({'refine_tolerance': -0.1}, r'refine_tolerance = -0\.1 - must be >= 0'),
     ],
     ids=['a-zero', 'a-inf', 'A0-negative', 'B0-nan', 'a-below-B0/2', 'limit-zero',
          'limit-nan', 'velocity-band-negative', 'command-band-inf', 'compensation-int',
-         'position-source'])
+         'position-source', 'refine-negative'])
 def test_parameters_are_validated(kwargs: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         AdaptivePDParameters(**kwargs)  # type: ignore[arg-type]
@@ -329,6 +330,26 @@ def test_latched_gains_ignore_later_estimates_while_ready() -> None:
         assert (state.model_A, state.model_B, state.model_mu) == (A_TRUE, B_TRUE, MU_TRUE)
         assert_allclose(state.compensation_voltage, MU_TRUE / A_TRUE, rtol=1e-12)
         assert state.switch_count == 1
+
+
+def test_refinements_within_the_tolerance_retune_without_a_new_switch() -> None:
+    controller = AdaptivePD()
+    controller.update(0.0, 0.0, FakeEstimate())
+    refined = (A_TRUE * 1.01, B_TRUE * 0.98, MU_TRUE * 1.03)
+    controller.update(0.01, 1.2, FakeEstimate(A=refined[0], B=refined[1], mu=refined[2]))
+    state = controller.state
+    assert (state.kp, state.kv) == kp_kv(A=refined[0], B=refined[1])
+    assert (state.model_A, state.model_B, state.model_mu) == refined
+    assert state.switch_count == 1 and state.reason.startswith('refined: ')
+    # Beyond the tolerance (5 %) of the latched values: ignored, the refinement stays.
+    controller.update(0.02, 1.2, FakeEstimate(A=refined[0] * 1.06, B=refined[1],
+                                              mu=refined[2]))
+    assert controller.state.model_A == refined[0]
+    # refine_tolerance 0 is the paper's single latch.
+    paper = AdaptivePD(refine_tolerance=0.0)
+    paper.update(0.0, 0.0, FakeEstimate())
+    paper.update(0.01, 1.2, FakeEstimate(A=refined[0], B=refined[1], mu=refined[2]))
+    assert paper.state.model_A == A_TRUE and paper.state.reason.startswith('switched: ')
 
 
 FALLBACKS: list[tuple[Optional[FakeEstimate], Optional[str], str]] = [

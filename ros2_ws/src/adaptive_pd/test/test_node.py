@@ -400,7 +400,7 @@ def test_closed_loop_switches_once_and_answers_every_sample_once(
     assert counters['estimate_timeouts'] == 0 and counters['late_estimates'] == 0
     level, message, values = diagnostics_of(controller, probe, spin_until)
     assert (level, values['switch_count'], values['mode']) == (0, '1', 'identified')
-    assert values['reason'].startswith('switched: ')
+    assert values['reason'].startswith(('switched: ', 'refined: '))  # refinements follow
     assert values['commands'] == '301' and values['estimate_timeouts'] == '0'
 
 
