@@ -271,7 +271,8 @@ class AdaptivePDParameters:
     kp falls like the square root of the kv cut, which keeps the true loop's damping about
     constant, since it goes as A kv / sqrt(A kp)) makes the approach monotonic: the motor
     then follows the reference in one window from about 0.01 s, and on 30 noise seeds the
-    switch came on every one (median 0.74 s, worst 0.78 s, with ``ready_rel_std`` 0.0035),
+    switch came on every one (median 0.74 s, worst 0.78 s, with ``ready_rel_std`` 0.0035;
+    0.66 s and 0.77 s since the estimator's windows open only inside a motion),
     where kp0 alone never switched within 1.2 s on 10 of 30. Where the velocity is known well
     (noise-free data) kv is not cut and neither is kp. While the velocity is not known at all
     (its deviation is infinite or the estimator's 'unknown' 1e9) kv is 0 and kp stays kp0, so
