@@ -238,7 +238,8 @@ class Estimate:
     velocity_std : float
         Predicted standard deviation of ``velocity`` from the position noise, rad/s
         (``UNKNOWN_STD`` while the noise or the window is not known yet; 0 at a standstill
-        decision, where the velocity is the model's 0, not a filter's output).
+        decision, where the velocity is the model's 0, not a filter's output, and during a
+        start from rest the model's error from the identification's deviation).
     noise_std : float
         Estimated standard deviation of the position noise, rad.
     identification_time : float
@@ -249,11 +250,13 @@ class Estimate:
         False when the sample was rejected (the previous values are repeated).
     position : float
         Estimated position at t, rad: the measurement itself (or the prediction that bridged
-        a missing one) while the motor may move; at a standstill decision the mean of the
-        measured positions since the motor stopped, over at most ``state_window``.
+        a missing one) while the motor moves; from a standstill decision until the window
+        filters take over again, the rest position (the mean of the last measured samples
+        since the stop, at most ``state_window``, each less the model's displacement since)
+        plus the model's displacement from rest.
     position_std : float
         Predicted standard deviation of ``position`` from the position noise, rad:
-        ``noise_std``, or ``noise_std / sqrt(n)`` for the mean of n samples at rest
+        ``noise_std``, or ``noise_std / sqrt(n)`` for the mean of n samples from rest
         (``UNKNOWN_STD`` while the noise is not known yet).
 
     """
@@ -997,6 +1000,8 @@ class AlgebraicEstimator:
                 noise: float) -> Tuple[float, float, float]:
         """Velocity, acceleration and the velocity's noise gain (1/s) at the newest sample."""
         s = self._settings
+        if friction is None or not math.isfinite(noise):
+            self._launch = None  # not identified (any more): no model to start from rest with
         if s.state_method == 'numerical':
             numerical = self._numerical.estimate()
             if numerical is None:
@@ -1144,7 +1149,7 @@ def _step_from(velocity: float, net: float, direction: float, viscous: float,
     """
     if direction == 0.0:
         return 0.0, 0.0
-    if viscous * h <= 1e-12:
+    if abs(viscous) * h <= 1e-12:
         end = velocity + net * h
         if end * direction >= 0.0:
             return end, (velocity + end) * h / 2.0
