@@ -454,13 +454,23 @@ def _figures(recording: Recording, estimate: Series, numerical: Series,
         axis.grid(True, alpha=0.3)
         save(fig, 'tracking.png')
 
-        fig, axis = plt.subplots(figsize=(6.4, 3.6))
+        # The whole run, and a zoom on the window of tracking_rms_error (the paper's
+        # Fig. 8(b) zooms on the steady state the same way).
+        fig, (axis, zoom) = plt.subplots(2, 1, figsize=(6.4, 5.4),
+                                         gridspec_kw={'height_ratios': [3, 2]})
         error = state.values['reference_position'] - position.at(state.t, 'position')
         axis.plot(state.t, error * 1e3)
         mark_switch(axis)
         axis.set(xlabel='t [s]', ylabel='reference - position [mrad]',
                  title=f'Tracking error: {title}')
         axis.grid(True, alpha=0.3)
+        last = state.t >= state.t[-1] - _TRACKING_WINDOW
+        zoom.plot(state.t[last], error[last] * 1e3)
+        zoom.axhline(0.0, color='k', linewidth=0.5)
+        rms = float(np.sqrt(np.mean(np.square(error[last])))) if np.any(last) else math.nan
+        zoom.set(xlabel='t [s]', ylabel='[mrad]',
+                 title=f'last {_TRACKING_WINDOW:g} s: RMS {rms * 1e3:.3g} mrad')
+        zoom.grid(True, alpha=0.3)
         save(fig, 'tracking_error.png')
 
     if len(recording.command) or len(recording.applied_voltage):
