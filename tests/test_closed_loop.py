@@ -1,8 +1,9 @@
 """The closed loop end to end: the graph in one process, the bring-up, the recorder, review.
 
 The scenario is the paper's noise-free one (``config/scenarios/paper_noise_free.yaml``) for
-``DURATION`` of simulated time, N + 1 = 301 samples. The in-process runs use the fixtures of
-conftest.py (one Context and one SingleThreadedExecutor per test); the bring-up runs as
+``DURATION`` of simulated time, N + 1 = 301 samples (one test runs the noisy one for 2 s).
+The in-process runs use the fixtures of conftest.py (one Context and one
+SingleThreadedExecutor per test); the bring-up runs as
 ``python -m dc_motor_sim.bringup`` in its own process, with its nodes in theirs. Every run
 gets its own namespace; nothing waits on a timer for a message and nothing asserts a time.
 """
@@ -51,10 +52,6 @@ RUN_TIMEOUT = 120.0
 
 def unique(prefix: str) -> str:
     return f'{prefix}_{uuid.uuid4().hex[:8]}'
-
-
-def scenario() -> Path:
-    return bringup.resolve_scenario('paper_noise_free')
 
 
 def run_bringup(out: Path, namespace: str, *args: str, duration: float = DURATION
@@ -126,10 +123,12 @@ def metadata_topics(bag: Path) -> Dict[str, Dict[str, Any]]:
             for entry in metadata(bag)['topics_with_message_count']}
 
 
-def run_in_process(ros_context, add_node, wait_until, bag: Path, storage: str = 'mcap'
+def run_in_process(ros_context, add_node, wait_until, bag: Path, storage: str = 'mcap',
+                   scenario_name: str = 'paper_noise_free', duration: float = DURATION
                    ) -> Tuple[bringup.GraphPlan, Any]:
     """Run the graph and the recorder on the test's executor to the last sample; close."""
-    plan = bringup.plan_graph(scenario(), DURATION, namespace='/' + unique('inproc'))
+    plan = bringup.plan_graph(bringup.resolve_scenario(scenario_name), duration,
+                              namespace='/' + unique('inproc'))
     recorder = add_node(bringup.make_recorder(plan, bag, storage, ros_context,
                                               single_process=True))
     for node in bringup.build_in_process_nodes(plan, ros_context):
@@ -205,6 +204,44 @@ def test_in_process_graph_reproduces_the_noise_free_scenario(
         assert infos, name
         assert topics[f'{prefix}/{name}']['type_description_hash'] == str(
             infos[0].topic_type_hash)
+
+
+def test_in_process_graph_settles_the_noisy_scenario_within_the_noise(
+        ros_context, add_node, wait_until, tmp_path) -> None:
+    """paper_noisy through the nodes: the estimate's averaged position reaches the law.
+
+    At rest the estimator publishes ``position`` (the mean of the samples since the stop)
+    and the controller's ``~/state`` ``position_used`` is that mean, not the encoder sample;
+    the true tracking error over the last 0.5 s is then inside the 1 mrad noise.
+    """
+    bag = tmp_path / 'bag'
+    plan, _ = run_in_process(ros_context, add_node, wait_until, bag,
+                             scenario_name='paper_noisy', duration=2.0)
+    recording = review.load_recording(bag, plan.namespace)
+    result = review.metrics(recording, recording.estimate, 'node', recording.estimate)
+    assert result['t_switch'] is not None and result['saturated_fraction_after_switch'] == 0.0
+    assert result['tracking_rms_error'] < 1e-3, result
+    # The last 0.1 s: the motor is at rest and the law uses the averaged position.
+    prefix = plan.namespace
+    used, encoder = {}, {}
+    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+        for connection, _, raw in reader.messages(connections=[
+                c for c in reader.connections
+                if c.topic in (f'{prefix}/controller/state', f'{prefix}/encoder')]):
+            msg: Any = reader.deserialize(raw, connection.msgtype)
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if stamp < 1.9e9:
+                continue
+            if connection.topic.endswith('/encoder'):
+                encoder[stamp] = msg.position[0]
+            else:
+                used[stamp] = dict(zip(msg.name, msg.position))['position_used']
+    assert len(used) == len(encoder) == 101
+    differences = [abs(used[k] - encoder[k]) for k in used]
+    noise = 1e-3  # config/scenarios/paper_noisy.yaml
+    assert max(differences) < 6.0 * noise
+    # The mean of up to 50 samples is not any one sample: off by about the noise.
+    assert sum(differences) / len(differences) > 0.3 * noise
 
 
 # (2) ---------------------------------------------------------------------------------------
