@@ -21,11 +21,13 @@ TRUE = MotorParameters()
 
 def closed_loop(duration: float, noise: float = 0.0, seed: int = 0,
                 position_source: str = 'estimate',
-                params: MotorParameters = TRUE) -> Dict[str, object]:
+                params: MotorParameters = TRUE, a: float = 10.0,
+                chatter_samples: int = 3) -> Dict[str, object]:
     motor = DCMotor(params)
     encoder = Encoder(EncoderParameters(noise_std=noise, seed=seed))
     estimator = AlgebraicEstimator(sample_time=H)
-    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0, position_source=position_source)
+    controller = AdaptivePD(a=a, A0=1.0, B0=1.0, position_source=position_source,
+                            chatter_samples=chatter_samples)
     applied = 0.0
     log: Dict[str, List[float]] = {key: [] for key in ('t', 'voltage', 'error', 'switched')}
     at_switch = None
@@ -114,6 +116,23 @@ def test_a_weaker_motor_settles_within_the_noise_too() -> None:
                       params=MotorParameters(A=12.0, B=3.0, mu=4.0))['log']
     last = log['t'] > 2.5
     assert math.sqrt(np.mean(np.square(log['error'][last]))) < noise
+
+
+def test_a_stronger_motor_stops_the_rail_to_rail_chatter_and_switches_early() -> None:
+    """A = 250, B = 40, mu = 80, a = 25 (a > B/2): A kv0 h = 12 at 1 kHz with A0 = 1.
+
+    The initial command jumps from rail to rail every sample; cutting the initial gains when
+    it does ends that, and the identification no longer waits for the move to calm it.
+    """
+    fast = MotorParameters(A=250.0, B=40.0, mu=80.0)
+    run = closed_loop(1.0, params=fast, a=25.0)
+    t_switch, estimate = run['at_switch']
+    assert t_switch < 0.15  # 0.062 s; 0.485 s without the cut
+    assert relative(estimate.A, fast.A) < 1e-3 and relative(estimate.B, fast.B) < 1e-3
+    paper = closed_loop(1.0, params=fast, a=25.0, chatter_samples=0)['at_switch']
+    assert paper is not None and paper[0] > 0.3
+    log = run['log']
+    assert np.all(np.abs(log['voltage'][log['t'] > t_switch + 0.05]) < 10.0)
 
 
 def test_noise_free_velocity_stays_exact_at_standstill_under_compensation() -> None:

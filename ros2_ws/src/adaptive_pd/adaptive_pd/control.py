@@ -236,6 +236,10 @@ class AdaptivePDParameters:
         distance of the latched ones replaces them (gains and compensation follow the
         estimator's refinements); one further away is ignored, as the paper's single latch
         ignores everything. >= 0, 0 latches once (the paper's). Default 0.05. See Notes.
+    chatter_samples : int
+        Before the switch, after this many commands in a row swinging from rail to rail
+        (alternate signs, each at least half the limit) the initial gains are cut: kv0
+        halved, kp0 by sqrt(2). >= 0, 0 never cuts (the paper's). Default 3. See Notes.
 
     Raises
     ------
@@ -310,6 +314,18 @@ class AdaptivePDParameters:
     estimate on the topic from retuning the loop. On the quantized scenario the switch
     latched mu 0.12 % low and the motor stopped 0.32 mrad (five counts) short; following
     the refinements (mu within 3e-6 by the end) it settles within a count.
+
+    ``chatter_samples`` is a departure as well. The initial gains are designed for A0, so
+    their sampled velocity loop has the gain A kv0 h: 1.2 for the paper's motor with a = 10
+    at 1 kHz, 12 for a motor four times stronger (A = 250, B = 40, which needs a > 20; a =
+    25 gives kv0 = 49 V s/rad). There the command swings from rail to rail every sample, the
+    motor reverses every sample, and the identification (one friction sign per window)
+    waits: it switched at 0.485 s. A command that swings between the rails (alternate signs,
+    each at least half the limit) for ``chatter_samples`` samples in a row is that
+    instability; halving kv0 (and kp0 with its square root, which keeps the damping) each
+    time it is seen ends it, and the same motor switched at 0.062 s. The paper's scenarios
+    never meet it (noise-free the command sits on +10 V, with noise the velocity budget
+    limits kv first). The cut gains stay until :meth:`reset`, also after a fallback.
     """
 
     a: float = 10.0
@@ -323,6 +339,7 @@ class AdaptivePDParameters:
     kp_budget_power: float = 0.5
     position_source: str = 'estimate'
     refine_tolerance: float = 0.05
+    chatter_samples: int = 3
 
     def __post_init__(self) -> None:
         """Validate every parameter (see the class docstring)."""
@@ -346,6 +363,10 @@ class AdaptivePDParameters:
                       strict=False)
         _check_finite('kp_budget_power', self.kp_budget_power, '-', 0.0, strict=False)
         _check_finite('refine_tolerance', self.refine_tolerance, '-', 0.0, strict=False)
+        if (not isinstance(self.chatter_samples, int) or isinstance(self.chatter_samples, bool)
+                or self.chatter_samples < 0):
+            raise ValueError(f'chatter_samples = {self.chatter_samples!r} must be an integer '
+                             '>= 0')
         if self.position_source not in POSITION_SOURCES:
             raise ValueError(f'position_source = {self.position_source!r} must be one of '
                              f'{", ".join(repr(x) for x in POSITION_SOURCES)}')
@@ -538,12 +559,14 @@ class AdaptivePD:
         kp_budget_power: float = 0.5,
         position_source: str = 'estimate',
         refine_tolerance: float = 0.05,
+        chatter_samples: int = 3,
     ) -> None:
         self._parameters = AdaptivePDParameters(
             a=a, A0=A0, B0=B0, voltage_limit=voltage_limit, compensation=compensation,
             velocity_band=velocity_band, command_band=command_band,
             velocity_noise_budget=velocity_noise_budget, kp_budget_power=kp_budget_power,
-            position_source=position_source, refine_tolerance=refine_tolerance)
+            position_source=position_source, refine_tolerance=refine_tolerance,
+            chatter_samples=chatter_samples)
         self._reference: ReferenceLike = (
             reference if reference is not None else BezierReference())
         self._kp0, self._kv0 = self._parameters.initial_gains
@@ -574,7 +597,8 @@ class AdaptivePD:
             velocity_noise_budget=parameters.velocity_noise_budget,
             kp_budget_power=parameters.kp_budget_power,
             position_source=parameters.position_source,
-            refine_tolerance=parameters.refine_tolerance)
+            refine_tolerance=parameters.refine_tolerance,
+            chatter_samples=parameters.chatter_samples)
 
     @property
     def parameters(self) -> AdaptivePDParameters:
@@ -594,7 +618,9 @@ class AdaptivePD:
     def reset(self) -> None:
         """Return to the state after construction: initial gains, no switch, 0 V held."""
         self._switched = False
+        self._kp0, self._kv0 = self._parameters.initial_gains
         self._kp, self._kv = self._kp0, self._kv0
+        self._rail_flips = 0
         self._model_A, self._model_B, self._model_mu = (
             self._parameters.A0, self._parameters.B0, 0.0)
         self._compensation_scale = 0.0
@@ -690,6 +716,8 @@ class AdaptivePD:
             return self._hold(t, 'command is NaN (overflow of the PD terms)')
         limit = self._parameters.voltage_limit
         voltage = min(max(unsaturated, -limit), limit)
+        if not self._switched:
+            self._watch_rails(voltage, limit)
         self._state = self._with_mode(ControllerState(
             t=t, reference_position=reference_position, reference_velocity=reference_velocity,
             position=position, velocity=velocity, error=error, kp=self._kp, kv=kv,
@@ -703,6 +731,30 @@ class AdaptivePD:
         # The gains actually used (the noise budget may lower them before the switch).
         self._state = replace(self._state, kp=kp, kv=kv)
         return voltage
+
+    def _watch_rails(self, voltage: float, limit: float) -> None:
+        """Cut the initial gains after ``chatter_samples`` commands swinging rail to rail.
+
+        A swing is a change of sign between two commands that are both at least half the
+        limit: the unstable velocity loop does not always reach the far rail.
+        """
+        needed = self._parameters.chatter_samples
+        previous = self._state.voltage
+        if needed <= 0:
+            return
+        if voltage * previous < 0.0 and min(abs(voltage), abs(previous)) >= 0.5 * limit:
+            self._rail_flips += 1
+        else:
+            self._rail_flips = 0
+        if self._rail_flips < needed:
+            return
+        self._rail_flips = 0
+        self._kv0 *= 0.5
+        self._kp0 *= math.sqrt(0.5)
+        self._kp, self._kv = self._kp0, self._kv0
+        self._reason = (
+            f'initial gains cut after {needed} commands from rail to rail: '
+            f'kp0 = {self._kp0:g} V/rad, kv0 = {self._kv0:g} V s/rad')
 
     def _position(self, measured: float,
                   estimate: Optional[EstimateLike]) -> tuple[float, float]:

@@ -60,7 +60,7 @@ class ControllerSettings:
         One ROS parameter per field, of the same name: ``a`` [1/s], ``A0`` [rad/(V s^2)],
         ``B0`` [1/s], ``voltage_limit`` [V], ``compensation``, ``velocity_band`` [rad/s],
         ``command_band`` [V], ``velocity_noise_budget`` [V], ``kp_budget_power``,
-        ``position_source``, ``refine_tolerance``. The paper's
+        ``position_source``, ``refine_tolerance``, ``chatter_samples``. The paper's
         values by default (a = 10 1/s, A0 = B0 = 1).
     reference : BezierReference
         ROS parameters ``reference.start`` [rad], ``reference.end`` [rad],
@@ -254,6 +254,10 @@ _LAW_SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in (
                   'are each within this relative distance of the latched ones replaces them '
                   '(gains and compensation follow the refinements); further ones are ignored '
                   "[dimensionless]; 0 latches once (the paper's).", 0.0, _INF),
+    ParameterSpec('chatter_samples', 'Before the switch, after this many commands in a row on '
+                  'alternate rails (the sampled velocity loop of the initial gains is unstable) '
+                  'kv0 is halved and kp0 divided by sqrt(2) [samples]; 0 never cuts.',
+                  0, 1000000),
 )}
 
 

@@ -5,7 +5,7 @@
 #   --ros-args --params-file $(ros2 pkg prefix adaptive_pd)/share/adaptive_pd/config/controller.yaml
 # Every field of AdaptivePDParameters is a read-only parameter of the same name; those not
 # set here (the compensation bands, the velocity noise budget, kp_budget_power,
-# position_source, refine_tolerance) keep the core's defaults.
+# position_source, refine_tolerance, chatter_samples) keep the core's defaults.
 # Doubles must be written with a decimal point: ROS rejects 1 for a double parameter.
 /**:
   ros__parameters:

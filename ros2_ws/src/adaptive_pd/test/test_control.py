@@ -119,10 +119,11 @@ def test_pole_placement_rejects(a: float, A: float, B: float, match: str) -> Non
         ({'position_source': 'filtered'},
          r"position_source = 'filtered' must be one of 'estimate', 'measured'"),
         ({'refine_tolerance': -0.1}, r'refine_tolerance = -0\.1 - must be >= 0'),
+        ({'chatter_samples': 2.5}, r'chatter_samples = 2\.5 must be an integer >= 0'),
     ],
     ids=['a-zero', 'a-inf', 'A0-negative', 'B0-nan', 'a-below-B0/2', 'limit-zero',
          'limit-nan', 'velocity-band-negative', 'command-band-inf', 'compensation-int',
-         'position-source', 'refine-negative'])
+         'position-source', 'refine-negative', 'chatter-float'])
 def test_parameters_are_validated(kwargs: dict[str, float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         AdaptivePDParameters(**kwargs)  # type: ignore[arg-type]
@@ -765,3 +766,31 @@ def test_an_unbelievable_estimated_position_is_not_used(position: float,
     # Without any estimate the measurement is used, too.
     law.update(2.001, 1.1, None)
     assert law.state.position == 1.1
+
+
+def test_commands_from_rail_to_rail_cut_the_initial_gains() -> None:
+    """Three commands in a row on alternate rails: kv0 halves, kp0 falls by sqrt(2)."""
+    law = AdaptivePD(reference=constant_reference(0.0))
+    kp0, kv0 = law.state.kp, law.state.kv
+    # A velocity estimate that flips +-1 rad/s puts -+19 V on the command (kv0 = 19 V s/rad):
+    # the third swing (the fourth command) cuts, and the fifth command uses the cut gains.
+    for k in range(4):
+        law.update(0.001 * k, 0.0, FakeEstimate(ready=False, velocity=(-1.0) ** k))
+    assert law.state.saturated and law.state.kv == kv0
+    assert law.state.reason.startswith('initial gains cut after 3 commands from rail to rail')
+    law.update(0.004, 0.0, FakeEstimate(ready=False, velocity=1.0))
+    assert law.state.kv == pytest.approx(kv0 / 2.0, rel=1e-12)
+    assert law.state.kp == pytest.approx(kp0 / math.sqrt(2.0), rel=1e-12)
+    # One rail held, or chatter_samples 0 (the paper's): no cut.
+    for samples, velocities in ((3, [1.0] * 6), (0, [(-1.0) ** k for k in range(6)])):
+        other = AdaptivePD(reference=constant_reference(0.0), chatter_samples=samples)
+        for k, velocity in enumerate(velocities):
+            other.update(0.001 * k, 0.0, FakeEstimate(ready=False, velocity=velocity))
+        assert (other.state.kp, other.state.kv) == (kp0, kv0)
+    # The cut gains stay after a fallback; reset restores the design.
+    law.update(0.01, 0.0, FakeEstimate())
+    assert law.state.switched
+    law.update(0.011, 0.0, FakeEstimate(ready=False))
+    assert not law.state.switched and law.state.kv == pytest.approx(kv0 / 2.0, rel=1e-12)
+    law.reset()
+    assert (law.state.kp, law.state.kv) == (kp0, kv0)
