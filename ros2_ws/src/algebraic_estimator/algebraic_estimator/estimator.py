@@ -1136,7 +1136,17 @@ class AlgebraicEstimator:
             return None
         newest = len(self._recent) - 1
         slope, gain = self._slope(newest - count + 1, newest)
-        return abs(slope) <= max(self._settings.speed_threshold, 4.0 * noise * gain), slope
+        floor = self._settings.speed_threshold
+        stuck = abs(slope) <= max(floor, 4.0 * noise * gain)
+        if stuck and self._launch is None and 4.0 * noise * gain > floor:
+            # A new rest (not one that goes on), where the noise decides, must also hold over
+            # all the recent samples, 2 sign_window + 1: the short slope passes a coast of up
+            # to four of its deviations (0.4 rad/s at 1e-3 rad, 11 samples), the long one of
+            # 0.14 rad/s. On exact data the short one is exact to speed_threshold, and the
+            # long one would only delay the stop by the samples of motion it still holds.
+            long_slope, long_gain = self._slope(0, newest)
+            stuck = abs(long_slope) <= max(floor, 4.0 * noise * long_gain)
+        return stuck, slope
 
 
 def _step_from(velocity: float, net: float, direction: float, viscous: float,
