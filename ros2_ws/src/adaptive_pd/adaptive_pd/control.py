@@ -300,8 +300,8 @@ class AdaptivePDParameters:
     model's exact 0 (``velocity_std`` 0), so the command band at rest shrinks to three
     deviations of ``kp`` times the averaged position, and the motor breaks away towards the
     target as soon as that mean says it is off. On the paper's noisy scenario (six seeds,
-    pure cores) the steady-state error over the last 0.5 s is 0.1-0.3 mrad, below the 1 mrad
-    noise, against 2.7-3.0 mrad with the measured position (6-7 mrad before the estimator
+    pure cores) the steady-state error over the last 0.5 s is 0.05-0.3 mrad, below the 1 mrad
+    noise, against 2.8-3.0 mrad with the measured position (6-7 mrad before the estimator
     reported its exact 0 velocity at rest). While the motor moves the
     estimate's position is the measurement itself, so the law is the paper's there.
 
@@ -313,7 +313,7 @@ class AdaptivePDParameters:
     first), so following those refinements is safe; the tolerance keeps a single wild
     estimate on the topic from retuning the loop. On the quantized scenario the switch
     latched mu 0.12 % low and the motor stopped 0.32 mrad (five counts) short; following
-    the refinements (mu within 3e-6 by the end) it settles within a count.
+    the refinements (mu within 3e-6 by the end) it settles within one or two counts.
 
     ``chatter_samples`` is a departure as well. The initial gains are designed for A0, so
     their sampled velocity loop has the gain A kv0 h: 1.2 for the paper's motor with a = 10
