@@ -15,7 +15,7 @@ theta in rad (or whatever unit the position has: nothing here assumes radians), 
 from collections import deque
 from dataclasses import dataclass, fields, replace
 import math
-from typing import Any, Deque, Dict, Optional, Tuple
+from typing import Any, Deque, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -637,14 +637,7 @@ class AlgebraicEstimator:
 
     def _slope(self, lo: int, hi: int) -> Tuple[float, float]:
         """Least-squares slope (rad/s) of the recent samples lo..hi and its noise gain (1/s)."""
-        theta = np.array([self._recent[i][0] for i in range(lo, hi + 1)])
-        dev = np.arange(hi - lo + 1, dtype=float)
-        dev -= dev.mean()
-        denom = float(dev @ dev)
-        if denom <= 0.0:
-            return 0.0, math.inf
-        slope = float(dev @ (theta - theta.mean())) / (denom * self._h)
-        return slope, 1.0 / (self._h * math.sqrt(denom))
+        return _least_squares_slope([self._recent[i][0] for i in range(lo, hi + 1)], self._h)
 
     def _centered_slope(self, center: int) -> Tuple[float, float]:
         """Least-squares slope (rad/s) of the samples around ``center`` and its noise gain."""
@@ -1106,15 +1099,10 @@ class AlgebraicEstimator:
         values = list(self._rest)
         if measured:
             values.append(theta - self._displacement)
-        n = len(values)
-        if n < 3:
+        if len(values) < 3:
             return True
-        index = np.arange(n, dtype=float)
-        index -= index.mean()
-        denom = float(index @ index)
-        trend = float(index @ (np.array(values) - np.mean(values))) / (denom * self._h)
-        deviation = noise / (self._h * math.sqrt(denom))
-        return abs(trend) <= max(self._settings.speed_threshold, 4.0 * deviation)
+        trend, gain = _least_squares_slope(values, self._h)
+        return abs(trend) <= max(self._settings.speed_threshold, 4.0 * noise * gain)
 
     def _rest_slope(self, voltage: float, friction: Tuple[float, float],
                     noise: float) -> Optional[Tuple[bool, float]]:
@@ -1147,6 +1135,17 @@ class AlgebraicEstimator:
             long_slope, long_gain = self._slope(0, newest)
             stuck = abs(long_slope) <= max(floor, 4.0 * noise * long_gain)
         return stuck, slope
+
+
+def _least_squares_slope(values: Sequence[float], h: float) -> Tuple[float, float]:
+    """Least-squares slope of equally spaced ``values`` (per s) and its noise gain (1/s)."""
+    theta = np.asarray(values, dtype=float)
+    dev = np.arange(theta.size, dtype=float)
+    dev -= dev.mean()
+    denom = float(dev @ dev)
+    if denom <= 0.0:
+        return 0.0, math.inf
+    return float(dev @ (theta - theta.mean())) / (denom * h), 1.0 / (h * math.sqrt(denom))
 
 
 def _step_from(velocity: float, net: float, direction: float, viscous: float,
