@@ -467,9 +467,9 @@ def _figures(recording: Recording, estimate: Series, numerical: Series,
         last = state.t >= state.t[-1] - _TRACKING_WINDOW
         zoom.plot(state.t[last], error[last] * 1e3)
         zoom.axhline(0.0, color='k', linewidth=0.5)
-        rms = float(np.sqrt(np.mean(np.square(error[last])))) if np.any(last) else math.nan
-        zoom.set(xlabel='t [s]', ylabel='[mrad]',
-                 title=f'last {_TRACKING_WINDOW:g} s: RMS {rms * 1e3:.3g} mrad')
+        rms = result['tracking_rms_error']  # metrics(): the same window and position
+        zoom.set(xlabel='t [s]', ylabel='[mrad]', title=f'last {_TRACKING_WINDOW:g} s: RMS '
+                 + (f'{rms * 1e3:.3g} mrad' if rms is not None else '-'))
         zoom.grid(True, alpha=0.3)
         save(fig, 'tracking_error.png')
 
