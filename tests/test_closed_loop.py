@@ -19,9 +19,10 @@ import signal
 import sqlite3
 import subprocess
 import sys
-from typing import Any, Dict, Iterator, List, Tuple
+from typing import Any, Dict, Iterator, List, Sequence, Tuple
 import uuid
 
+from adaptive_pd.node import STATE_CHANNELS
 from ament_index_python.packages import get_package_share_directory
 from dc_motor_sim import bringup, review
 from dc_motor_sim.recorder import reindex
@@ -95,12 +96,15 @@ def wait_for_exit(pids: List[int], timeout_sec: float = 20.0) -> List[int]:
     return left
 
 
-def bag_samples(bag: Path, namespace: str) -> Dict[str, List[Tuple[int, Tuple[float, ...]]]]:
-    """(stamp, values) of each compared topic, in the order recorded (rosbags)."""
+def bag_samples(bag: Path, namespace: str, topics: Sequence[str] = COMPARED_TOPICS
+                ) -> Dict[str, List[Tuple[int, Tuple[float, ...]]]]:
+    """(stamp, values) of each of ``topics``, sorted by stamp (rosbags).
+
+    The values of a JointState are its position[], then velocity[], then effort[].
+    """
     prefix = namespace.rstrip('/')
-    wanted = {f'{prefix}/{name}': name for name in COMPARED_TOPICS}
-    samples: Dict[str, List[Tuple[int, Tuple[float, ...]]]] = {name: [] for name in
-                                                               COMPARED_TOPICS}
+    wanted = {f'{prefix}/{name}': name for name in topics}
+    samples: Dict[str, List[Tuple[int, Tuple[float, ...]]]] = {name: [] for name in topics}
     with AnyReader([bag], default_typestore=TYPESTORE) as reader:
         connections = [c for c in reader.connections if c.topic in wanted]
         for connection, _, raw in reader.messages(connections=connections):
@@ -222,20 +226,10 @@ def test_in_process_graph_settles_the_noisy_scenario_within_the_noise(
     assert result['t_switch'] is not None and result['saturated_fraction_after_switch'] == 0.0
     assert result['tracking_rms_error'] < 1e-3, result
     # The last 0.1 s: the motor is at rest and the law uses the averaged position.
-    prefix = plan.namespace
-    used, encoder = {}, {}
-    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
-        for connection, _, raw in reader.messages(connections=[
-                c for c in reader.connections
-                if c.topic in (f'{prefix}/controller/state', f'{prefix}/encoder')]):
-            msg: Any = reader.deserialize(raw, connection.msgtype)
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            if stamp < 1.9e9:
-                continue
-            if connection.topic.endswith('/encoder'):
-                encoder[stamp] = msg.position[0]
-            else:
-                used[stamp] = dict(zip(msg.name, msg.position))['position_used']
+    samples = bag_samples(bag, plan.namespace, ('controller/state', 'encoder'))
+    used = {stamp: dict(zip(STATE_CHANNELS, values))['position_used']
+            for stamp, values in samples['controller/state'] if stamp >= 1.9e9}
+    encoder = {stamp: values[0] for stamp, values in samples['encoder'] if stamp >= 1.9e9}
     assert len(used) == len(encoder) == 101
     differences = [abs(used[k] - encoder[k]) for k in used]
     noise = 1e-3  # config/scenarios/paper_noisy.yaml
