@@ -155,3 +155,24 @@ def test_noise_free_velocity_stays_exact_at_standstill_under_compensation() -> N
     # 1e-4 rad/s speed threshold, reported as rest.
     assert math.sqrt(np.mean(np.square(errors))) < 1e-3
     assert max(abs(e) for e in errors[-500:]) < 1e-4
+
+
+def test_a_high_friction_motor_settles_on_exact_data() -> None:
+    """A = 21.9, B = 5.72, mu = 71.31 (mu/A = 3.3 V, six times the paper's), exact encoder.
+
+    The motor overshoots the target by 4 mrad, stops, and must creep back under a
+    compensation that holds |A V| just above mu. The estimator's model from rest restarted
+    from 0 at every sample the slope still read as rest, fell three samples behind the creep,
+    and handed the states to the window filters straddling the start (0.9 rad/s off): the
+    loop stick-slipped 5 mrad beyond the target for the rest of the run (4.2e-3 rad RMS over
+    the last 0.5 s). With the model carrying the rest that goes on, the error decays as the
+    pole placement says.
+    """
+    motor = MotorParameters(A=21.9, B=5.72, mu=71.31)
+    run = closed_loop(3.0, params=motor)
+    t_switch, estimate = run['at_switch']
+    assert t_switch < 0.04
+    log = run['log']
+    last = log['t'] > 2.5
+    assert math.sqrt(np.mean(np.square(log['error'][last]))) < 2e-5  # 3e-6 rad
+    assert np.all(np.abs(log['voltage'][log['t'] > t_switch]) < 10.0)

@@ -1024,6 +1024,23 @@ class AlgebraicEstimator:
                     # from rest with (it would say 0 while the motor coasts on). A real stop
                     # is at rest on the next decision as well, and starts there.
                     return 0.0, 0.0, 0.0
+                if self._launch is not None and slope[2]:
+                    # A rest that goes on, on (nearly) exact data: the model from rest carries
+                    # it, 0 while the drive is within mu, a creep where it is just above mu
+                    # (the compensated command at rest holds it there) too slow for the
+                    # slope yet. Restarting from 0 at every such sample instead put the model
+                    # a few samples behind the creep, the trend test then handed the states
+                    # to the window filters straddling the start (0.9 rad/s off), and the
+                    # loop stick-slipped millimetres off its target. Where the noise decides
+                    # the slope, the creep's drive A V - c - mu is a few percent of mu,
+                    # carried by identification errors of the same order (0.1-0.3 % of A
+                    # V and of mu at 1e-3 rad): the model's creep was then two to five times
+                    # the motor's, its damping held the loop short (0.3-0.8 mrad against
+                    # 0.05-0.26, four seeds), and 0 is kept.
+                    started = self._from_rest(voltage, friction)
+                    if started is not None and self._rest_agrees(noise):
+                        return started
+                    self._launch = None  # the samples disagree with it: a new rest
                 if self._launch is None:
                     self._rest.clear()
                     self._displacement = 0.0
@@ -1063,8 +1080,7 @@ class AlgebraicEstimator:
         if self._launch is None:
             return None
         previous, count = self._launch
-        count += 1
-        if count > self._state_n:
+        if count >= self._state_n:
             self._launch = None
             return None
         mu, offset = friction
@@ -1078,6 +1094,8 @@ class AlgebraicEstimator:
         velocity, step = _step_from(previous, drive - mu * direction, direction, b_val,
                                     self._h)
         self._displacement += step
+        # Samples since the motion began: none while the model holds the motor stuck.
+        count = count + 1 if velocity != 0.0 else 0
         acceleration = drive - mu * direction - b_val * velocity if velocity != 0.0 else 0.0
         pub = self._published
         relative = pub.A_std / abs(pub.A) if pub is not None and pub.A != 0.0 else 0.0
@@ -1105,8 +1123,8 @@ class AlgebraicEstimator:
         return abs(trend) <= max(self._settings.speed_threshold, 4.0 * noise * gain)
 
     def _rest_slope(self, voltage: float, friction: Tuple[float, float],
-                    noise: float) -> Optional[Tuple[bool, float]]:
-        """Return (stuck, slope rad/s) where the motor may be at rest, else None.
+                    noise: float) -> Optional[Tuple[bool, float, bool]]:
+        """Return (stuck, slope rad/s, exact) where the motor may be at rest, else None.
 
         Standstill (paper, eq. 40): the motor cannot move while |A V - c| <= mu, nor by more than
         the noise shows while |A V| is barely above mu (the Coulomb compensation at rest holds
@@ -1114,7 +1132,8 @@ class AlgebraicEstimator:
         from the positions alone, the slope of the last ``sign_window`` + 1 samples against
         its noise: the window filters assume a constant friction, and a stuck motor's
         friction follows the voltage, so they would report a motion whenever the voltage
-        changes at rest, and the compensation would follow that motion's sign.
+        changes at rest, and the compensation would follow that motion's sign. ``exact``:
+        the noise does not decide, the slope sees any motion above ``speed_threshold``.
         """
         mu, offset = friction
         if abs(self._model[0] * voltage - offset) > mu * (1.0 + STANDSTILL_MARGIN):
@@ -1126,7 +1145,8 @@ class AlgebraicEstimator:
         slope, gain = self._slope(newest - count + 1, newest)
         floor = self._settings.speed_threshold
         stuck = abs(slope) <= max(floor, 4.0 * noise * gain)
-        if stuck and self._launch is None and 4.0 * noise * gain > floor:
+        exact = 4.0 * noise * gain <= floor
+        if stuck and self._launch is None and not exact:
             # A new rest (not one that goes on), where the noise decides, must also hold over
             # all the recent samples, 2 sign_window + 1: the short slope passes a coast of up
             # to four of its deviations (0.4 rad/s at 1e-3 rad, 11 samples), the long one of
@@ -1134,7 +1154,7 @@ class AlgebraicEstimator:
             # long one would only delay the stop by the samples of motion it still holds.
             long_slope, long_gain = self._slope(0, newest)
             stuck = abs(long_slope) <= max(floor, 4.0 * noise * long_gain)
-        return stuck, slope
+        return stuck, slope, exact
 
 
 def _least_squares_slope(values: Sequence[float], h: float) -> Tuple[float, float]:
