@@ -7,7 +7,7 @@ ends at each sample.
 """
 
 import math
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 from adaptive_pd import AdaptivePD
 from algebraic_estimator import AlgebraicEstimator
@@ -22,10 +22,11 @@ TRUE = MotorParameters()
 def closed_loop(duration: float, noise: float = 0.0, seed: int = 0,
                 position_source: str = 'estimate',
                 params: MotorParameters = TRUE, a: float = 10.0,
-                chatter_samples: int = 3) -> Dict[str, object]:
+                chatter_samples: int = 3,
+                estimator_settings: Optional[Dict[str, object]] = None) -> Dict[str, object]:
     motor = DCMotor(params)
     encoder = Encoder(EncoderParameters(noise_std=noise, seed=seed))
-    estimator = AlgebraicEstimator(sample_time=H)
+    estimator = AlgebraicEstimator(sample_time=H, **(estimator_settings or {}))
     controller = AdaptivePD(a=a, A0=1.0, B0=1.0, position_source=position_source,
                             chatter_samples=chatter_samples)
     applied = 0.0
@@ -176,3 +177,28 @@ def test_a_high_friction_motor_settles_on_exact_data() -> None:
     last = log['t'] > 2.5
     assert math.sqrt(np.mean(np.square(log['error'][last]))) < 2e-5  # 3e-6 rad
     assert np.all(np.abs(log['voltage'][log['t'] > t_switch]) < 10.0)
+
+
+def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> None:
+    """A = 21.9, B = 5.72, mu = 71.31, 1e-3 rad noise: B is judged against the pole a = 10.
+
+    Before the switch there is no Coulomb compensation, and this motor (mu/A = 3.3 V) stops
+    about 0.08 rad short of the reference once the move ends; nothing new is learnt after
+    that. By then B's deviation is 0.024 1/s, 0.4 % of B: relative to B itself
+    (viscous_scale 0.1) it never gets to 0.35 %, and the loop stays where it stopped;
+    relative to a it is 0.24 %, and the loop switches and settles.
+    """
+    motor = MotorParameters(A=21.9, B=5.72, mu=71.31)
+    noise = 1e-3
+    run = closed_loop(3.0, noise=noise, seed=0, params=motor)
+    assert run['at_switch'] is not None
+    t_switch, estimate = run['at_switch']
+    assert t_switch < 1.0  # 0.74 s
+    assert relative(estimate.A, motor.A) < 0.01 and relative(estimate.B, motor.B) < 0.02
+    log = run['log']
+    last = log['t'] > 2.5
+    assert math.sqrt(np.mean(np.square(log['error'][last]))) < noise
+    stalled = closed_loop(3.0, noise=noise, seed=0, params=motor,
+                          estimator_settings={'viscous_scale': 0.1})
+    assert stalled['at_switch'] is None
+    assert abs(stalled['log']['error'][-1]) > 0.05

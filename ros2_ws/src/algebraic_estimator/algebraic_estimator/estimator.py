@@ -125,6 +125,16 @@ class EstimatorSettings:
         out-of-order sample and is dropped, s.
     viscous_scale : float
         Floor of |B| when its deviation is made relative, 1/s (a motor with B = 0 is legal).
+        Default 10, the controller's closed-loop pole a (1/s): B's deviation then has to be
+        ``ready_rel_std`` of max(|B|, a), which keeps the error it makes in the model's
+        velocity over one closed-loop time constant 1/a, and in the PD's damping
+        coefficient 2a, within that fraction. Below B = a, B's relative error at ready may be
+        larger (3.5 % at three deviations for B = 3): with 0.1 a noisy closed loop on a motor
+        with B of a few 1/s waited for B to 0.35 % of itself, and where the pre-switch loop
+        stopped short of its target (no compensation yet) it never got there (18 of 75
+        noisy runs on 25 random motors at 1e-3 rad; 7 with 10, and B more than 1 % off at
+        the switch in 7 of the 68 switches, all with B < 10, largest 5.4 % for B = 0.85,
+        against 1 of 57). For identification alone, set it low (``config/emps.yaml``: 0.1).
     friction_offset : bool
         Also identify a constant offset c (rad/s^2) besides the Coulomb friction: the model
         becomes theta'' + B theta' + mu sign(theta') + c = A V. Each window of one direction
@@ -161,7 +171,7 @@ class EstimatorSettings:
     speed_threshold: float = 1e-4
     noise_floor: float = 1e-9
     time_restart_threshold: float = 0.01
-    viscous_scale: float = 0.1
+    viscous_scale: float = 10.0
     friction_offset: bool = False
     misfit_policy: str = 'reject'
 

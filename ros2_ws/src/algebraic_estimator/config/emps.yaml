@@ -23,6 +23,9 @@
     # 1 % predicted deviation with the misfit-scaled noise (the 0.25 % of the simulated
     # motor assumes the model explains the data to the encoder noise).
     ready_rel_std: 0.01
+    # Identification for its own sake: B's deviation relative to B itself (the default 10
+    # 1/s judges it against the closed loop's pole; the EMPS drive's B is about 2 1/s).
+    viscous_scale: 0.1
     time_restart_threshold: 0.01  # s
     pairing_horizon: 50      # samples
     ready_warn_time: 5.0     # s of sample time without ready before /diagnostics warns
