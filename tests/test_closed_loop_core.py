@@ -1,57 +1,32 @@
 """The pure cores in a plain Python loop (no ROS): the paper's closed-loop scenarios.
 
 Motor (dc_motor_sim), estimator (algebraic_estimator) and controller (adaptive_pd) exchange
-samples exactly as the lock-step graph does: the controller's voltage is held over the next
+samples exactly as the lock-step graph does (``closed_loop`` of scripts/motor_sweep.py, the
+loop its random-motor benchmark runs too): the controller's voltage is held over the next
 sample period, and the estimator is told the voltage that was applied over the interval that
 ends at each sample.
 """
 
+import importlib
 import math
-from typing import Dict, List, Optional
+from pathlib import Path
+import sys
 
 from adaptive_pd import AdaptivePD
 from algebraic_estimator import AlgebraicEstimator
-from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
+from dc_motor_sim import DCMotor, EncoderParameters, MotorParameters
 import numpy as np
 import pytest
 
-H = 1e-3
+SCRIPTS = Path(__file__).resolve().parents[1] / 'scripts'
+if str(SCRIPTS) not in sys.path:
+    sys.path.insert(0, str(SCRIPTS))
+sweep = importlib.import_module('motor_sweep')
+closed_loop = sweep.closed_loop
+relative = sweep.relative
+
+H = sweep.H
 TRUE = MotorParameters()
-
-
-def closed_loop(duration: float, noise: float = 0.0, seed: int = 0,
-                position_source: str = 'estimate',
-                params: MotorParameters = TRUE, a: float = 10.0,
-                chatter_samples: int = 3,
-                estimator_settings: Optional[Dict[str, object]] = None) -> Dict[str, object]:
-    motor = DCMotor(params)
-    encoder = Encoder(EncoderParameters(noise_std=noise, seed=seed))
-    estimator = AlgebraicEstimator(sample_time=H, **(estimator_settings or {}))
-    controller = AdaptivePD(a=a, A0=1.0, B0=1.0, position_source=position_source,
-                            chatter_samples=chatter_samples)
-    applied = 0.0
-    log: Dict[str, List[float]] = {key: [] for key in ('t', 'voltage', 'error', 'switched')}
-    at_switch = None
-    for k in range(int(round(duration / H)) + 1):
-        t = k * H
-        measured = encoder.measure(motor.position)
-        estimate = estimator.update(t, measured, applied)
-        voltage = controller.update(t, measured, estimate)
-        state = controller.state
-        if state.switched and at_switch is None:
-            at_switch = (t, estimate)
-        assert math.isfinite(voltage) and abs(voltage) <= 10.0
-        log['t'].append(t)
-        log['voltage'].append(voltage)
-        log['error'].append(state.reference_position - motor.position)
-        log['switched'].append(float(state.switched))
-        applied = motor.step(voltage, H)
-    arrays = {key: np.array(val) for key, val in log.items()}
-    return {'log': arrays, 'at_switch': at_switch, 'controller': controller}
-
-
-def relative(value: float, truth: float) -> float:
-    return abs(value / truth - 1.0)
 
 
 def test_noise_free_switches_in_tens_of_ms_and_tracks_to_zero_error() -> None:
@@ -167,7 +142,10 @@ def test_a_high_friction_motor_settles_on_exact_data() -> None:
     and handed the states to the window filters straddling the start (0.9 rad/s off): the
     loop stick-slipped 5 mrad beyond the target for the rest of the run (4.2e-3 rad RMS over
     the last 0.5 s). With the model carrying the rest that goes on, the error decays as the
-    pole placement says.
+    pole placement says. At each stop the window filters straddle the jump of the friction
+    from mu to the static value, and were off by up to 0.9 rad/s for the ten samples until
+    the slope showed the rest (velocity RMS after the switch 0.033 rad/s): the model's stop
+    now ends the motion at once (1.8e-5).
     """
     motor = MotorParameters(A=21.9, B=5.72, mu=71.31)
     run = closed_loop(3.0, params=motor)
@@ -177,6 +155,29 @@ def test_a_high_friction_motor_settles_on_exact_data() -> None:
     last = log['t'] > 2.5
     assert math.sqrt(np.mean(np.square(log['error'][last]))) < 2e-5  # 3e-6 rad
     assert np.all(np.abs(log['voltage'][log['t'] > t_switch]) < 10.0)
+    after = log['t'] > t_switch
+    assert math.sqrt(np.mean(np.square(log['velocity_error'][after]))) < 1e-3
+
+
+def test_a_high_friction_motor_settles_behind_an_encoder() -> None:
+    """A = 101.4, B = 1.03, mu = 286.76 (mu/A = 2.8 V), 2000 counts per revolution.
+
+    The loop overshoots the target by 38 mrad and must creep back. Behind the encoder the
+    counts' noise set the slope test, where the model from rest used to stop at every
+    sample; the filters then straddled each stop and start (up to 2.7 rad/s off), and the
+    loop crawled back at 2.5 mrad/s: 34 mrad RMS off over the last 0.5 s of 3 s. The model
+    now carries the creep where its drive beyond the friction is known, and the stops: the
+    loop is back within 0.2 mrad at 2 s, and then crawls on at 0.03 mrad/s, where the
+    compensation's error (mu/A identified to 3e-4, 1e-3 V) leaves a PD command of 1e-4 V
+    (2.5 counts, 1.6e-4 rad, over the last 0.5 s).
+    """
+    motor = MotorParameters(A=101.4, B=1.03, mu=286.76)
+    run = closed_loop(3.0, params=motor, counts_per_revolution=2000)
+    assert run['at_switch'] is not None
+    log = run['log']
+    last = log['t'] > 2.5
+    count = 2.0 * math.pi / (2000 * EncoderParameters().gear_ratio)
+    assert math.sqrt(np.mean(np.square(log['error'][last]))) < 4.0 * count
 
 
 def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> None:
@@ -202,3 +203,15 @@ def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> Non
                           estimator_settings={'viscous_scale': 0.1})
     assert stalled['at_switch'] is None
     assert abs(stalled['log']['error'][-1]) > 0.05
+
+
+def test_the_motor_sweep_prints_its_table(tmp_path: Path) -> None:
+    """scripts/motor_sweep.py on two motors, 1 s each: a row per encoder, and its files."""
+    assert sweep.main(['--motors', '2', '--duration', '1.0', '--jobs', '1',
+                       '--out', str(tmp_path)]) == 0
+    lines = (tmp_path / 'summary.md').read_text().splitlines()
+    for name, *_ in sweep.ENCODERS:
+        assert any(line.startswith(f'| {name} | ') and ' of 2 |' in line for line in lines)
+    rows = __import__('json').loads((tmp_path / 'rows.json').read_text())
+    assert len(rows) == 2 * len(sweep.ENCODERS)
+    assert all(row['tracking_rms'] >= 0.0 for row in rows)

@@ -45,6 +45,13 @@ MODEL_VIOLATION = 100.0
 #: 0.2 rad/s near the end of a move passed for stuck within the 0.4 rad/s the noisy slope
 #: cannot resolve.
 STANDSTILL_MARGIN = 0.03
+
+#: How many of its deviations the drive beyond the friction, |A V - c| - mu, must clear for
+#: the model to trust it near rest (a creep, a stop): the identification's deviations are a
+#: random-error estimate, and the latched A was off by up to four of them (paper's noisy
+#: loop, four seeds).
+CREEP_DEVIATIONS = 10.0
+
 #: The misfit test never assumes less position error than this, rad: on exact data the rows
 #: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
 MISFIT_FLOOR = 1e-8
@@ -339,11 +346,49 @@ class _NoiseMonitor:
         self._minimum = minimum
         self._since = 0
         self.std = float('nan')
+        self._quantum = math.inf
+        self._lattice = True
 
     def reset(self) -> None:
         self._values.clear()
         self._since = 0
         self.std = float('nan')
+        self._quantum = math.inf
+        self._lattice = True
+
+    def step(self, change: float) -> None:
+        """Follow whether the measured positions lie on a lattice (an encoder's counts).
+
+        ``change`` is the difference between two successive measured positions. On a lattice
+        of step q every change is a whole number of q: q is the greatest common step of the
+        changes seen. Noise or continuous exact data have none (it would be a thousandth of
+        a change, or less), and that decides it for good.
+        """
+        size = abs(change)
+        if size == 0.0 or not self._lattice:
+            return
+        if not math.isfinite(self._quantum):
+            self._quantum = size
+            return
+        common = _common_step(self._quantum, size)
+        if common == 0.0:
+            self._lattice = False
+        else:
+            self._quantum = common
+
+    @property
+    def quantization(self) -> float:
+        """Quantization noise q / sqrt(12) on a lattice of step q (else 0), rad.
+
+        The fourth differences do not see it where the motor rests or crawls behind an
+        encoder: the counts stand still, most differences are exactly 0, and their median
+        is 0. A positions' error of up to q/2 is there all the same, and the deviations
+        predicted from a noise of 0 made a window of creeping counts, 2.8 % off in A,
+        look exact enough to replace a right identification (2000 counts per revolution).
+        """
+        if self._lattice and math.isfinite(self._quantum):
+            return self._quantum / math.sqrt(12.0)
+        return 0.0
 
     def push(self, diff4: float) -> None:
         self._values.append(abs(diff4))
@@ -469,6 +514,7 @@ class AlgebraicEstimator:
         self._observer.reset()
         self._numerical.reset()
         self._noise = _NoiseMonitor()
+        self._last_measured: Optional[float] = None
         # Recent samples for the delayed identifier: (theta, voltage, omega2), oldest first.
         size = 2 * self._settings.sign_window + 1
         self._recent: Deque[Tuple[float, float, float, bool]] = deque(maxlen=size)
@@ -610,6 +656,10 @@ class AlgebraicEstimator:
         else:
             self._omega2 += self._omega1 * h + voltage * h * h / 2.0
             self._omega1 += voltage * h
+        if measured:
+            if self._last_measured is not None:
+                self._noise.step(position - self._last_measured)
+            self._last_measured = position
         self._observer.push(position, voltage)
         self._numerical.push(position)
         self._recent.append((position, voltage, self._omega2, measured))
@@ -641,7 +691,9 @@ class AlgebraicEstimator:
     def noise_std(self) -> float:
         """Return the position noise used for the predicted deviations, rad."""
         std = self._noise.std
-        return max(std, self._settings.noise_floor) if math.isfinite(std) else math.inf
+        if not math.isfinite(std):
+            return math.inf
+        return max(std, self._noise.quantization, self._settings.noise_floor)
 
     # -- identification -----------------------------------------------------------------
 
@@ -1023,6 +1075,12 @@ class AlgebraicEstimator:
         gain = self._observer.noise_gain(limit)
         self._model_doubt = 0.0
         if friction is not None and math.isfinite(noise):
+            if self._launch is None and self._stops(voltage, friction):
+                # The model's stop: a rest from this sample on (as a standstill decision).
+                self._rest.clear()
+                self._displacement = 0.0
+                self._launch = (0.0, 0)
+                return 0.0, 0.0, 0.0
             slope = self._rest_slope(voltage, friction, noise)
             if slope is not None and slope[0]:
                 # The model's standstill: 0 whatever the noise, hence no noise gain.
@@ -1034,19 +1092,14 @@ class AlgebraicEstimator:
                     # from rest with (it would say 0 while the motor coasts on). A real stop
                     # is at rest on the next decision as well, and starts there.
                     return 0.0, 0.0, 0.0
-                if self._launch is not None and slope[2]:
-                    # A rest that goes on, on (nearly) exact data: the model from rest carries
-                    # it, 0 while the drive is within mu, a creep where it is just above mu
-                    # (the compensated command at rest holds it there) too slow for the
-                    # slope yet. Restarting from 0 at every such sample instead put the model
-                    # a few samples behind the creep, the trend test then handed the states
-                    # to the window filters straddling the start (0.9 rad/s off), and the
-                    # loop stick-slipped millimetres off its target. Where the noise decides
-                    # the slope, the creep's drive A V - c - mu is a few percent of mu,
-                    # carried by identification errors of the same order (0.1-0.3 % of A
-                    # V and of mu at 1e-3 rad): the model's creep was then two to five times
-                    # the motor's, its damping held the loop short (0.3-0.8 mrad against
-                    # 0.05-0.26, four seeds), and 0 is kept.
+                if self._launch is not None and self._creep_known(voltage, friction):
+                    # A rest that goes on: the model from rest carries it where it knows the
+                    # drive beyond the friction (see _creep_known), 0 while that drive is
+                    # negative, a creep where the compensated command at rest holds it just
+                    # above mu, too slow for the slope yet. Restarting from 0 at every such
+                    # sample instead put the model a few samples behind the creep, the trend
+                    # test then handed the states to the window filters straddling the start
+                    # (0.9 rad/s off), and the loop stick-slipped millimetres off its target.
                     started = self._from_rest(voltage, friction)
                     if started is not None and self._rest_agrees(noise):
                         return started
@@ -1113,6 +1166,63 @@ class AlgebraicEstimator:
         self._model_doubt = count * self._h * max(mu, abs(drive)) * relative
         return velocity, acceleration, 0.0
 
+    def _drive_deviation(self, drive: float, mu: float) -> Optional[float]:
+        """Deviation of |A V - c| - mu, rad/s^2, from the identification (None: none yet).
+
+        A small difference of two large terms near rest, with the error of the
+        identification: A's relative deviation times |A V - c| + mu (mu is identified with
+        about A's relative deviation, and the two errors are taken as adding up).
+        """
+        pub = self._published
+        if pub is None or pub.A == 0.0:
+            return None
+        return (abs(drive) + mu) * pub.A_std / abs(pub.A)
+
+    def _stops(self, voltage: float, friction: Tuple[float, float]) -> bool:
+        """Whether the model has the motor stop within this interval, and stay stuck.
+
+        Under a drive within the friction, |A V - c| < mu, a moving motor decelerates by at
+        least mu - |A V - c|, and once stopped it stays. When even the last velocity
+        estimate plus three of its deviations comes to rest within the interval by the
+        model's exact step, the motor is at rest now. The window filters cannot see this:
+        they straddle the stop, where the friction jumps from mu to the static value, and
+        were off by up to 0.9 rad/s on exact data (mu = 71) and 2.7 rad/s behind an encoder
+        of 2000 counts (mu = 287) for the 10-20 samples until the slope test showed the
+        rest. With 1e-3 rad of noise the velocity's deviation (0.03 rad/s) needs mu -
+        |A V - c| above 100 rad/s^2 for this, and it seldom decides there.
+        """
+        last = self._last
+        if last is None or last.velocity == 0.0 or not math.isfinite(last.velocity_std):
+            return False
+        mu, offset = friction
+        drive = self._model[0] * voltage - offset
+        deviation = self._drive_deviation(drive, mu)
+        if deviation is None or abs(drive) + CREEP_DEVIATIONS * deviation >= mu:
+            return False
+        direction = math.copysign(1.0, last.velocity)
+        fastest = direction * (abs(last.velocity) + 3.0 * last.velocity_std)
+        end, _ = _step_from(fastest, drive - mu * direction, direction, self._model[1],
+                            self._h)
+        return end == 0.0
+
+    def _creep_known(self, voltage: float, friction: Tuple[float, float]) -> bool:
+        """Whether the model knows that the motor creeps from rest under this voltage.
+
+        From rest the motor moves by the drive beyond the friction, n = |A V - c| - mu, if it
+        is positive. The creep is known where n is more than ``CREEP_DEVIATIONS`` of its
+        deviation (:meth:`_drive_deviation`). Not on the paper's noisy loop at rest: there
+        the latched A was off by up to four of its deviations (0.4 %, seed 1), the model's
+        creep was two to five times the motor's, and its damping held the loop 0.2-0.8 mrad
+        short with three deviations or none (0.01-0.25 with ten, four seeds), so the
+        velocity stays 0 until the slope, a start from rest or the filters show the motion.
+        Where the motor is stuck (n < 0) the rest goes on as it is. On exact data, and
+        behind a fine encoder, the creep is known.
+        """
+        mu, offset = friction
+        drive = abs(self._model[0] * voltage - offset)
+        deviation = self._drive_deviation(drive, mu)
+        return deviation is not None and drive - mu > CREEP_DEVIATIONS * deviation
+
     def _rest_agrees(self, noise: float) -> bool:
         """Whether the samples since the rest agree with the model's motion from rest.
 
@@ -1133,8 +1243,8 @@ class AlgebraicEstimator:
         return abs(trend) <= max(self._settings.speed_threshold, 4.0 * noise * gain)
 
     def _rest_slope(self, voltage: float, friction: Tuple[float, float],
-                    noise: float) -> Optional[Tuple[bool, float, bool]]:
-        """Return (stuck, slope rad/s, exact) where the motor may be at rest, else None.
+                    noise: float) -> Optional[Tuple[bool, float]]:
+        """Return (stuck, slope rad/s) where the motor may be at rest, else None.
 
         Standstill (paper, eq. 40): the motor cannot move while |A V - c| <= mu, nor by more than
         the noise shows while |A V| is barely above mu (the Coulomb compensation at rest holds
@@ -1142,8 +1252,7 @@ class AlgebraicEstimator:
         from the positions alone, the slope of the last ``sign_window`` + 1 samples against
         its noise: the window filters assume a constant friction, and a stuck motor's
         friction follows the voltage, so they would report a motion whenever the voltage
-        changes at rest, and the compensation would follow that motion's sign. ``exact``:
-        the noise does not decide, the slope sees any motion above ``speed_threshold``.
+        changes at rest, and the compensation would follow that motion's sign.
         """
         mu, offset = friction
         if abs(self._model[0] * voltage - offset) > mu * (1.0 + STANDSTILL_MARGIN):
@@ -1155,8 +1264,7 @@ class AlgebraicEstimator:
         slope, gain = self._slope(newest - count + 1, newest)
         floor = self._settings.speed_threshold
         stuck = abs(slope) <= max(floor, 4.0 * noise * gain)
-        exact = 4.0 * noise * gain <= floor
-        if stuck and self._launch is None and not exact:
+        if stuck and self._launch is None and 4.0 * noise * gain > floor:
             # A new rest (not one that goes on), where the noise decides, must also hold over
             # all the recent samples, 2 sign_window + 1: the short slope passes a coast of up
             # to four of its deviations (0.4 rad/s at 1e-3 rad, 11 samples), the long one of
@@ -1164,7 +1272,24 @@ class AlgebraicEstimator:
             # long one would only delay the stop by the samples of motion it still holds.
             long_slope, long_gain = self._slope(0, newest)
             stuck = abs(long_slope) <= max(floor, 4.0 * noise * long_gain)
-        return stuck, slope, exact
+        return stuck, slope
+
+
+def _common_step(first: float, second: float) -> float:
+    """Greatest common step of two positive steps, to rounding (Euclid's algorithm).
+
+    Two changes of an encoder's position are whole numbers of counts. 0 where the common
+    step would be below 1e-3 of the smaller one: no lattice.
+    """
+    small = min(first, second)
+    tolerance = 1e-6 * small
+    a, b = max(first, second), small
+    while b >= 1e-3 * small:
+        r = math.fmod(a, b)
+        if r <= tolerance or b - r <= tolerance:
+            return b
+        a, b = b, r
+    return 0.0
 
 
 def _least_squares_slope(values: Sequence[float], h: float) -> Tuple[float, float]:

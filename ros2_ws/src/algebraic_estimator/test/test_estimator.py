@@ -267,6 +267,29 @@ def test_position_is_the_sample_in_motion_and_the_mean_at_rest(noise: float) -> 
         assert 0.5 * noise / math.sqrt(window) < rms < 2.0 * noise / math.sqrt(window)
 
 
+@pytest.mark.parametrize(('noise', 'counts'), [(0.0, 2000), (1e-3, 0), (0.0, 0)],
+                         ids=['encoder', 'paper-noise', 'exact'])
+def test_the_noise_behind_an_encoder_does_not_vanish_at_rest(noise: float, counts: int) -> None:
+    """At rest behind an encoder the counts stand still and the fourth differences are 0.
+
+    Their median then says no noise at all, and the deviations predicted from it made a
+    window of creeping counts look exact (a closed loop latched A 2.8 % off with a
+    predicted 3e-7). The positions lie on the lattice of counts, and its q / sqrt(12) is the
+    least noise there is. Gaussian noise or continuous exact data are on no lattice.
+    """
+    data = simulate(PAPER, move_then_stop, 1500, noise=noise, seed=3, counts=counts)
+    estimator = AlgebraicEstimator(sample_time=H)
+    results = run_estimator(estimator, data)
+    assert results[-1].velocity == 0.0  # at rest for the last 0.8 s
+    if counts:
+        count = 2.0 * math.pi / (counts * EncoderParameters().gear_ratio)
+        assert estimator.noise_std() == pytest.approx(count / math.sqrt(12.0), rel=1e-9)
+    elif noise:
+        assert estimator.noise_std() == pytest.approx(noise, rel=0.15)
+    else:
+        assert estimator.noise_std() == estimator.settings.noise_floor
+
+
 def stop_then_start(level: float) -> Callable[[float], float]:
     """Return the exciting input for 0.4 s, 0 V to 0.9 s (the motor sticks), then ``level``."""
     def law(t: float) -> float:
