@@ -187,7 +187,9 @@ def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> Non
     about 0.08 rad short of the reference once the move ends; nothing new is learnt after
     that. By then B's deviation is 0.024 1/s, 0.4 % of B: relative to B itself
     (viscous_scale 0.1) it never gets to 0.35 %, and the loop stays where it stopped;
-    relative to a it is 0.24 %, and the loop switches and settles.
+    relative to a it is 0.24 %, and the loop switches and settles. (The stalled
+    identification's readiness, ``stall_time``, would switch it too, later: it is off for the
+    contrast.)
     """
     motor = MotorParameters(A=21.9, B=5.72, mu=71.31)
     noise = 1e-3
@@ -200,9 +202,35 @@ def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> Non
     last = log['t'] > 2.5
     assert math.sqrt(np.mean(np.square(log['error'][last]))) < noise
     stalled = closed_loop(3.0, noise=noise, seed=0, params=motor,
-                          estimator_settings={'viscous_scale': 0.1})
+                          estimator_settings={'viscous_scale': 0.1, 'stall_time': 0.0})
     assert stalled['at_switch'] is None
     assert abs(stalled['log']['error'][-1]) > 0.05
+
+
+def test_a_stalled_identification_is_ready_within_stall_rel_std() -> None:
+    """A = 56.27, B = 17.5, mu = 174.37 (mu/A = 3.1 V), 1e-3 rad noise, seed 157.
+
+    Without compensation before the switch the initial loop stops 0.08 rad short once the
+    move ends, with A and B known to 0.23 % and 0.42 %: nothing more comes, and with
+    readiness at ``ready_rel_std`` only it never switched. After ``stall_time`` without
+    improvement the estimator is ready within ``stall_rel_std``, the loop switches, and the
+    compensation brings the motor to the target.
+    """
+    motor = MotorParameters(A=56.27, B=17.5, mu=174.37)
+    noise = 1e-3
+    run = closed_loop(3.0, noise=noise, seed=157, params=motor)
+    assert run['at_switch'] is not None
+    t_switch, estimate = run['at_switch']
+    assert estimate.status == 'ready (information stalled)'
+    assert 1.0 < t_switch < 1.5  # 1.06 s: the move ends at 1 s
+    assert relative(estimate.A, motor.A) < 0.01 and relative(estimate.B, motor.B) < 0.01
+    log = run['log']
+    assert math.sqrt(np.mean(np.square(log['error'][log['t'] > 2.5]))) < noise
+    assert np.all(np.abs(log['voltage'][log['t'] > t_switch]) < 10.0)
+    never = closed_loop(3.0, noise=noise, seed=157, params=motor,
+                        estimator_settings={'stall_time': 0.0})
+    assert never['at_switch'] is None
+    assert abs(never['log']['error'][-1]) > 0.05
 
 
 def test_the_motor_sweep_prints_its_table(tmp_path: Path) -> None:

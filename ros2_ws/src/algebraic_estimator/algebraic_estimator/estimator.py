@@ -142,6 +142,18 @@ class EstimatorSettings:
         noisy runs on 25 random motors at 1e-3 rad; 7 with 10, and B more than 1 % off at
         the switch in 7 of the 68 switches, all with B < 10, largest 5.4 % for B = 0.85,
         against 1 of 57). For identification alone, set it low (``config/emps.yaml``: 0.1).
+    stall_time : float
+        Readiness when the data stop bringing information: if the predicted relative
+        deviations of A and B have not fallen by 5 % for this long, s (0: never), the
+        identification is ready once both are within ``stall_rel_std``. Before the switch the
+        controller does not compensate the Coulomb friction, and on a motor with a lot of it
+        (mu/A of 2.7-4 V) under 1e-3 rad of noise the initial loop stops 0.05-0.1 rad short of
+        the reference once the move ends, with B known to 0.4-0.5 %, not to
+        ``ready_rel_std``: it never switched (3 of 60 random motors, of 5 that did not).
+    stall_rel_std : float
+        The relative deviations of A and B within which a stalled identification is ready
+        (dimensionless). 0.01: 3 % at three deviations, ample for the pole placement, and the
+        controller follows the later, better estimates (``refine_tolerance``).
     friction_offset : bool
         Also identify a constant offset c (rad/s^2) besides the Coulomb friction: the model
         becomes theta'' + B theta' + mu sign(theta') + c = A V. Each window of one direction
@@ -179,6 +191,8 @@ class EstimatorSettings:
     noise_floor: float = 1e-9
     time_restart_threshold: float = 0.01
     viscous_scale: float = 10.0
+    stall_time: float = 0.3
+    stall_rel_std: float = 0.01
     friction_offset: bool = False
     misfit_policy: str = 'reject'
 
@@ -193,11 +207,12 @@ class EstimatorSettings:
                     raise ValueError(f'{field.name} must be finite, got {value!r}')
         positive = ('sample_time', 'state_window', 'initial_state_window', 'ready_rel_std',
                     'consistency_tol', 'max_window', 'change_tolerance', 'noise_floor',
-                    'time_restart_threshold', 'viscous_scale')
+                    'time_restart_threshold', 'viscous_scale', 'stall_rel_std')
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)!r}')
-        for name in ('min_identification_time', 'change_confirm_time', 'speed_threshold'):
+        for name in ('min_identification_time', 'change_confirm_time', 'speed_threshold',
+                     'stall_time'):
             if getattr(self, name) < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)!r}')
         if self.A0 == 0.0:
@@ -335,6 +350,7 @@ class _Published:
     A_std: float
     B_std: float
     duration: float
+    stalled: bool = False
 
 
 class _NoiseMonitor:
@@ -569,6 +585,10 @@ class AlgebraicEstimator:
         self._std_scale = 1.0
         self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)
         self._solution = None
+        # The stall of the identification (see _check_stall): the best of max(relative
+        # deviation of A, of B), and when it last fell by 5 %.
+        self._stall_best = math.inf
+        self._stall_since = math.nan
 
     # -- the sample ---------------------------------------------------------------------
 
@@ -953,6 +973,32 @@ class AlgebraicEstimator:
         self._clear_archive()
         self._window_info, self._window_ok, self._window_sign = info, ok, sign
 
+    def _check_stall(self, t: float, sol: IdentifierSolution, noise: float) -> None:
+        """Publish an identification that no longer improves, if within ``stall_rel_std``.
+
+        The worst of the relative deviations of A and B must not have fallen by 5 % for
+        ``stall_time``, and be within ``stall_rel_std``; the rest is as for readiness: A of
+        the sign of A0, the last estimates consistent, the window long enough.
+        """
+        s = self._settings
+        if s.stall_time <= 0.0 or not math.isfinite(noise):
+            return
+        a_std, b_std, rel_a, rel_b = self._relative_std(sol, noise * self._std_scale)
+        worst = max(rel_a, rel_b)
+        if not math.isfinite(worst):
+            return
+        if worst <= 0.95 * self._stall_best:
+            self._stall_best, self._stall_since = worst, t
+            return
+        if not (t - self._stall_since >= s.stall_time and worst <= s.stall_rel_std
+                and sol.A * s.A0 > 0.0 and sol.duration >= s.min_identification_time
+                and self._consistent(sol)):
+            return
+        mu, offset = self._friction(sol)
+        self._publish(_Published(A=sol.A, B=sol.B, mu=mu, c=offset,
+                                 var=rel_a ** 2 + rel_b ** 2, A_std=a_std, B_std=b_std,
+                                 duration=sol.duration, stalled=True))
+
     def _consistent(self, sol: IdentifierSolution) -> bool:
         s = self._settings
         if len(self._history) < self._consistency_n:
@@ -983,13 +1029,15 @@ class AlgebraicEstimator:
     # -- the estimate -------------------------------------------------------------------
 
     def _estimate(self, t: float, voltage: float) -> Estimate:
-        pub = self._published
         sol = self._solution
         noise = self.noise_std()
+        if self._published is None and sol is not None:
+            self._check_stall(t, sol, noise)
+        pub = self._published
         if pub is not None:
             a_val, b_val, mu, offset = pub.A, pub.B, pub.mu, pub.c
             a_std, b_std, duration = pub.A_std, pub.B_std, pub.duration
-            status = 'ready'
+            status = 'ready (information stalled)' if pub.stalled else 'ready'
         elif sol is not None:
             a_val, b_val = sol.A, sol.B
             mu, offset = self._friction(sol)

@@ -88,6 +88,8 @@ _FIELD_SPECS: Dict[str, Tuple[str, Optional[Tuple[float, float]], str]] = {
     'noise_floor': ('rad', (0.0, _INF), '> 0'),
     'time_restart_threshold': ('s', (0.0, _INF), '> 0'),
     'viscous_scale': ('1/s', (0.0, _INF), '> 0'),
+    'stall_time': ('s', (0.0, _INF), '>= 0 (0: off)'),
+    'stall_rel_std': ('dimensionless', (0.0, _INF), '> 0'),
     'friction_offset': ('', None, 'true or false'),
     'misfit_policy': ('', None, "one of 'reject', 'scale'"),
 }
