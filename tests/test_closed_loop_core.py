@@ -166,10 +166,12 @@ def test_a_high_friction_motor_settles_behind_an_encoder() -> None:
     counts' noise set the slope test, where the model from rest used to stop at every
     sample; the filters then straddled each stop and start (up to 2.7 rad/s off), and the
     loop crawled back at 2.5 mrad/s: 34 mrad RMS off over the last 0.5 s of 3 s. The model
-    now carries the creep where its drive beyond the friction is known, and the stops: the
-    loop is back within 0.2 mrad at 2 s, and then crawls on at 0.03 mrad/s, where the
-    compensation's error (mu/A identified to 3e-4, 1e-3 V) leaves a PD command of 1e-4 V
-    (2.5 counts, 1.6e-4 rad, over the last 0.5 s).
+    now carries the creep where its drive beyond the friction is known, and the stops, with
+    the latest identification (it had kept the first one: A 6e-4 off, its creep 20 % slow);
+    and where the samples disagree with the model from rest, the velocity is the slope of
+    the recent samples, not the filters straddling the rest (up to 5 rad/s off, every time
+    the motor crept across a count on the target: velocity RMS after the switch 0.58 rad/s).
+    Now 6e-6 rad over the last 0.5 s, and 1.8e-3 rad/s.
     """
     motor = MotorParameters(A=101.4, B=1.03, mu=286.76)
     run = closed_loop(3.0, params=motor, counts_per_revolution=2000)
@@ -177,7 +179,9 @@ def test_a_high_friction_motor_settles_behind_an_encoder() -> None:
     log = run['log']
     last = log['t'] > 2.5
     count = 2.0 * math.pi / (2000 * EncoderParameters().gear_ratio)
-    assert math.sqrt(np.mean(np.square(log['error'][last]))) < 4.0 * count
+    assert math.sqrt(np.mean(np.square(log['error'][last]))) < count
+    after = log['t'] > run['at_switch'][0]
+    assert math.sqrt(np.mean(np.square(log['velocity_error'][after]))) < 0.01
 
 
 def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> None:

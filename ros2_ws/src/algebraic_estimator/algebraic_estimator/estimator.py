@@ -47,9 +47,11 @@ MODEL_VIOLATION = 100.0
 STANDSTILL_MARGIN = 0.03
 
 #: How many of its deviations the drive beyond the friction, |A V - c| - mu, must clear for
-#: the model to trust it near rest (a creep, a stop): the identification's deviations are a
-#: random-error estimate, and the latched A was off by up to four of them (paper's noisy
-#: loop, four seeds).
+#: the model to trust it near rest (a creep, a stop). The identification's deviations are a
+#: random-error estimate; with three the weaker motor's noisy loop (A = 12, B = 3, mu = 4,
+#: six seeds) ended 0.25 mrad off the target in the median (0.58 worst) against 0.10 (0.21)
+#: with ten, the paper's about the same either way (velocity after the switch 0.026 against
+#: 0.027 rad/s median, ten seeds). A measured choice, not derived.
 CREEP_DEVIATIONS = 10.0
 
 #: The misfit test never assumes less position error than this, rad: on exact data the rows
@@ -542,6 +544,9 @@ class AlgebraicEstimator:
         # wholly in the motion), the model's displacement since the rest began, and the
         # measured positions since then, less that displacement.
         self._launch: Optional[Tuple[float, int]] = None
+        # Samples left until the window filters' window is wholly after a rest whose model
+        # from rest the samples disagreed with (see _states).
+        self._straddle = 0
         self._displacement = 0.0
         self._rest: Deque[float] = deque(maxlen=self._state_n)
         self._close_window(archive=True)
@@ -957,11 +962,9 @@ class AlgebraicEstimator:
             # misfit_policy 'scale': the deviation follows the pooled model error rather than
             # the amount of data; the longer pooled identification is the better one.
             if candidate.duration > pub.duration:
-                self._published = candidate
-                self._observer.set_model(candidate.A, candidate.B)
+                self._refine(candidate)
         elif candidate.var < pub.var and not self._differs(pub, sol.A, sol.B, a_std, b_std):
-            self._published = candidate
-            self._observer.set_model(candidate.A, candidate.B)
+            self._refine(candidate)
 
     def _parameter_change(self) -> None:
         """Handle a change of the motor: forget all but the current window, and re-identify."""
@@ -1020,9 +1023,19 @@ class AlgebraicEstimator:
         return False
 
     def _publish(self, candidate: _Published) -> None:
-        self._published = candidate
         self._identified = True
         self.counters['identifications'] += 1
+        self._refine(candidate)
+
+    def _refine(self, candidate: _Published) -> None:
+        """Report a better identification of the same motor: the estimate and every model.
+
+        The model of the state estimates near rest (a start, a creep, a stop, the standstill
+        margin) is this one too: it had stayed at the first identification while the
+        reported one was refined, and on the paper's noisy loop its A was then 0.4 % off
+        (seed 1, against 0.13 % reported), enough to misjudge the drive beyond the friction.
+        """
+        self._published = candidate
         self._model = (candidate.A, candidate.B)
         self._observer.set_model(candidate.A, candidate.B)
 
@@ -1105,6 +1118,7 @@ class AlgebraicEstimator:
         s = self._settings
         if friction is None or not math.isfinite(noise):
             self._launch = None  # not identified (any more): no model to start from rest with
+            self._straddle = 0
         if s.state_method == 'numerical':
             numerical = self._numerical.estimate()
             if numerical is None:
@@ -1125,6 +1139,7 @@ class AlgebraicEstimator:
         if friction is not None and math.isfinite(noise):
             if self._launch is None and self._stops(voltage, friction):
                 # The model's stop: a rest from this sample on (as a standstill decision).
+                self._straddle = 0
                 self._rest.clear()
                 self._displacement = 0.0
                 self._launch = (0.0, 0)
@@ -1155,18 +1170,52 @@ class AlgebraicEstimator:
                 if self._launch is None:
                     self._rest.clear()
                     self._displacement = 0.0
+                self._straddle = 0
                 self._launch = (0.0, 0)
                 return 0.0, 0.0, 0.0
             started = self._from_rest(voltage, friction)
             if started is not None:
                 if self._rest_agrees(noise):
                     return started
+                # The motor moves otherwise than the model from rest says, and the window
+                # filters' window still holds the rest, where the friction was not
+                # mu sign(theta'): they were off by up to 5 rad/s there (mu = 287, the
+                # motor creeping across a count of the encoder at rest). Until their window
+                # is wholly in the motion, the model-free slope of the recent samples, where
+                # its noise is below mu h, the velocity one sample of that friction makes
+                # (behind an encoder, or with a lot of friction). With 1e-3 rad of noise on
+                # the paper's motor it is not (0.095 against 0.035 rad/s), and there the
+                # slope's noise cost more than the filters' error (the noisy loop's
+                # velocity after the switch 0.028 rad/s median against 0.027, ten seeds).
+                assert self._launch is not None
+                if noise * self._sloped(voltage, friction)[2] < friction[0] * self._h:
+                    self._straddle = self._state_n - self._launch[1]
                 self._launch = None
+            if self._straddle > 0:
+                self._straddle -= 1
+                return self._sloped(voltage, friction)
             if slope is not None:
                 # Near standstill the friction may change inside the window (stick, slip):
                 # the window filters' premise. Their disagreement with the model-free slope
                 # is reported as an uncertainty of the velocity (its sign, above all).
                 self._model_doubt = abs(velocity - slope[1])
+        return velocity, acceleration, gain
+
+    def _sloped(self, voltage: float,
+                friction: Tuple[float, float]) -> Tuple[float, float, float]:
+        """Return velocity, acceleration and noise gain (1/s) from the recent samples.
+
+        The velocity is the least-squares slope of the last ``sign_window`` + 1 samples, the
+        acceleration the model's at that velocity.
+        """
+        count = min(len(self._recent), self._settings.sign_window + 1)
+        newest = len(self._recent) - 1
+        velocity, gain = self._slope(newest - count + 1, newest)
+        mu, offset = friction
+        a_val, b_val = self._model
+        drive = a_val * voltage - offset
+        direction = math.copysign(1.0, velocity) if velocity != 0.0 else 0.0
+        acceleration = drive - mu * direction - b_val * velocity if direction else 0.0
         return velocity, acceleration, gain
 
     def _from_rest(self, voltage: float,
@@ -1258,13 +1307,13 @@ class AlgebraicEstimator:
 
         From rest the motor moves by the drive beyond the friction, n = |A V - c| - mu, if it
         is positive. The creep is known where n is more than ``CREEP_DEVIATIONS`` of its
-        deviation (:meth:`_drive_deviation`). Not on the paper's noisy loop at rest: there
-        the latched A was off by up to four of its deviations (0.4 %, seed 1), the model's
-        creep was two to five times the motor's, and its damping held the loop 0.2-0.8 mrad
-        short with three deviations or none (0.01-0.25 with ten, four seeds), so the
-        velocity stays 0 until the slope, a start from rest or the filters show the motion.
-        Where the motor is stuck (n < 0) the rest goes on as it is. On exact data, and
-        behind a fine encoder, the creep is known.
+        deviation (:meth:`_drive_deviation`). Mostly not on the paper's noisy loop at rest,
+        where n is a few hundredths of mu: where it is not known the velocity stays 0 until
+        the slope, a start from rest or the filters show the motion. (With the model carrying
+        every creep there, and a model that had stayed at the first identification, the
+        model's creep was two to five times the motor's and its damping held the loop
+        0.3-0.8 mrad short, against 0.05-0.26 with 0.) Where the motor is stuck (n < 0) the
+        rest goes on as it is. On exact data, and behind a fine encoder, the creep is known.
         """
         mu, offset = friction
         drive = abs(self._model[0] * voltage - offset)
