@@ -1376,11 +1376,14 @@ class AlgebraicEstimator:
 def _common_step(first: float, second: float) -> float:
     """Greatest common step of two positive steps, to rounding (Euclid's algorithm).
 
-    Two changes of an encoder's position are whole numbers of counts. 0 where the common
-    step would be below 1e-3 of the smaller one: no lattice.
+    Two changes of an encoder's position are whole numbers of counts, to the rounding of the
+    positions (1e-12 of a count of 6e-5 rad at a few rad; 1e-8 allows positions up to a few
+    thousand). 0 where the common step would be below 1e-3 of the smaller one: no lattice.
+    Exact, continuous data at a nearly constant speed pass while successive changes agree to
+    1e-8, where nothing is identified anyway (a constant voltage leaves A unknown).
     """
     small = min(first, second)
-    tolerance = 1e-6 * small
+    tolerance = 1e-8 * small
     a, b = max(first, second), small
     while b >= 1e-3 * small:
         r = math.fmod(a, b)
