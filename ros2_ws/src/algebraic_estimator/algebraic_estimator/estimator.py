@@ -152,7 +152,7 @@ class EstimatorSettings:
         (mu/A of 2.7-4 V) under 1e-3 rad of noise the initial loop stops 0.05-0.1 rad short of
         the reference once the move ends, with B known to 0.4-0.5 %, not to
         ``ready_rel_std``: it never switched (5 of 60 random motors with noise,
-        ``scripts/motor_sweep.py``; with this, 1, whose identification is 15 % off there).
+        ``scripts/motor_sweep.py``; with this, 1, whose deviations are 8 % and 43 % there).
     stall_rel_std : float
         The relative deviations of A and B within which a stalled identification is ready
         (dimensionless). 0.01: 3 % at three deviations, ample for the pole placement, and the
