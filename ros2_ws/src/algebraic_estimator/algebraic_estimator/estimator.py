@@ -954,9 +954,7 @@ class AlgebraicEstimator:
                 self._change_count = 0
         if not confident:
             return
-        mu, offset = self._friction(sol)
-        candidate = _Published(A=sol.A, B=sol.B, mu=mu, c=offset, var=rel_a ** 2 + rel_b ** 2,
-                               A_std=a_std, B_std=b_std, duration=sol.duration)
+        candidate = self._candidate(sol, (a_std, b_std, rel_a, rel_b))
         if pub is None:
             self._publish(candidate)
         elif not detect:
@@ -987,8 +985,8 @@ class AlgebraicEstimator:
         s = self._settings
         if s.stall_time <= 0.0 or not math.isfinite(noise):
             return
-        a_std, b_std, rel_a, rel_b = self._relative_std(sol, noise * self._std_scale)
-        worst = max(rel_a, rel_b)
+        deviations = self._relative_std(sol, noise * self._std_scale)
+        worst = max(deviations[2], deviations[3])
         if not math.isfinite(worst):
             return
         if worst <= 0.95 * self._stall_best:
@@ -998,10 +996,19 @@ class AlgebraicEstimator:
                 and sol.A * s.A0 > 0.0 and sol.duration >= s.min_identification_time
                 and self._consistent(sol)):
             return
+        self._publish(self._candidate(sol, deviations, stalled=True))
+
+    def _candidate(self, sol: IdentifierSolution,
+                   deviations: Tuple[float, float, float, float],
+                   stalled: bool = False) -> _Published:
+        """Return the identification ``sol`` as it would be reported.
+
+        ``deviations`` are those of :meth:`_relative_std`: A's and B's, and relative.
+        """
+        a_std, b_std, rel_a, rel_b = deviations
         mu, offset = self._friction(sol)
-        self._publish(_Published(A=sol.A, B=sol.B, mu=mu, c=offset,
-                                 var=rel_a ** 2 + rel_b ** 2, A_std=a_std, B_std=b_std,
-                                 duration=sol.duration, stalled=True))
+        return _Published(A=sol.A, B=sol.B, mu=mu, c=offset, var=rel_a ** 2 + rel_b ** 2,
+                          A_std=a_std, B_std=b_std, duration=sol.duration, stalled=stalled)
 
     def _consistent(self, sol: IdentifierSolution) -> bool:
         s = self._settings
@@ -1189,9 +1196,12 @@ class AlgebraicEstimator:
                 # slope's noise cost more than the filters' error (the noisy loop's
                 # velocity after the switch 0.028 rad/s median against 0.027, ten seeds).
                 assert self._launch is not None
-                if noise * self._sloped(voltage, friction)[2] < friction[0] * self._h:
-                    self._straddle = self._state_n - self._launch[1]
+                remaining = self._state_n - self._launch[1]
                 self._launch = None
+                sloped = self._sloped(voltage, friction)
+                if noise * sloped[2] < friction[0] * self._h:
+                    self._straddle = remaining - 1
+                    return sloped
             if self._straddle > 0:
                 self._straddle -= 1
                 return self._sloped(voltage, friction)
