@@ -12,7 +12,7 @@ with the amplifier voltage :math:`V` in V clamped to :math:`\pm` ``voltage_limit
 A = 61.13, B = 15.15, mu = 34.74.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 import math
 from typing import Callable, Optional, Protocol
 
@@ -590,15 +590,8 @@ class AdaptivePD:
         AdaptivePD
             A controller in its initial state.
         """
-        return cls(
-            a=parameters.a, A0=parameters.A0, B0=parameters.B0, reference=reference,
-            voltage_limit=parameters.voltage_limit, compensation=parameters.compensation,
-            velocity_band=parameters.velocity_band, command_band=parameters.command_band,
-            velocity_noise_budget=parameters.velocity_noise_budget,
-            kp_budget_power=parameters.kp_budget_power,
-            position_source=parameters.position_source,
-            refine_tolerance=parameters.refine_tolerance,
-            chatter_samples=parameters.chatter_samples)
+        return cls(reference=reference, **{field.name: getattr(parameters, field.name)
+                                           for field in fields(parameters)})
 
     @property
     def parameters(self) -> AdaptivePDParameters:
