@@ -932,7 +932,7 @@ class AlgebraicEstimator:
         """
         s = self._settings
         a_std, b_std, rel_a, rel_b = self._relative_std(sol, noise)
-        confident = (sol.A * s.A0 > 0.0 and sol.duration >= s.min_identification_time
+        confident = (sol.A != 0.0 and sol.duration >= s.min_identification_time
                      and rel_a <= s.ready_rel_std and rel_b <= s.ready_rel_std
                      and misfit <= CHI2_READY and self._consistent(sol))
         pub = self._published
@@ -941,7 +941,7 @@ class AlgebraicEstimator:
         # as much as a change (a real drive's friction differs between the directions by far
         # more than the noise): no change detection, every window is pooled.
         detect = s.misfit_policy == 'reject'
-        if detect and pub is not None and own is not None and own.A * s.A0 > 0.0:
+        if detect and pub is not None and own is not None and own.A != 0.0:
             # A change of the motor shows in the current window alone, once it is confident
             # by itself; the combined estimate would average it away.
             own_a, own_b, own_ra, own_rb = self._relative_std(own, own_noise)
@@ -979,8 +979,8 @@ class AlgebraicEstimator:
         """Publish an identification that no longer improves, if within ``stall_rel_std``.
 
         The worst of the relative deviations of A and B must not have fallen by 5 % for
-        ``stall_time``, and be within ``stall_rel_std``; the rest is as for readiness: A of
-        the sign of A0, the last estimates consistent, the window long enough.
+        ``stall_time``, and be within ``stall_rel_std``; the rest is as for readiness: A
+        non-zero (of either sign), the last estimates consistent, the window long enough.
         """
         s = self._settings
         if s.stall_time <= 0.0 or not math.isfinite(noise):
@@ -993,7 +993,7 @@ class AlgebraicEstimator:
             self._stall_best, self._stall_since = worst, t
             return
         if not (t - self._stall_since >= s.stall_time and worst <= s.stall_rel_std
-                and sol.A * s.A0 > 0.0 and sol.duration >= s.min_identification_time
+                and sol.A != 0.0 and sol.duration >= s.min_identification_time
                 and self._consistent(sol)):
             return
         self._publish(self._candidate(sol, deviations, stalled=True))
