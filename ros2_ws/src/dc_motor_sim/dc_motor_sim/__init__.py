@@ -4,6 +4,7 @@ The package root exports the pure core only (numpy and the standard library); im
 never imports rclpy. The ROS node lives in ``dc_motor_sim.node``.
 """
 
-from dc_motor_sim.motor import DCMotor, Encoder, EncoderParameters, MotorParameters
+from dc_motor_sim.motor import (
+    DCMotor, Encoder, EncoderParameters, MotorParameters, PlantOptions)
 
-__all__ = ['DCMotor', 'Encoder', 'EncoderParameters', 'MotorParameters']
+__all__ = ['DCMotor', 'Encoder', 'EncoderParameters', 'MotorParameters', 'PlantOptions']

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import sys
@@ -155,3 +156,44 @@ def test_reset_restarts_the_noise_sequence() -> None:
     assert first != second
     encoder.reset()
     assert [encoder.measure(1.0) for _ in range(100)] == first
+
+
+# Fault injection: a frozen encoder ----------------------------------------------------------
+
+def test_frozen_encoder_repeats_its_last_reading_from_the_freeze_on() -> None:
+    params = EncoderParameters(counts_per_revolution=2000, noise_std=1e-3, seed=5,
+                               frozen_from=0.5)
+    healthy = Encoder(dataclasses.replace(params, frozen_from=math.inf))
+    frozen = Encoder(params)
+    times = np.arange(1000) * 1e-3
+    positions = 3.0 * np.sin(times)
+    readings = [frozen.measure(float(x), float(t)) for x, t in zip(positions, times)]
+    expected = [healthy.measure(float(x)) for x in positions[:500]]
+    assert readings[:500] == expected
+    assert readings[500:] == [expected[-1]] * 500
+    frozen.reset()
+    assert frozen.measure(float(positions[0]), 0.0) == expected[0]
+
+
+def test_encoder_frozen_from_the_start_repeats_its_first_reading() -> None:
+    encoder = Encoder(EncoderParameters(noise_std=1e-3, seed=1, frozen_from=0.0))
+    first = encoder.measure(0.25, 0.0)
+    assert first != 0.25
+    assert [encoder.measure(x, 1e-3 * k) for k, x in enumerate([1.0, -2.0, 3.0], 1)] == (
+        [first] * 3)
+
+
+def test_frozen_encoder_needs_the_time() -> None:
+    encoder = Encoder(EncoderParameters(frozen_from=1.0))
+    with pytest.raises(ValueError, match=r'time must be given \[s\]'):
+        encoder.measure(0.0)
+    with pytest.raises(ValueError, match=r'time must be given \[s\]'):
+        encoder.measure(0.0, math.nan)
+    assert Encoder().measure(0.5, 123.0) == 0.5
+
+
+@pytest.mark.parametrize('value', [-1e-3, math.nan, -math.inf], ids=str)
+def test_frozen_from_rejects_bad_values(value: float) -> None:
+    with pytest.raises(ValueError, match=r'EncoderParameters\.frozen_from.*>= 0'):
+        EncoderParameters(frozen_from=value)
+    assert EncoderParameters(frozen_from=2).frozen_from == 2.0

@@ -171,8 +171,8 @@ def test_defaults_are_table_1() -> None:
 @pytest.mark.parametrize(
     ('field', 'value', 'allowed'),
     [
-        ('A', 0.0, '> 0'), ('A', -61.13, '> 0'), ('A', math.nan, '> 0'),
-        ('A', math.inf, '> 0'),
+        ('A', 0.0, '!= 0'), ('A', -0.0, '!= 0'), ('A', math.nan, '!= 0'),
+        ('A', math.inf, '!= 0'), ('A', -math.inf, '!= 0'),
         ('B', -1e-3, '>= 0'), ('B', math.nan, '>= 0'), ('B', math.inf, '>= 0'),
         ('mu', -34.74, '>= 0'), ('mu', math.nan, '>= 0'), ('mu', -math.inf, '>= 0'),
         ('voltage_limit', 0.0, '> 0'), ('voltage_limit', -10.0, '> 0'),
@@ -330,7 +330,7 @@ def test_package_root_does_not_import_rclpy() -> None:
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             check=True)
     assert result.stdout.strip() == str(['DCMotor', 'Encoder', 'EncoderParameters',
-                                         'MotorParameters'])
+                                         'MotorParameters', 'PlantOptions'])
 
 
 # Closed-form responses ----------------------------------------------------------------------

@@ -297,7 +297,7 @@ def test_final_sample(values: Dict[str, object], final: Optional[int]) -> None:
 
 
 @pytest.mark.parametrize(('name', 'value', 'match'), [
-    ('A', 0.0, r'^A: .*must be finite and > 0'),
+    ('A', 0.0, r'^A: .*must be finite and != 0'),
     ('mu', -1.0, r'^mu: '),
     ('voltage_limit', math.inf, r'^voltage_limit: '),
     ('encoder.noise_std', -1e-3, r'^encoder\.noise_std: '),
