@@ -25,3 +25,12 @@
     lockstep:
       wait_for_subscribers: 1
       resend_period: 0.5  # s
+    plant:                     # departures from the paper's model; these values turn them off
+      electrical_lag: 0.0      # s, L/R of the lag from voltage to torque
+      command_delay: 0         # samples by which each command is applied late
+      breakaway_ratio: 1.0     # breakaway (static) over Coulomb friction, >= 1
+      friction_asymmetry: 0.0  # Coulomb friction mu (1 + value) forwards, mu (1 - value) back
+      offset: 0.0              # rad/s^2, constant load torque over n J
+    fault:
+      encoder_frozen_from: .inf  # s; from then on the encoder repeats its last reading
+      reversed_wiring: false     # true: a positive voltage turns the motor backwards

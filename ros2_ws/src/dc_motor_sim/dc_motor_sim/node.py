@@ -141,8 +141,8 @@ class MotorSimNode(Node):
             self.destroy_node()
             raise
         settings = self._settings
-        self._motor = DCMotor(settings.motor, settings.initial_position,
-                              settings.initial_velocity)
+        self._motor = DCMotor(settings.plant_motor, settings.initial_position,
+                              settings.initial_velocity, settings.plant)
         self._encoder = Encoder(settings.encoder)
         self._lockstep = settings.mode == LOCKSTEP
         self._final_sample = settings.final_sample
@@ -254,10 +254,10 @@ class MotorSimNode(Node):
         """Adopt an accepted change; a new load takes effect at the next step."""
         values = {parameter.name: parameter.value for parameter in parameters}
         settings = SimSettings.from_parameters(values, base=self._settings)
-        old_motor = self._settings.motor
+        old_motor = self._settings.plant_motor
         self._settings = settings
-        if settings.motor != old_motor:
-            self._motor.set_parameters(settings.motor)
+        if settings.plant_motor != old_motor:
+            self._motor.set_parameters(settings.plant_motor)
             self._publish_parameters()
             self.get_logger().info(
                 f'load change at t={self._sample * self._period_ns / NS_PER_S:.6f} s: '
@@ -351,7 +351,9 @@ class MotorSimNode(Node):
             name=joint, position=[self._motor.position], velocity=[self._motor.velocity],
             effort=[self._applied_voltage])
         truth.header.stamp = stamp
-        encoder = JointState(name=joint, position=[self._encoder.measure(self._motor.position)])
+        reading = self._encoder.measure(self._motor.position,
+                                        self._sample * self._period_ns / NS_PER_S)
+        encoder = JointState(name=joint, position=[reading])
         encoder.header.stamp = stamp
         self._sample_messages = [applied, truth, ClockMsg(clock=stamp), encoder]
         now_ns = time.monotonic_ns()
@@ -478,7 +480,7 @@ class MotorSimNode(Node):
 
     def _publish_parameters(self) -> None:
         """Latch the motor parameters in effect from the current sample time on."""
-        motor = self._settings.motor
+        motor = self._settings.plant_motor
         msg = JointState(
             name=list(_PARAMETER_NAMES),
             position=[float(getattr(motor, name)) for name in _PARAMETER_NAMES])

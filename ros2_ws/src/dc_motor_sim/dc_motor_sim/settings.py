@@ -12,12 +12,12 @@ from dataclasses import dataclass, field, replace
 import math
 from typing import Any, Dict, Mapping, Optional, TypeVar, Union
 
-from dc_motor_sim.motor import EncoderParameters, MotorParameters
+from dc_motor_sim.motor import EncoderParameters, MotorParameters, PlantOptions
 
 __all__ = ['LOCKSTEP', 'MODES', 'PARAMETERS', 'REALTIME', 'ParameterSpec', 'SimSettings']
 
 ParameterValue = Union[bool, int, float, str]
-_Core = TypeVar('_Core', MotorParameters, EncoderParameters)
+_Core = TypeVar('_Core', MotorParameters, EncoderParameters, PlantOptions)
 
 LOCKSTEP = 'lockstep'
 REALTIME = 'realtime'
@@ -30,6 +30,14 @@ _ENCODER_FIELDS = {
     'encoder.gear_ratio': 'gear_ratio',
     'encoder.noise_std': 'noise_std',
     'encoder.seed': 'seed',
+    'fault.encoder_frozen_from': 'frozen_from',
+}
+_PLANT_FIELDS = {
+    'plant.electrical_lag': 'electrical_lag',
+    'plant.command_delay': 'command_delay',
+    'plant.breakaway_ratio': 'breakaway_ratio',
+    'plant.friction_asymmetry': 'friction_asymmetry',
+    'plant.offset': 'offset',
 }
 # ROS parameter name -> field of SimSettings, for the scalar fields.
 _SCALAR_FIELDS = {
@@ -43,6 +51,7 @@ _SCALAR_FIELDS = {
     'publish_clock': 'publish_clock',
     'lockstep.wait_for_subscribers': 'wait_for_subscribers',
     'lockstep.resend_period': 'resend_period',
+    'fault.reversed_wiring': 'reversed_wiring',
 }
 # Relative tolerance [dimensionless] under which duration / sample_time counts as an integer,
 # so that duration = 1.0 at sample_time = 0.001 gives N = 1000 and not 1001.
@@ -89,7 +98,13 @@ class SimSettings:
         ``B``, ``mu``, ``voltage_limit``). Table 1 of the paper by default.
     encoder : EncoderParameters
         ROS parameters ``encoder.counts_per_revolution`` [counts], ``encoder.gear_ratio``
-        [dimensionless], ``encoder.noise_std`` [rad], ``encoder.seed``.
+        [dimensionless], ``encoder.noise_std`` [rad], ``encoder.seed``, and the fault
+        ``fault.encoder_frozen_from`` [s].
+    plant : PlantOptions
+        Departures from the paper's model, ROS parameters ``plant.electrical_lag`` [s],
+        ``plant.command_delay`` [samples], ``plant.breakaway_ratio``,
+        ``plant.friction_asymmetry`` [dimensionless] and ``plant.offset`` [rad/s^2]; none by
+        default.
     sample_time : float
         Sample period [s], > 0 and at least 1 ns. 1 kHz by default.
     mode : str
@@ -114,6 +129,9 @@ class SimSettings:
     resend_period : float
         Lock-step: wall time without the answering command after which the current sample is
         published again [s], > 0 (ROS parameter ``lockstep.resend_period``).
+    reversed_wiring : bool
+        Fault: the motor is wired the other way round, so the plant runs with -A (ROS
+        parameter ``fault.reversed_wiring``); ``plant_motor`` is what it runs.
 
     Raises
     ------
@@ -129,6 +147,7 @@ class SimSettings:
 
     motor: MotorParameters = field(default_factory=MotorParameters)
     encoder: EncoderParameters = field(default_factory=EncoderParameters)
+    plant: PlantOptions = field(default_factory=PlantOptions)
     sample_time: float = 0.001
     mode: str = LOCKSTEP
     initial_position: float = 0.0
@@ -139,6 +158,7 @@ class SimSettings:
     publish_clock: bool = True
     wait_for_subscribers: int = 1
     resend_period: float = 0.5
+    reversed_wiring: bool = False
 
     def __post_init__(self) -> None:
         """Validate the fields (see the class docstring)."""
@@ -146,6 +166,10 @@ class SimSettings:
             raise ValueError(f'motor must be a MotorParameters, got {self.motor!r}')
         if not isinstance(self.encoder, EncoderParameters):
             raise ValueError(f'encoder must be an EncoderParameters, got {self.encoder!r}')
+        if not isinstance(self.plant, PlantOptions):
+            raise ValueError(f'plant must be a PlantOptions, got {self.plant!r}')
+        if not isinstance(self.reversed_wiring, bool):
+            raise ValueError(f'fault.reversed_wiring = {self.reversed_wiring!r} must be a bool')
         _finite('sample_time', self.sample_time, 0.0, True, 's')
         if round(self.sample_time * 1e9) < 1:
             raise ValueError(
@@ -167,6 +191,13 @@ class SimSettings:
                 f'lockstep.wait_for_subscribers = {self.wait_for_subscribers!r} is out of '
                 'range: must be an integer >= 0 [subscriptions]')
         _finite('lockstep.resend_period', self.resend_period, 0.0, True, 's')
+
+    @property
+    def plant_motor(self) -> MotorParameters:
+        """Parameters the plant runs with: ``motor``, with A negated if ``reversed_wiring``."""
+        if self.reversed_wiring:
+            return replace(self.motor, A=-self.motor.A)
+        return self.motor
 
     @property
     def sample_period_ns(self) -> int:
@@ -204,6 +235,8 @@ class SimSettings:
             values[name] = getattr(self.motor, attribute)
         for name, attribute in _ENCODER_FIELDS.items():
             values[name] = getattr(self.encoder, attribute)
+        for name, attribute in _PLANT_FIELDS.items():
+            values[name] = getattr(self.plant, attribute)
         for name, attribute in _SCALAR_FIELDS.items():
             values[name] = getattr(self, attribute)
         return {spec.name: values[spec.name] for spec in PARAMETERS}
@@ -233,14 +266,15 @@ class SimSettings:
         base = cls() if base is None else base
         motor = _build(base.motor, _MOTOR_FIELDS, values)
         encoder = _build(base.encoder, _ENCODER_FIELDS, values)
+        plant = _build(base.plant, _PLANT_FIELDS, values)
         scalars: Dict[str, Any] = {
             attribute: values[name] for name, attribute in _SCALAR_FIELDS.items()
             if name in values}
-        return replace(base, motor=motor, encoder=encoder, **scalars)
+        return replace(base, motor=motor, encoder=encoder, plant=plant, **scalars)
 
 
 def _build(base: _Core, names: Mapping[str, str], values: Mapping[str, object]) -> _Core:
-    """Rebuild ``base`` (a MotorParameters or EncoderParameters) with the given values.
+    """Rebuild ``base`` (a MotorParameters, EncoderParameters or PlantOptions) with values.
 
     Each given field is checked on its own first, so that the error names the ROS parameter
     even though the dataclass of the motor core only knows its field names.
@@ -324,4 +358,25 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('lockstep.resend_period', 'Lock-step: wall time without the answering '
                   'command after which the current sample is published again [s].',
                   0.0, _INF, constraints='> 0'),
+    ParameterSpec('plant.electrical_lag', 'Off-model plant: time constant L/R of the '
+                  'first-order lag from voltage to torque [s]; 0 = none (the model of the paper). '
+                  'Typical DC motors: 5e-5 to 1e-3.', 0.0, 1.0),
+    ParameterSpec('plant.command_delay', 'Off-model plant: samples by which each command is '
+                  'applied late [samples]; applied_voltage still reports the command.',
+                  0, 1000),
+    ParameterSpec('plant.breakaway_ratio', 'Off-model plant: breakaway (static) friction over '
+                  'Coulomb friction [dimensionless]; at rest the motor stays until the drive '
+                  'exceeds it. 1 = the stiction of the model.', 1.0, _INF),
+    ParameterSpec('plant.friction_asymmetry', 'Off-model plant: Coulomb friction is '
+                  'mu (1 + value) moving forwards and mu (1 - value) backwards '
+                  '[dimensionless].', -1.0, 1.0, constraints='> -1 and < 1'),
+    ParameterSpec('plant.offset', 'Off-model plant: constant acceleration of a load torque '
+                  'added to the drive (a weight, a preload) [rad/s^2].', -_INF, _INF,
+                  constraints='finite'),
+    ParameterSpec('fault.encoder_frozen_from', 'Fault: from this simulated time on the '
+                  'encoder repeats its last reading while the motor goes on [s]; .inf = '
+                  'never.', 0.0, _INF),
+    ParameterSpec('fault.reversed_wiring', 'Fault: the motor is wired the other way round, so '
+                  'a positive voltage turns it backwards (the plant runs with -A; '
+                  'ground_truth/parameters publishes -A).'),
 )

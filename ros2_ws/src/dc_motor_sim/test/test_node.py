@@ -220,7 +220,8 @@ def expected_run(settings: SimSettings, efforts: Dict[int, Effort],
     non-finite one is rejected and the last valid voltage is held; a load change accepted
     while sample k is current takes effect on the step from t_k.
     """
-    motor = DCMotor(settings.motor, settings.initial_position, settings.initial_velocity)
+    motor = DCMotor(settings.plant_motor, settings.initial_position, settings.initial_velocity,
+                    settings.plant)
     encoder = Encoder(settings.encoder)
     final = settings.final_sample
     assert final is not None
@@ -229,7 +230,7 @@ def expected_run(settings: SimSettings, efforts: Dict[int, Effort],
     samples = []
     for k in range(final + 1):
         samples.append((motor.position, motor.velocity, applied,
-                        encoder.measure(motor.position)))
+                        encoder.measure(motor.position, settings.stamp_ns(k) / 1e9)))
         effort = efforts.get(k, [])
         if effort and math.isfinite(effort[0]):
             held = motor.saturate(effort[0])
@@ -308,6 +309,11 @@ def test_final_sample(values: Dict[str, object], final: Optional[int]) -> None:
     ('joint_name', '', r'^joint_name'),
     ('lockstep.wait_for_subscribers', -1, r'^lockstep\.wait_for_subscribers'),
     ('lockstep.resend_period', 0.0, r'^lockstep\.resend_period'),
+    ('plant.breakaway_ratio', 0.5, r'^plant\.breakaway_ratio: .*>= 1'),
+    ('plant.friction_asymmetry', 1.0, r'^plant\.friction_asymmetry: .*< 1'),
+    ('plant.command_delay', -1, r'^plant\.command_delay: '),
+    ('fault.encoder_frozen_from', -1.0, r'^fault\.encoder_frozen_from: '),
+    ('fault.reversed_wiring', 1, r'^fault\.reversed_wiring = 1 must be a bool'),
 ], ids=lambda value: str(value) if isinstance(value, str) and '^' not in value else None)
 def test_invalid_setting_names_the_parameter(name: str, value: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -403,6 +409,26 @@ def test_load_change_is_accepted_and_latched(run_sim) -> None:
     ]
     diagnostics = final_diagnostics(commander)
     assert (diagnostics['A'], diagnostics['B'], diagnostics['mu']) == ('30.0', '20.0', '10.0')
+
+
+def test_off_model_plant_and_faults_match_the_core(run_sim) -> None:
+    frozen_from = 0.02  # s
+    values = dict(RUN, **{
+        'plant.electrical_lag': 2e-4, 'plant.command_delay': 1, 'plant.breakaway_ratio': 1.3,
+        'plant.friction_asymmetry': 0.25, 'plant.offset': 5.0, 'fault.reversed_wiring': True,
+        'fault.encoder_frozen_from': frozen_from})
+    sim, commander = run_sim(values)
+    settings = SimSettings.from_parameters(values)
+    assert settings.plant_motor.A == -61.13
+    assert_matches_core(commander, settings)
+    # Reversed wiring: the positive paper voltage turns the motor backwards.
+    truth = commander.unique(commander.truth)
+    assert truth[-1][2][0] < 0.0
+    readings = [sample[2] for sample in commander.unique(commander.encoder_received)]
+    first_frozen = round(frozen_from / settings.sample_time)
+    assert set(readings[first_frozen:]) == {readings[first_frozen - 1]}
+    assert truth[-1][2] != truth[first_frozen][2]  # the motor goes on
+    assert commander.parameters[0][2][0] == -61.13
 
 
 def test_resend_after_a_lost_first_sample(run_sim) -> None:
