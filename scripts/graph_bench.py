@@ -139,7 +139,7 @@ def _hop_worker(role: str, loops: int, warmup: int, timeout_s: float, kind: str)
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from dc_motor_sim.node import SAMPLE_QOS
+    from dc_motor_common.ros_common import SAMPLE_QOS
 
     quiet = PublisherEventCallbacks(use_default_callbacks=False)
 
@@ -240,7 +240,7 @@ def _graph_worker(namespace: str, realtime: bool, duration_s: float, kind: str,
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    from dc_motor_sim import bringup
+    from dc_motor_bringup import bringup
 
     stop: List[int] = []
     signal.signal(signal.SIGINT, lambda signum, frame: stop.append(signum))
@@ -297,7 +297,7 @@ def _start(command: Sequence[str], log: Path,
 
 
 def _stop(processes: Sequence['subprocess.Popen[bytes]']) -> None:
-    from dc_motor_sim.bringup import stop_processes
+    from dc_motor_bringup.bringup import stop_processes
 
     stop_processes(list(processes))
     for process in processes:
@@ -359,7 +359,7 @@ class _Probe:
         from rclpy.node import Node
         from diagnostic_msgs.msg import DiagnosticArray
 
-        from dc_motor_sim.node import DIAGNOSTICS_QOS
+        from dc_motor_common.ros_common import DIAGNOSTICS_QOS
 
         self.context = Context()
         rclpy.init(context=self.context)
@@ -435,8 +435,8 @@ def run_graph(motors: int, realtime: bool, single_process: bool, duration_s: flo
     ``ros2 run`` starts them); with 'events' each is a worker of this script running the
     same node class with the same arguments on the EventsExecutor.
     """
-    from dc_motor_sim import bringup
-    from dc_motor_sim.open_loop import executable
+    from dc_motor_bringup import bringup
+    from dc_motor_bringup.open_loop import executable
 
     namespaces = _namespaces(motors)
     scenario = scenario or bringup.resolve_scenario(SCENARIO)
@@ -853,7 +853,7 @@ def _plain(raw: Dict[str, Any]) -> Dict[str, Any]:
 
 def isolate_environment() -> None:
     """Use the bring-up's discovery profile, stay on this machine and in a domain of its own."""
-    from dc_motor_sim.bringup import use_discovery_profile
+    from dc_motor_bringup.bringup import use_discovery_profile
 
     # A domain of its own unless the caller chose one (a test session, ./scripts/soak).
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(101, 200)))

@@ -106,7 +106,7 @@ def run(minutes: float, rate: float, out: Path) -> Tuple[int, Dict[str, object]]
     """Run the soak; return the bring-up's exit code and the figures."""
     out.mkdir(parents=True, exist_ok=True)
     duration = minutes * 60.0
-    command = [sys.executable, '-m', 'dc_motor_sim.bringup', '--realtime', '--scenario',
+    command = [sys.executable, '-m', 'dc_motor_bringup.bringup', '--realtime', '--scenario',
                str(scenario_file(out, rate)), '--duration', repr(duration), '--out',
                str(out / 'run'), '--force', '--quiet', '--timeout', repr(duration + 120.0)]
     process = subprocess.Popen(command)

@@ -1,6 +1,6 @@
 """Fixtures for the graph-level tests: one rclpy Context per test, and node processes.
 
-The in-process fixtures come from ``dc_motor_sim.testing``, shared by every test folder of
+The in-process fixtures come from ``dc_motor_testing``, shared by every test folder of
 the workspace. Usage::
 
     def test_something(ros_context, add_node, wait_until, spin_until, node_process):
@@ -33,7 +33,7 @@ import subprocess
 from typing import Callable, Iterator, List, Optional, Sequence, TypeVar
 
 from ament_index_python.packages import get_package_prefix
-from dc_motor_sim.testing import (  # noqa: F401 - fixtures are found by name
+from dc_motor_testing import (  # noqa: F401 - fixtures are found by name
     add_node, executor, ros_context, spin_until, wait_until)
 import pytest
 from rclpy.node import Node

@@ -4,7 +4,7 @@ The scenario is the paper's noise-free one (``config/scenarios/paper_noise_free.
 ``DURATION`` of simulated time, N + 1 = 301 samples (one test runs the noisy one for 2 s).
 The in-process runs use the fixtures of conftest.py (one Context and one
 SingleThreadedExecutor per test); the bring-up runs as
-``python -m dc_motor_sim.bringup`` in its own process, with its nodes in theirs. Every run
+``python -m dc_motor_bringup.bringup`` in its own process, with its nodes in theirs. Every run
 gets its own namespace; nothing waits on a timer for a message and nothing asserts a time.
 """
 
@@ -24,8 +24,8 @@ import uuid
 
 from adaptive_pd.node import STATE_CHANNELS
 from ament_index_python.packages import get_package_share_directory
-from dc_motor_sim import bringup, review
-from dc_motor_sim.recorder import reindex
+from dc_motor_bringup import bringup, review
+from dc_motor_bringup.recorder import reindex
 import pytest
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
@@ -59,7 +59,7 @@ def run_bringup(out: Path, namespace: str, *args: str, duration: float = DURATIO
                 ) -> subprocess.CompletedProcess[str]:
     """Run the bring-up command line to its end."""
     return subprocess.run(
-        [sys.executable, '-m', 'dc_motor_sim.bringup', '--duration', repr(duration),
+        [sys.executable, '-m', 'dc_motor_bringup.bringup', '--duration', repr(duration),
          '--out', str(out), '--namespace', namespace, *args],
         capture_output=True, text=True, timeout=RUN_TIMEOUT)
 
@@ -397,7 +397,7 @@ def test_signal_at_a_random_moment_leaves_a_readable_bag(tmp_path, signum) -> No
     namespace = '/' + unique('signal')
     delay = random.uniform(0.0, 3.0)
     process = subprocess.Popen(
-        [sys.executable, '-m', 'dc_motor_sim.bringup', '--duration', '1.0', '--out',
+        [sys.executable, '-m', 'dc_motor_bringup.bringup', '--duration', '1.0', '--out',
          str(tmp_path), '--namespace', namespace], stderr=subprocess.PIPE, text=True)
     try:
         # The bring-up's first progress line: the bag is open and the nodes are starting.
@@ -427,7 +427,7 @@ def test_signal_at_a_random_moment_leaves_a_readable_bag(tmp_path, signum) -> No
 def test_killed_bringup_leaves_a_bag_that_reindexes(tmp_path) -> None:
     namespace = '/' + unique('kill')
     process = subprocess.Popen(
-        [sys.executable, '-m', 'dc_motor_sim.bringup', '--duration', '5.0', '--out',
+        [sys.executable, '-m', 'dc_motor_bringup.bringup', '--duration', '5.0', '--out',
          str(tmp_path), '--namespace', namespace], stderr=subprocess.PIPE, text=True)
     try:
         assert process.stderr is not None
@@ -470,7 +470,7 @@ def test_launch_file_starts_the_three_nodes_with_the_parameter_files() -> None:
     except ImportError:
         pytest.skip('launch_ros is not installable here (no PyPI wheel for Jazzy); the '
                     'launch file is tested where ROS 2 is installed')
-    path = Path(get_package_share_directory('dc_motor_sim')) / 'launch' / (
+    path = Path(get_package_share_directory('dc_motor_bringup')) / 'launch' / (
         'closed_loop.launch.py')
     description = PythonLaunchDescriptionSource(str(path)).get_launch_description(
         LaunchContext())

@@ -29,7 +29,7 @@ EVENTS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE,
 def discovery_profile(monkeypatch: pytest.MonkeyPatch) -> None:
     """Use the bring-up's Fast DDS discovery profile: a node that joins late is seen at once."""
     if not os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
-        profile = (Path(get_package_share_directory('dc_motor_sim')) / 'config'
+        profile = (Path(get_package_share_directory('dc_motor_bringup')) / 'config'
                    / 'fastdds_discovery.xml')
         monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', str(profile))
 

@@ -31,11 +31,12 @@ import re
 from typing import Any, Callable, cast, Dict, List, Optional, Sequence, Tuple
 import uuid
 
-from adaptive_pd.node import ControllerNode, EVENTS_QOS
+from adaptive_pd.node import ControllerNode
 from algebraic_estimator.node import EstimatorNode
+from dc_motor_common.ros_common import DIAGNOSTICS_QOS, EVENTS_QOS, LATCHED_QOS, SAMPLE_QOS
 from dc_motor_sim.motor import MotorParameters
-from dc_motor_sim.node import DIAGNOSTICS_QOS, LATCHED_QOS, MotorSimNode, SAMPLE_QOS
-from dc_motor_sim.testing import joint_state, stamp_ns
+from dc_motor_sim.node import MotorSimNode
+from dc_motor_testing import joint_state, stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rcl_interfaces.msg import SetParametersResult

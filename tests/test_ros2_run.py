@@ -114,7 +114,7 @@ def test_invalid_parameter_exits_2_and_names_it(node_process, argument: str,
 
 def test_open_loop_demo_drives_the_executable() -> None:
     result = subprocess.run(
-        [sys.executable, '-m', 'dc_motor_sim.open_loop', '--duration', '0.05',
+        [sys.executable, '-m', 'dc_motor_bringup.open_loop', '--duration', '0.05',
          '--voltage', '3'], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert '51 samples (k = 0..50)' in result.stdout

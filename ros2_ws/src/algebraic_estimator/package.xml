@@ -14,12 +14,13 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>dc_motor_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <!-- The tests also use dc_motor_sim (the exact motor model and the simulator node) from
-       the same workspace. It is not declared: dc_motor_sim runs this package in its
-       bring-up, and the two declarations would make a cycle colcon cannot order. -->
+  <test_depend>dc_motor_sim</test_depend>
+  <test_depend>dc_motor_testing</test_depend>
+  <test_depend>ament_index_python</test_depend>
   <test_depend>python3-yaml</test_depend>
   <test_depend>python3-scipy</test_depend>
 

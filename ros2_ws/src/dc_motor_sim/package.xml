@@ -14,16 +14,14 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>dc_motor_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>algebraic_estimator</exec_depend>
-  <exec_depend>adaptive_pd</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-yaml</test_depend>
+  <test_depend>python3-scipy</test_depend>
+  <test_depend>dc_motor_testing</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -14,24 +14,18 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.xml')),
-        ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
-        ('share/' + package_name + '/launch', glob('launch/*.py')),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='DC motor adaptive control maintainers',
     maintainer_email='maintainers@dc-motor-adaptive.dev',
     description=('Simulated DC motor with an amplifier and an encoder (Mamani, Becedas, '
-                 'Feliu-Batlle), stepped in lock-step or in real time; closed-loop bring-up, '
-                 'recorder and review.'),
+                 'Feliu-Batlle), stepped in lock-step or in real time.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'motor_sim = dc_motor_sim.node:main',
-            'bringup = dc_motor_sim.bringup:main',
-            'review = dc_motor_sim.review:main',
-            'player = dc_motor_sim.player:main',
         ],
     },
 )

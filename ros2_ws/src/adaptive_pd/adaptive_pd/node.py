@@ -34,16 +34,15 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, OrderedDict, Tuple
 
-from algebraic_estimator.ros_common import (
-    DIAGNOSTICS_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
+from dc_motor_common.ros_common import (
+    DIAGNOSTICS_QOS, EVENTS_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
     quiet_publisher, SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
-from algebraic_estimator.ros_main import run_node
+from dc_motor_common.ros_main import run_node
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -51,15 +50,8 @@ from .control import ControllerState
 from .settings import ControllerSettings, PARAMETERS
 
 __all__ = [
-    'DIAGNOSTICS_QOS', 'EVENTS_QOS', 'ESTIMATE_CHANNELS', 'EstimateSample', 'SAMPLE_QOS',
-    'STATE_CHANNELS', 'ControllerNode', 'estimate_from_message', 'main']
-
-# ~/events: the history of mode changes is latched. TRANSIENT_LOCAL depth 20 hands a
-# subscriber that joins late (a recorder, a review tool) the last 20 changes; it must ask
-# for TRANSIENT_LOCAL as well to get them.
-EVENTS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=20,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    'ESTIMATE_CHANNELS', 'EstimateSample', 'STATE_CHANNELS', 'ControllerNode',
+    'estimate_from_message', 'main']
 
 #: Channels of the estimate the law reads (the estimator publishes more).
 ESTIMATE_CHANNELS = (

@@ -24,14 +24,14 @@ import uuid
 
 from adaptive_pd.control import AdaptivePD, AdaptivePDParameters
 from adaptive_pd.node import (
-    ControllerNode, DIAGNOSTICS_QOS, estimate_from_message, EstimateSample, EVENTS_QOS,
-    SAMPLE_QOS, STATE_CHANNELS)
+    ControllerNode, estimate_from_message, EstimateSample, STATE_CHANNELS)
 from adaptive_pd.settings import ControllerSettings, PARAMETERS
 from algebraic_estimator.node import EstimatorNode
 from ament_index_python.packages import get_package_prefix
-from dc_motor_sim.bringup import node_parameters
+from dc_motor_common.parameter_files import node_parameters
+from dc_motor_common.ros_common import DIAGNOSTICS_QOS, EVENTS_QOS, SAMPLE_QOS
 from dc_motor_sim.node import MotorSimNode
-from dc_motor_sim.testing import stamp_ns
+from dc_motor_testing import stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rclpy.exceptions import ParameterException

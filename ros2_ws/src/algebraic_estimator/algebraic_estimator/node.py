@@ -29,6 +29,10 @@ import math
 import sys
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
+from dc_motor_common.ros_common import (
+    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
+    quiet_publisher, SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
+from dc_motor_common.ros_main import run_node
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -39,11 +43,6 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from .estimator import AlgebraicEstimator, Estimate, EstimatorSettings, UNKNOWN_STD
-from .ros_common import (
-    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
-    quiet_publisher,
-    SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
-from .ros_main import run_node
 
 __all__ = [
     'DIAGNOSTICS_QOS', 'ESTIMATE_CHANNELS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD',

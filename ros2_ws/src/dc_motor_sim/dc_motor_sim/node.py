@@ -20,11 +20,10 @@ import sys
 import time
 from typing import Any, Counter, Deque, List, Optional, Sequence
 
-from algebraic_estimator.ros_common import (
-    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
-    quiet_publisher,
-    SAMPLE_QOS, time_msg, with_new_problems)
-from algebraic_estimator.ros_main import run_node
+from dc_motor_common.ros_common import (
+    CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, parameter_descriptor,
+    publish_status, quiet_publisher, SAMPLE_QOS, time_msg, with_new_problems)
+from dc_motor_common.ros_main import run_node
 from dc_motor_sim.motor import DCMotor, Encoder
 from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, SimSettings
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -32,18 +31,10 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-__all__ = [
-    'CLOCK_QOS', 'DIAGNOSTICS_QOS', 'LATCHED_QOS', 'MotorSimNode', 'SAMPLE_QOS', 'main']
-
-# /clock: only the latest time matters. A RELIABLE writer also serves rclpy's TimeSource,
-# which subscribes BEST_EFFORT depth 1.
-CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+__all__ = ['MotorSimNode', 'main']
 
 # Wall-clock periods [s] of the housekeeping timers (never in the lock-step hot path).
 _STARTUP_CHECK_PERIOD = 0.01

@@ -1,9 +1,10 @@
 """Player: a recording's encoder and applied_voltage samples, published to a running graph.
 
-``ros2 run dc_motor_sim player RECORDING`` (console script ``player``; also
-``python -m dc_motor_sim.player``) reads a recording with ``dc_motor_sim.recording`` (a bag of
-our topics, or a MAT / CSV file with the same column options as the converter) and publishes
-each sample as motor_sim does: ``applied_voltage``, ``/clock``, then ``encoder``, stamped with
+``ros2 run dc_motor_bringup player RECORDING`` (console script ``player``; also
+``python -m dc_motor_bringup.player``) reads a recording with ``dc_motor_bringup.recording``
+(a bag of our topics, or a MAT / CSV file with the same column options as the converter)
+and publishes each sample as motor_sim does: ``applied_voltage``, ``/clock``, then
+``encoder``, stamped with
 the sample's time t_k (sim time; start the receivers with ``use_sim_time:=true`` if they read
 their clock), with motor_sim's message types, joint name and QoS. Topic names are relative:
 ``--ros-args -r __ns:=/bench`` or remappings place them. It takes motor_sim's place: do not
@@ -14,7 +15,7 @@ Pacing:
 
 - lock-step (default): sample k + 1 is published once ``estimator/estimate`` stamped t_k has
   come, so that the estimator node takes every sample, in order, and ends with exactly the
-  estimate of the pure core run offline on the same record (``dc_motor_sim.identify``). It
+  estimate of the pure core run offline on the same record (``dc_motor_bringup.identify``). It
   starts once ``encoder`` and ``applied_voltage`` have ``--wait-for-subscribers``
   subscribers and ``estimator/estimate`` a publisher. A sample not answered within
   ``--resend-period`` (wall) is published again (the estimator answers a repeat with the same
@@ -40,10 +41,10 @@ import sys
 import time
 from typing import Any, IO, List, Optional, Sequence
 
-from algebraic_estimator.ros_common import NS_PER_S, quiet_publisher, time_msg
-from algebraic_estimator.ros_main import EXIT_INVALID_PARAMETER, EXIT_OK, run_node
+from dc_motor_bringup.recording import add_source_arguments, load_from_options, Record
+from dc_motor_common.ros_common import NS_PER_S, quiet_publisher, time_msg
+from dc_motor_common.ros_main import EXIT_INVALID_PARAMETER, EXIT_OK, run_node
 from dc_motor_sim.node import CLOCK_QOS, SAMPLE_QOS
-from dc_motor_sim.recording import add_source_arguments, load_from_options, Record
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -145,7 +146,7 @@ class PlayerNode(Node):
     Parameters
     ----------
     record : Record
-        The samples (``dc_motor_sim.recording``).
+        The samples (``dc_motor_bringup.recording``).
     settings : PlayerSettings
         Pacing and names.
     progress : file, optional

@@ -28,13 +28,13 @@ import uuid
 from algebraic_estimator import AlgebraicEstimator
 from algebraic_estimator.node import estimate_values, EstimatorNode
 from ament_index_python.packages import get_package_prefix
-from dc_motor_sim import identify, recording
+from dc_motor_bringup import identify, recording
+from dc_motor_bringup.open_loop import paper_voltage
+from dc_motor_bringup.player import PlayerNode, PlayerSettings
+from dc_motor_bringup.recorder import Recorder, TopicSpec, TYPESTORE
+from dc_motor_bringup.recording import Record, RecordError
 from dc_motor_sim.motor import DCMotor, MotorParameters
 from dc_motor_sim.node import SAMPLE_QOS
-from dc_motor_sim.open_loop import paper_voltage
-from dc_motor_sim.player import PlayerNode, PlayerSettings
-from dc_motor_sim.recorder import Recorder, TopicSpec, TYPESTORE
-from dc_motor_sim.recording import Record, RecordError
 import numpy as np
 import pytest
 from rclpy.node import Node
@@ -44,8 +44,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 
-# The EMPS estimation record: $EMPS_DATA_DIR, else where this project's machines keep it.
-EMPS = Path(os.environ.get('EMPS_DATA_DIR', '/work/shared/data/real/emps')) / 'DATA_EMPS.mat'
+# The EMPS estimation record, kept in the repository (data/emps).
+EMPS = Path(__file__).resolve().parents[4] / 'data' / 'emps' / 'DATA_EMPS.mat'
 PAPER = MotorParameters(A=61.13, B=15.15, mu=34.74)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 NS_PER_S = 1_000_000_000
@@ -221,8 +221,6 @@ def _player_records(tmp_path: Path) -> Dict[str, Callable[[], Record]]:
                               't', 'qm', 'vir')
 
     def emps() -> Record:
-        if not EMPS.exists():
-            pytest.skip(f'{EMPS} is not available: the simulated case covers the player')
         return recording.load(EMPS, 't', 'qm', 'vir').piece(0.0, 2.0)
 
     return {'simulated': simulated, 'emps_first_2s': emps}
@@ -303,8 +301,8 @@ def player_process(tmp_path: Path):
     started: List[Tuple['subprocess.Popen[bytes]', Path]] = []
 
     def start(args: Sequence[str]) -> Tuple['subprocess.Popen[bytes]', Path]:
-        executable = os.path.join(get_package_prefix('dc_motor_sim'), 'lib', 'dc_motor_sim',
-                                  'player')
+        executable = os.path.join(get_package_prefix('dc_motor_bringup'), 'lib',
+                                  'dc_motor_bringup', 'player')
         log = tmp_path / f'player-{len(started)}.stderr'
         with open(log, 'wb') as stderr:
             process = subprocess.Popen([executable, *args], stdout=subprocess.DEVNULL,

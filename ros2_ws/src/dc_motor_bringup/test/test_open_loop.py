@@ -1,9 +1,9 @@
-"""Tests of the pure parts of the open-loop demo (dc_motor_sim.open_loop)."""
+"""Tests of the pure parts of the open-loop demo (dc_motor_bringup.open_loop)."""
 
 import math
 
+from dc_motor_bringup.open_loop import constant_voltage_response, paper_voltage
 from dc_motor_sim.motor import DCMotor, MotorParameters
-from dc_motor_sim.open_loop import constant_voltage_response, paper_voltage
 import numpy.testing as npt
 import pytest
 

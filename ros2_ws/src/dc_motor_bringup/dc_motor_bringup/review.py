@@ -1,6 +1,6 @@
 """Review of a closed-loop bag: the paper's figures, metrics.json and summary.md.
 
-``python -m dc_motor_sim.review BAG --out DIR`` (console script ``review``) reads a rosbag2
+``python -m dc_motor_bringup.review BAG --out DIR`` (console script ``review``) reads a rosbag2
 bag (``rosbags`` AnyReader, MCAP or sqlite3) of the graph and writes into DIR:
 
 - PNG figures (matplotlib, Agg) of what figures 3-10 of Mamani, Becedas and Feliu-Batlle
@@ -149,7 +149,7 @@ def load_recording(bag: Path, namespace: Optional[str] = None) -> Recording:
     if not (bag / 'metadata.yaml').is_file():
         raise FileNotFoundError(
             f'{bag} has no metadata.yaml; if its recorder was killed, recover it first with '
-            f'python -m dc_motor_sim.recorder reindex {bag}')
+            f'python -m dc_motor_bringup.recorder reindex {bag}')
     recording = Recording()
     metadata = yaml.safe_load((bag / 'metadata.yaml').read_text()) or {}
     custom = metadata.get('rosbag2_bagfile_information', {}).get('custom_data') or {}

@@ -1,8 +1,9 @@
 """Pytest fixtures for in-process node tests: one rclpy Context and one executor per test.
 
-One module that every test folder of the workspace imports from its ``conftest.py``
-(``from dc_motor_sim.testing import *``), rather than a copy in each. It is only imported by
-tests (it needs pytest). Usage::
+The test-only package of the workspace: every test folder imports these fixtures from its
+``conftest.py`` (``from dc_motor_testing import ros_context, ...``) rather than keeping a copy,
+and every package whose tests use it declares it as a ``test_depend``; no runtime code imports
+it. Usage::
 
     def test_something(ros_context, add_node, wait_until, spin_until):
         sim = add_node(MotorSimNode(context=ros_context))
@@ -33,7 +34,7 @@ import gc
 import os
 from typing import Any, Callable, Iterator, List, Sequence, TypeVar
 
-from algebraic_estimator.ros_common import stamp_to_ns, time_msg
+from dc_motor_common.ros_common import stamp_to_ns, time_msg
 import pytest
 import rclpy
 from rclpy.clock import Clock, ClockType

@@ -1,9 +1,9 @@
 """Bring-up of the closed loop: motor_sim, estimator and controller, recorded into a bag.
 
-``python -m dc_motor_sim.bringup`` (console script ``bringup``) starts the three nodes as the
+``python -m dc_motor_bringup.bringup`` (console script ``bringup``) starts the three nodes as the
 executables ``ros2 run`` would start (``<prefix>/lib/<pkg>/<exe>`` through the ament index),
 each in its own process group with its package's config YAML and the scenario YAML as
-``--params-file`` overlays, records every topic with ``dc_motor_sim.recorder.Recorder`` (in
+``--params-file`` overlays, records every topic with ``dc_motor_bringup.recorder.Recorder`` (in
 this process), prints progress on stderr and stops the nodes cleanly once the simulator has
 reached ``--duration`` and the recorder has every message of the last sample. With
 ``--single-process`` the three nodes and the recorder run in this process on one
@@ -37,7 +37,6 @@ import json
 import math
 import os
 from pathlib import Path
-import re
 import shutil
 import signal
 import subprocess
@@ -47,7 +46,8 @@ from types import FrameType
 from typing import Any, Callable, Dict, IO, List, Optional, Sequence, Tuple, TYPE_CHECKING
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
-from dc_motor_sim.open_loop import executable
+from dc_motor_bringup.open_loop import executable
+from dc_motor_common.parameter_files import node_parameters
 from dc_motor_sim.settings import SimSettings
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -58,15 +58,14 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-import yaml
 if TYPE_CHECKING:
     # Imported where a run records: the launch file uses this module without rosbags.
-    from dc_motor_sim.recorder import Recorder
+    from dc_motor_bringup.recorder import Recorder
 
 __all__ = [
     'DEFAULT_DURATION', 'GRAPH_NODES', 'LOCKSTEP_ESTIMATE_TIMEOUT', 'SAMPLE_TOPICS', 'STORAGES',
     'GraphPlan', 'NodePlan', 'RunResult', 'StopRequest', 'build_in_process_nodes', 'main',
-    'make_recorder', 'node_overrides', 'node_parameters', 'plan_graph', 'resolve_scenario',
+    'make_recorder', 'node_overrides', 'plan_graph', 'resolve_scenario',
     'run', 'stop_processes', 'use_discovery_profile']
 
 #: Simulated time of a run when neither --duration nor the scenario give one [s].
@@ -87,7 +86,7 @@ GRAPH_NODES: Tuple[Tuple[str, str, str, str], ...] = (
 #: has the last sample of each (/clock, depth 1, only says how far the simulator got).
 SAMPLE_TOPICS = ('applied_voltage', 'ground_truth', 'encoder', 'estimator/estimate',
                  'voltage_command', 'controller/state')
-#: Storage plugins of the recorder (dc_motor_sim.recorder.STORAGES).
+#: Storage plugins of the recorder (dc_motor_bringup.recorder.STORAGES).
 STORAGES = ('mcap', 'sqlite3')
 # Encoder subscribers the simulator waits for in lock-step: estimator, controller, recorder.
 _LOCKSTEP_SUBSCRIBERS = 3
@@ -104,97 +103,8 @@ _NS_PER_S = 1_000_000_000
 _LOG_TAIL_LINES = 15
 
 
-# Parameter files -------------------------------------------------------------------------
-
-
-def _key_pattern(key: str) -> 're.Pattern[str]':
-    """Regex of a node key of a ROS parameter file (rcl's rules: ``/**``, ``*``).
-
-    A key without a leading slash names a node in the root namespace, ``**`` matches any
-    number of namespace tokens and ``*`` any part of one token.
-    """
-    key = key if key.startswith('/') else '/' + key
-    parts = []
-    for token in key.strip('/').split('/'):
-        if token == '**':
-            parts.append('(?:/[^/]+)*')
-        else:
-            parts.append('/' + '[^/]*'.join(re.escape(piece) for piece in token.split('*')))
-    return re.compile(''.join(parts) + '$')
-
-
-def _flatten(values: Dict[str, Any], prefix: str = '') -> Dict[str, Any]:
-    flat: Dict[str, Any] = {}
-    for key, value in values.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, dict):
-            flat.update(_flatten(value, name + '.'))
-        else:
-            flat[name] = value
-    return flat
-
-
-def _sections(data: Dict[str, Any], prefix: str = '') -> List[Tuple[str, Dict[str, Any]]]:
-    """(node key, ros__parameters) of a parameter file, nested namespaces expanded."""
-    found = []
-    for key, value in data.items():
-        if not isinstance(value, dict):
-            continue
-        name = f'{prefix}/{str(key).strip("/")}' if prefix else str(key)
-        if 'ros__parameters' in value:
-            found.append((name, value['ros__parameters'] or {}))
-        else:
-            found.extend(_sections(value, name))
-    return found
-
-
-def node_parameters(files: Sequence[Path], node_fqn: str) -> Dict[str, Any]:
-    """Return what ``--params-file`` of ``files`` (in order) give the node ``node_fqn``.
-
-    Parameters
-    ----------
-    files : sequence of Path
-        ROS 2 parameter files.
-    node_fqn : str
-        Fully qualified node name, e.g. ``'/motor_sim'``.
-
-    Returns
-    -------
-    dict
-        Flat parameter names (``'encoder.noise_std'``) to values.
-
-    Raises
-    ------
-    ValueError
-        If a file is not a ROS parameter file.
-
-    Notes
-    -----
-    rcl's rules, checked against the nodes in tests/test_closed_loop.py: the files are merged
-    into one table of node keys in the order each key first appears (a later file updates
-    the values of a key it repeats), and the keys that match the node are applied in that
-    order. So a ``/**`` of the package's config YAML comes before a ``/**/motor_sim`` of the
-    scenario, whatever the scenario's own ``/**`` says.
-    """
-    table: Dict[str, Dict[str, Any]] = {}
-    for path in files:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-        if not isinstance(data, dict):
-            raise ValueError(f'{path} is not a ROS parameter file')
-        for key, section in _sections(data):
-            if not isinstance(section, dict):
-                raise ValueError(f'{path}: ros__parameters of {key} is not a mapping')
-            name = key if key.startswith('/') else '/' + key
-            table.setdefault(name, {}).update(_flatten(section))
-    values: Dict[str, Any] = {}
-    for key, section in table.items():
-        if _key_pattern(key).match(node_fqn):
-            values.update(section)
-    return values
-
-
 def resolve_scenario(scenario: str) -> Path:
-    """Path of a scenario: a file, or a name in ``<share>/dc_motor_sim/config/scenarios``.
+    """Path of a scenario: a file, or a name in ``<share>/dc_motor_bringup/config/scenarios``.
 
     Raises
     ------
@@ -205,7 +115,7 @@ def resolve_scenario(scenario: str) -> Path:
     if path.is_file():
         return path.resolve()
     name = scenario[:-5] if scenario.endswith('.yaml') else scenario
-    installed = (Path(get_package_share_directory('dc_motor_sim')) / 'config' / 'scenarios'
+    installed = (Path(get_package_share_directory('dc_motor_bringup')) / 'config' / 'scenarios'
                  / f'{name}.yaml')
     if installed.is_file():
         return installed
@@ -657,7 +567,7 @@ def make_recorder(plan: GraphPlan, bag: Path, storage: str, context: Context,
     info = json.dumps(_run_info(plan, storage, single_process), default=str)
     gate_topics: Tuple[str, ...] = ()
     last_topics: Tuple[str, ...] = ()
-    from dc_motor_sim.recorder import Recorder
+    from dc_motor_bringup.recorder import Recorder
 
     gate: Optional[Callable[[Recorder], bool]] = None
     if not plan.realtime:
@@ -744,7 +654,7 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
         monitor = _Monitor(recorder, plan, progress, children)
         # What is alive now (rclpy, the nodes, the recorder) leaves the garbage collector: a
         # full collection of it stalls the loop by 10 ms and more (see
-        # algebraic_estimator.ros_main.run_node). Undone in the finally clause.
+        # dc_motor_common.ros_main.run_node). Undone in the finally clause.
         gc.collect()
         gc.freeze()
         deadline = started + timeout_s
@@ -819,7 +729,7 @@ def use_discovery_profile() -> Optional[Path]:
     if os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE') or os.environ.get(
             'FASTDDS_DEFAULT_PROFILES_FILE'):
         return None
-    profile = (Path(get_package_share_directory('dc_motor_sim')) / 'config'
+    profile = (Path(get_package_share_directory('dc_motor_bringup')) / 'config'
                / 'fastdds_discovery.xml')
     if not profile.is_file():
         return None
@@ -844,7 +754,7 @@ def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
         'and record every topic into a rosbag2 bag.')
     parser.add_argument('--scenario', default=DEFAULT_SCENARIO,
                         help='scenario parameter file, or the name of one in '
-                        'share/dc_motor_sim/config/scenarios (default %(default)s)')
+                        'share/dc_motor_bringup/config/scenarios (default %(default)s)')
     parser.add_argument('--duration', type=float, default=None,
                         help="simulated time [s] (default: the scenario's, else "
                         f'{DEFAULT_DURATION:g})')

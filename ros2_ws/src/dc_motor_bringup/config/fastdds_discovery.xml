@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS profile the bring-up (dc_motor_sim.bringup) uses for itself and its nodes when no
+  Fast DDS profile the bring-up (dc_motor_bringup.bringup) uses for itself and its nodes when no
   FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE is set and the RMW is
   rmw_fastrtps_cpp. It only makes each participant announce itself 30 times every 0.1 s at
   start instead of Fast DDS's 5 times. With ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and four

@@ -19,7 +19,7 @@ subscribers before sample 0, so once the recorder's encoder subscription exists 
 subscription of the recorder is already matched. The bag is readable after SIGINT or
 SIGTERM (``close`` in a finally), and after a SIGKILL up to the last flush
 (``flush_period``): the pending MCAP chunk is closed and flushed, the sqlite3 transaction
-committed; ``reindex`` (``python -m dc_motor_sim.recorder reindex BAG``) then rebuilds the
+committed; ``reindex`` (``python -m dc_motor_bringup.recorder reindex BAG``) then rebuilds the
 index and metadata.yaml of such a bag.
 """
 
@@ -638,9 +638,9 @@ def reindex(bag: 'str | os.PathLike[str]') -> Dict[str, int]:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``python -m dc_motor_sim.recorder reindex BAG``: recover a killed recorder's bag."""
+    """``python -m dc_motor_bringup.recorder reindex BAG``: recover a killed recorder's bag."""
     parser = argparse.ArgumentParser(
-        prog='python -m dc_motor_sim.recorder',
+        prog='python -m dc_motor_bringup.recorder',
         description='Tools for bags of the dc_motor_sim recorder.')
     commands = parser.add_subparsers(dest='command', required=True)
     recover = commands.add_parser(

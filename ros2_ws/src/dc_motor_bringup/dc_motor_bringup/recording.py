@@ -7,7 +7,7 @@ A recording is a uniformly sampled sequence of (time, position, voltage). It is 
   benchmark ``t``, ``qm``, ``vir``), or
 - a rosbag2 bag (MCAP or sqlite3) of this project's topics: ``encoder`` (JointState,
   ``position[0]``) and ``applied_voltage`` (JointState, ``effort[0]``), read with the review's
-  bag reader (``dc_motor_sim.review.load_recording``).
+  bag reader (``dc_motor_bringup.review.load_recording``).
 
 and held as a :class:`Record`: integer stamps [ns], positions and voltages. Units are the
 recording's own (rad for our bags, m for EMPS): nothing here assumes radians.
@@ -43,10 +43,10 @@ grid by at most 3.2e-5 of a step (the rounding of the stored times).
 
 The bag
 -------
-``write_bag`` (``python -m dc_motor_sim.recording convert RECORDING OUT_BAG``) writes, for
+``write_bag`` (``python -m dc_motor_bringup.recording convert RECORDING OUT_BAG``) writes, for
 each sample in order, ``applied_voltage``, ``/clock`` and ``encoder``, as motor_sim publishes
 them: the same message types, the joint name (``motor``), an empty frame_id, the stamp t_k,
-bag time = the stamp (sim time). It uses the recorder's pieces (``dc_motor_sim.recorder``):
+bag time = the stamp (sim time). It uses the recorder's pieces (``dc_motor_bringup.recorder``):
 its storages (MCAP by default, or sqlite3), its Jazzy typestore for the RIHS01 type hashes,
 and its conversion of the offered QoS of motor_sim's publishers (encoder and applied_voltage
 RELIABLE, VOLATILE, KEEP_LAST 100; /clock KEEP_LAST 1) into the metadata. The CDR bytes come
@@ -421,7 +421,7 @@ def load_bag(bag: 'str | os.PathLike[str]', namespace: Optional[str] = None,
         If an encoder sample has no applied_voltage of the same stamp, or the samples fail
         validation.
     """
-    from dc_motor_sim.review import load_recording
+    from dc_motor_bringup.review import load_recording
 
     path = Path(bag)
     recording = load_recording(path, namespace)
@@ -465,7 +465,7 @@ def _offered_qos(profile: Any, spec: Any) -> Any:
     Discovery reports what rmw resolved: infinite deadline, lifespan and lease, automatic
     liveliness, for a profile that leaves them at their defaults (motor_sim's do).
     """
-    from dc_motor_sim.recorder import bag_qos
+    from dc_motor_bringup.recorder import bag_qos
     from rclpy.duration import Infinite
     from rclpy.qos import LivelinessPolicy, QoSProfile
 
@@ -513,7 +513,7 @@ def write_bag(record: Record, bag: 'str | os.PathLike[str]', storage: str = 'mca
         For an unknown storage, a relative namespace, or an existing ``bag``.
     """
     from dc_motor_sim.node import CLOCK_QOS, SAMPLE_QOS
-    from dc_motor_sim.recorder import GRAPH_TOPICS, STORAGES, TYPESTORE
+    from dc_motor_bringup.recorder import GRAPH_TOPICS, STORAGES, TYPESTORE
     from rosbags.rosbag2 import Writer
 
     if storage not in STORAGES:
@@ -621,13 +621,13 @@ def _remove_bag(path: Path) -> None:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``python -m dc_motor_sim.recording {convert,info} ...``; returns the exit code.
+    """``python -m dc_motor_bringup.recording {convert,info} ...``; returns the exit code.
 
     Exit codes: 0 done, 1 the recording cannot be used or the bag cannot be written, 2 bad
     arguments (argparse).
     """
     parser = argparse.ArgumentParser(
-        prog='python -m dc_motor_sim.recording',
+        prog='python -m dc_motor_bringup.recording',
         description='Read a motor recording (MAT, CSV or rosbag2), validate it, and convert it '
         'to a rosbag2 bag of the encoder and applied_voltage topics.')
     commands = parser.add_subparsers(dest='command', required=True)

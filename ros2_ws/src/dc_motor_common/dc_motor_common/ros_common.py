@@ -1,8 +1,8 @@
-"""ROS plumbing shared by the nodes of the three packages: QoS, stamps, publishers, diagnostics.
+"""ROS plumbing shared by every node and tool of the graph: QoS, stamps, publishers, diagnostics.
 
-``adaptive_pd`` and ``dc_motor_sim`` depend on this package already (as for ``ros_main``), so
-the profiles every node of the graph must agree on, and the way each publishes its
-``/diagnostics`` status, are defined once here.
+The profiles every node of the graph must agree on, and the way each publishes its
+``/diagnostics`` status, are defined once here; the simulator, the estimator, the controller
+and the tools depend on this package, and it depends on none of them.
 """
 
 from __future__ import annotations
@@ -32,6 +32,17 @@ SAMPLE_QOS = QoSProfile(
 # for TRANSIENT_LOCAL as well to get it.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /clock: only the latest time matters. A RELIABLE writer also serves rclpy's TimeSource,
+# which subscribes BEST_EFFORT depth 1.
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# ~/events: the history of mode changes is latched. TRANSIENT_LOCAL depth 20 hands a
+# subscriber that joins late (a recorder, a review tool) the last 20 changes; it must ask
+# for TRANSIENT_LOCAL as well to get them.
+EVENTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=20,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # /diagnostics: the default profile, as diagnostic_updater and the aggregator use it.
 DIAGNOSTICS_QOS = QoSProfile(

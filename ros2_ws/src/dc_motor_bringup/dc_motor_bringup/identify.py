@@ -1,7 +1,7 @@
 """Offline identification from a recording: the estimator node's core, run on every sample.
 
-``./scripts/identify RECORDING --out DIR`` (``python -m dc_motor_sim.identify``) reads a
-recording with ``dc_motor_sim.recording`` (a MAT or CSV file whose variables are named with
+``./scripts/identify RECORDING --out DIR`` (``python -m dc_motor_bringup.identify``) reads a
+recording with ``dc_motor_bringup.recording`` (a MAT or CSV file whose variables are named with
 ``--time``, ``--position``, ``--voltage``, or a bag of our ``encoder`` and ``applied_voltage``
 topics), runs the streaming ``AlgebraicEstimator`` over it exactly as the estimator node does
 (same settings, same (t, position, voltage) per sample: t = stamp / 1e9, the voltage held over
@@ -37,7 +37,7 @@ no amplifier saturation (the recorded voltage is what was applied). Per horizon:
 
 Estimator settings come from ``--params-file`` (the node's YAML format, ``estimator:
 ros__parameters: {...}``, any key that matches ``--node-name``, merged as rcl does, with
-``dc_motor_sim.bringup.node_parameters``), mapped onto ``EstimatorSettings`` through the
+``dc_motor_common.parameter_files.node_parameters``), mapped onto ``EstimatorSettings`` through the
 node's own parameter table (``algebraic_estimator.node.settings_parameters``: names,
 defaults, types and ranges) as the node would declare them; the node's own parameters
 (``pairing_horizon``, ...) are accepted and unused. Without a ``sample_time`` the record's
@@ -58,7 +58,7 @@ import sys
 import time
 from typing import Any, Dict, IO, List, Optional, Sequence, Tuple
 
-from dc_motor_sim.recording import add_source_arguments, load_from_options, Record
+from dc_motor_bringup.recording import add_source_arguments, load_from_options, Record
 import numpy as np
 from numpy.typing import NDArray
 
@@ -122,7 +122,7 @@ def estimator_settings(params_files: Sequence[Path], sample_time_s: float,
     """
     from algebraic_estimator import EstimatorSettings
     from algebraic_estimator.node import settings_parameters
-    from dc_motor_sim.bringup import node_parameters
+    from dc_motor_common.parameter_files import node_parameters
 
     given = node_parameters(list(params_files), node_fqn) if params_files else {}
     values: Dict[str, Any] = {}

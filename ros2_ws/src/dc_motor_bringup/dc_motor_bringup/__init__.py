@@ -1,0 +1,11 @@
+"""Bring-up and tools of the DC motor graph, on top of the simulator, estimator and controller.
+
+- :mod:`dc_motor_bringup.bringup`: the closed loop started as ``ros2 run`` would, recorded;
+- :mod:`dc_motor_bringup.recorder`: the rosbag2 recorder (raw CDR, MCAP or sqlite3);
+- :mod:`dc_motor_bringup.review`: the paper's figures and the metrics of a bag;
+- :mod:`dc_motor_bringup.recording`: recordings of a real drive (bag, MAT, CSV), and their
+  conversion to a bag of the graph's topics;
+- :mod:`dc_motor_bringup.player`: a recording played to a running graph;
+- :mod:`dc_motor_bringup.identify`: the estimator core run offline over a recording;
+- :mod:`dc_motor_bringup.open_loop`: the simulator answered by a scripted voltage.
+"""
