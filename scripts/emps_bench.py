@@ -1,7 +1,7 @@
 """Benchmark: the estimator on the real EMPS drive, beside the published parameters.
 
 ``./scripts/bench --sections emps`` (or ``python scripts/emps_bench.py [--out DIR]
-[--quick]``) runs the offline identification (``dc_motor_sim.identify``, the estimator
+[--quick]``) runs the offline identification (``dc_motor_bringup.identify``, the estimator
 node's core with ``algebraic_estimator/config/emps.yaml``) on both EMPS recordings, and
 prints:
 
@@ -14,8 +14,7 @@ prints:
 4. the sensitivity to the window length (``max_window`` 0.5, 1 and 2 s): the figure that
    decides the result on this data (docs/derivation.md, section 9).
 
-The data are looked for in ``$EMPS_DATA_DIR``, ``../shared/data/real/emps`` next to the clone
-and ``/work/shared/data/real/emps``; without them the benchmark says so and skips.
+The data are looked for in ``$EMPS_DATA_DIR``, then in the repository's ``data/emps``.
 ``--quick`` runs the first 6 s of DATA_EMPS only, at one window length.
 """
 
@@ -31,11 +30,9 @@ import time
 from typing import Any, Dict, List, Optional, Tuple
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Where the recordings are looked for: $EMPS_DATA_DIR, then next to the clone, then where
-#: this project's machines keep them.
+#: Where the recordings are looked for: $EMPS_DATA_DIR, then the repository's data/emps.
 DATA_CANDIDATES = tuple(Path(p) for p in (
-    os.environ.get('EMPS_DATA_DIR', ''), ROOT.parent / 'shared' / 'data' / 'real' / 'emps',
-    '/work/shared/data/real/emps') if str(p))
+    os.environ.get('EMPS_DATA_DIR', ''), ROOT / 'data' / 'emps') if str(p))
 DEFAULT_DATA = next((p for p in DATA_CANDIDATES if (p / 'DATA_EMPS.mat').exists()),
                     DATA_CANDIDATES[0])
 CONFIG = ROOT / 'ros2_ws' / 'src' / 'algebraic_estimator' / 'config' / 'emps.yaml'
@@ -68,7 +65,7 @@ def published_asymmetric() -> Dict[str, float]:
 
 def load_recording(path: Path, duration: Optional[float] = None) -> Any:
     """Load an EMPS recording (its first ``duration`` seconds if given) as a Record."""
-    from dc_motor_sim.recording import load
+    from dc_motor_bringup.recording import load
 
     record = load(path, time='t', position='qm', voltage='vir')
     return record if duration is None else record.piece(None, duration)
@@ -76,7 +73,7 @@ def load_recording(path: Path, duration: Optional[float] = None) -> Any:
 
 def identify_file(record: Any, out: Path, max_window: Optional[float]) -> Dict[str, Any]:
     """Run the offline identification of one recording; return identification.json."""
-    from dc_motor_sim.identify import estimator_settings, identify
+    from dc_motor_bringup.identify import estimator_settings, identify
 
     settings, _, _ = estimator_settings([CONFIG], record.sample_time)
     if max_window is not None:
@@ -176,8 +173,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--out', type=Path, default=Path('out/bench/emps'))
     parser.add_argument('--data', type=Path, default=DEFAULT_DATA,
                         help='folder of DATA_EMPS.mat and DATA_EMPS_PULSES.mat '
-                        '(default: $EMPS_DATA_DIR, ../shared/data/real/emps, '
-                        '/work/shared/data/real/emps, the first that has them)')
+                        '(default: $EMPS_DATA_DIR, else data/emps of the repository)')
     parser.add_argument('--quick', action='store_true')
     options = parser.parse_args(argv)
     start = time.monotonic()

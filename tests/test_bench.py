@@ -42,8 +42,6 @@ def test_emps_bench_quick_writes_the_table_and_json(tmp_path: Path,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.syspath_prepend(str(ROOT / 'scripts'))
     import emps_bench
-    if not (emps_bench.DEFAULT_DATA / 'DATA_EMPS.mat').exists():
-        pytest.skip(f'the EMPS recordings are not in {emps_bench.DEFAULT_DATA}')
     assert emps_bench.main(['--quick', '--out', str(tmp_path)]) == 0
     raw = json.loads((tmp_path / 'emps.json').read_text())
     assert set(raw['files']) == {'DATA_EMPS'}

@@ -1,7 +1,6 @@
 # estimator for a real drive: the EMPS axis (a DC motor on a ball screw, 1 kHz, position in m,
-# command in V; ../shared/data/real/emps/ in this project's environment, nonlinearbenchmark.org
-# elsewhere). Units: m, m/s, V, s. Give it to `./scripts/identify ... --params-file` and to the
-# estimator node fed with a converted recording (`ros2 run dc_motor_sim player BAG`):
+# command in V; the recordings are in the repository's data/emps). Units: m, m/s, V, s. Give it to `./scripts/identify ... --params-file` and to the
+# estimator node fed with a converted recording (`ros2 run dc_motor_bringup player BAG`):
 #   --ros-args --params-file $(ros2 pkg prefix algebraic_estimator)/share/algebraic_estimator/config/emps.yaml
 # What differs from estimator.yaml (the simulated motor), and why (README, "A real drive"):
 /**:
