@@ -1,7 +1,8 @@
 """Benchmarks of the estimator against its targets and its peers, printed as Markdown tables.
 
-Run with ``./scripts/bench`` (``--quick`` for a smoke run of a few seconds). Writes ``--out``
-(default ``out/bench``): ``bench.md`` with the tables and ``bench.json`` with every raw
+Run with ``./scripts/bench`` (``--quick`` for a smoke run of a few seconds). A run that is not
+``--quick`` rewrites the block of each suite it ran in ``docs/benchmarks.md``
+(:mod:`benchmark_docs`; ``--no-docs``: it does not). Writes ``--out`` (default ``out/bench``): ``bench.md`` with the tables and ``bench.json`` with every raw
 figure. No benchmark is a test; the test suite only checks that ``--quick`` runs and writes
 both files. ``--sections`` chooses the suites: ``estimator`` (below), ``graph`` (the node
 graph's loop rate, real-time latency and scale: :mod:`graph_bench`) and ``emps`` (the real
@@ -40,7 +41,7 @@ tuple: each takes the :class:`BenchConfig` and returns :class:`Section` objects.
 
 import argparse
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import importlib
 import json
 import math
@@ -59,6 +60,7 @@ SCRIPTS = Path(__file__).resolve().parent
 if str(SCRIPTS) not in sys.path:
     sys.path.insert(0, str(SCRIPTS))
 peers = importlib.import_module('peers')
+benchmark_docs = importlib.import_module('benchmark_docs')
 
 H = 1e-3
 MOTORS = {
@@ -886,7 +888,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--sections', default=None,
                         help='comma-separated suites: estimator, graph, emps (default all; '
                         'estimator only with --quick)')
+    parser.add_argument('--no-docs', dest='docs', action='store_false',
+                        help='leave docs/benchmarks.md as it is (a run rewrites the blocks of '
+                        'the suites it ran; --quick never does)')
     args = parser.parse_args(argv)
+    args.docs = args.docs and not args.quick
     names = [name for name, _ in BENCHMARKS]
     sections = (tuple(args.sections.split(',')) if args.sections
                 else ('estimator',) if args.quick else tuple(names))
@@ -903,7 +909,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     results: List[Section] = []
     for name, bench in BENCHMARKS:
         if name in config.sections:
-            results += bench(config)
+            start = time.perf_counter()
+            suite = bench(config)
+            results += suite
+            if args.docs:
+                benchmark_docs.update_block(name, render(
+                    replace(config, sections=(name,)), suite, time.perf_counter() - start),
+                    ['./scripts/bench', '--sections', name])
     report = render(config, results, time.perf_counter() - begin)
     print(report)
     out = Path(args.out)

@@ -49,3 +49,20 @@ def test_emps_bench_quick_writes_the_table_and_json(tmp_path: Path,
     assert set(final) >= {'A', 'B', 'mu', 'c'}
     assert raw['published']['A'] == pytest.approx(35.150652 / 95.1089)
     assert (tmp_path / 'DATA_EMPS' / 'identification.json').exists()
+
+
+def test_a_suite_rewrites_only_its_block_of_the_benchmarks_doc(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(ROOT / 'scripts'))
+    import benchmark_docs
+    doc = tmp_path / 'benchmarks.md'
+    benchmark_docs.update_block('emps', '# EMPS\n\n| a |\n|---|\n| 1 |', ['bench'], doc)
+    benchmark_docs.update_block('graph', '## Graph\n\n| b |', ['bench', '--sections', 'graph'],
+                                doc)
+    benchmark_docs.update_block('emps', '# EMPS\n\n| a |\n|---|\n| 2 |', ['bench'], doc)
+    text = doc.read_text()
+    assert text.startswith('# Benchmarks')
+    assert text.count('<!-- bench:emps -->') == 1 and '| 2 |' in text and '| 1 |' not in text
+    assert '## EMPS' in text and '### Graph' in text
+    assert '_Command: `bench --sections graph`' in text
+    assert text.index('bench:emps') < text.index('bench:graph')
