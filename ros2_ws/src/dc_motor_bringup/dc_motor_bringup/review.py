@@ -90,7 +90,8 @@ class Recording:
     events : list of (float, str)
         controller/events: (bag time [s], text).
     counts : dict
-        Messages per topic in the bag (resends included).
+        Messages per topic in the bag (resends included); only the topics with at least
+        one message.
     run_info : dict
         The bring-up's description of the run (empty for another bag).
     """
@@ -171,8 +172,11 @@ def load_recording(bag: Path, namespace: Optional[str] = None) -> Recording:
             'estimator/estimate', 'voltage_command', 'controller/state', 'controller/events')}
         rows: Dict[str, Dict[int, Dict[str, float]]] = {name: {} for name in wanted.values()}
         for connection in reader.connections:
-            recording.counts[connection.topic] = (
-                recording.counts.get(connection.topic, 0) + connection.msgcount)
+            # A topic the recorder subscribed to but that carried nothing (often
+            # /parameter_events) has a connection with no message: it is not in the bag.
+            if connection.msgcount > 0:
+                recording.counts[connection.topic] = (
+                    recording.counts.get(connection.topic, 0) + connection.msgcount)
         selected = [c for c in reader.connections if c.topic in wanted]
         for connection, timestamp, raw in reader.messages(connections=selected):
             name = wanted[connection.topic]
