@@ -3,8 +3,8 @@
 Run with ``./scripts/bench`` (``--quick`` for a smoke run of a few seconds). A run that is not
 ``--quick`` rewrites the block of each suite it ran in ``docs/benchmarks.md``
 (:mod:`benchmark_docs`; ``--no-docs``: it does not). Writes ``--out`` (default
-``out/bench``): ``bench.md`` with the tables and ``bench.json`` with every raw figure. No benchmark is a test; the test suite only checks that ``--quick`` runs and writes
-both files. ``--sections`` chooses the suites: ``estimator`` (below), ``graph`` (the node
+``out/bench``): ``bench.md`` with the tables and ``bench.json`` with every raw figure. No
+benchmark is a test; the test suite only checks that ``--quick`` runs and writes both files. ``--sections`` chooses the suites: ``estimator`` (below), ``graph`` (the node
 graph's loop rate, real-time latency and scale: :mod:`graph_bench`) and ``emps`` (the real
 EMPS drive against its published parameters: :mod:`emps_bench`); the full run has all three,
 ``--quick`` only the estimator unless ``--sections`` says otherwise.
