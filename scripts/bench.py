@@ -2,12 +2,13 @@
 
 Run with ``./scripts/bench`` (``--quick`` for a smoke run of a few seconds). A run that is not
 ``--quick`` rewrites the block of each suite it ran in ``docs/benchmarks.md``
-(:mod:`benchmark_docs`; ``--no-docs``: it does not). Writes ``--out`` (default
-``out/bench``): ``bench.md`` with the tables and ``bench.json`` with every raw figure. No
-benchmark is a test; the test suite only checks that ``--quick`` runs and writes both files. ``--sections`` chooses the suites: ``estimator`` (below), ``graph`` (the node
-graph's loop rate, real-time latency and scale: :mod:`graph_bench`) and ``emps`` (the real
-EMPS drive against its published parameters: :mod:`emps_bench`); the full run has all three,
-``--quick`` only the estimator unless ``--sections`` says otherwise.
+(:mod:`benchmark_docs`; ``--no-docs``: it does not). Writes ``--out`` (default ``out/bench``):
+``bench.md`` with the tables and ``bench.json`` with every raw figure. No benchmark is a test;
+the test suite only checks that ``--quick`` runs and writes both files. ``--sections`` chooses
+the suites: ``estimator`` (below), ``graph`` (the node graph's loop rate, real-time latency and
+scale: :mod:`graph_bench`) and ``emps`` (the real EMPS drive against its published parameters:
+:mod:`emps_bench`); the full run has all three, ``--quick`` only the estimator unless
+``--sections`` says otherwise.
 
 Data sets, at 1 kHz, on the paper's motor (A = 61.13, B = 15.15, mu = 34.74) and two others
 ('slow' A = 12, B = 3, mu = 4; 'fast' A = 250, B = 40, mu = 80), each noise-free, with 1e-3 rad
