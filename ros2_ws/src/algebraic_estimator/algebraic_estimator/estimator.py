@@ -19,6 +19,7 @@ from typing import Any, Deque, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .hybrid import acceleration_at, hybrid_step, VelocityEnvelope
 from .identifier import (
     gamma_from_moments, gamma_moments, IdentifierSolution, ParameterIdentifier, solve_normal,
     WindowInformation)
@@ -53,6 +54,10 @@ STANDSTILL_MARGIN = 0.03
 #: with ten, the paper's about the same either way (velocity after the switch 0.026 against
 #: 0.027 rad/s median, ten seeds). A measured choice, not derived.
 CREEP_DEVIATIONS = 10.0
+
+#: The velocity of an estimate of the window filters is taken to lie within this many of its
+#: deviations when the model carries it on (a Gaussian error beyond three: 0.27 %).
+ENVELOPE_DEVIATIONS = 3.0
 
 #: The misfit test never assumes less position error than this, rad: on exact data the rows
 #: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
@@ -540,6 +545,11 @@ class AlgebraicEstimator:
         self._omega1 = 0.0
         self._omega2 = 0.0
         self._since_origin = 0
+        # Intervals since the first sample of the current motion in one direction, as the
+        # delayed identifier classified it (None: at rest, or not known yet), and the
+        # direction of the last classified sample.
+        self._segment_age: Optional[int] = None
+        self._center_direction = 0
         # From rest (see _from_rest): the model's velocity and the samples since the last
         # standstill decision (None outside a rest, and once the window filters have a window
         # wholly in the motion), the model's displacement since the rest began, and the
@@ -550,6 +560,9 @@ class AlgebraicEstimator:
         self._straddle = 0
         self._displacement = 0.0
         self._rest: Deque[float] = deque(maxlen=self._state_n)
+        # The velocities the model allows since the last estimate of the window filters
+        # wholly in the motion (see _follow_envelope); None while they are not in charge.
+        self._envelope: Optional[VelocityEnvelope] = None
         self._close_window(archive=True)
 
     def _close_window(self, archive: bool = False) -> None:
@@ -675,6 +688,8 @@ class AlgebraicEstimator:
 
     def _push(self, position: float, voltage: float, first: bool, measured: bool) -> None:
         h = self._h
+        if self._segment_age is not None:
+            self._segment_age += 1
         if first:
             voltage = 0.0  # nothing is known about the interval before the first sample
             self._omega1 = 0.0
@@ -764,6 +779,12 @@ class AlgebraicEstimator:
             earlier, _ = self._slope(max(0, center - d), center)
             if later * direction <= 0.0 or earlier * direction <= 0.0:
                 direction = 0
+        if direction != self._center_direction:
+            self._segment_age = None
+        self._center_direction = direction
+        if (direction != 0 and self._segment_age is None
+                and self._moving_before(center, direction)):
+            self._segment_age = d
         theta, volt, _, measured = self._recent[center]
         if not measured:
             # A predicted (bridged) sample: identify from measurements only.
@@ -1127,6 +1148,7 @@ class AlgebraicEstimator:
         if friction is None or not math.isfinite(noise):
             self._launch = None  # not identified (any more): no model to start from rest with
             self._straddle = 0
+            self._envelope = None
         if s.state_method == 'numerical':
             numerical = self._numerical.estimate()
             if numerical is None:
@@ -1138,6 +1160,10 @@ class AlgebraicEstimator:
             if window is None or window[1].size < 6:
                 return 0.0, 0.0, math.inf
             return model_free_states(window[0], window[1], self._h)
+        if (self._identified and self._segment_age is not None
+                and self._segment_age >= StateObserver.MIN_WINDOW):
+            # The filters' premise, one friction over the window: not before the motion began.
+            limit = min(limit, self._segment_age)
         states = self._observer.estimate(limit)
         if states is None:
             return 0.0, 0.0, math.inf
@@ -1145,8 +1171,10 @@ class AlgebraicEstimator:
         gain = self._observer.noise_gain(limit)
         self._model_doubt = 0.0
         if friction is not None and math.isfinite(noise):
-            if self._launch is None and self._stops(voltage, friction):
+            envelope = self._follow_envelope(voltage, friction)
+            if self._launch is None and envelope is not None and envelope.at_rest:
                 # The model's stop: a rest from this sample on (as a standstill decision).
+                self._envelope = None
                 self._straddle = 0
                 self._rest.clear()
                 self._displacement = 0.0
@@ -1210,6 +1238,19 @@ class AlgebraicEstimator:
                 # the window filters' premise. Their disagreement with the model-free slope
                 # is reported as an uncertainty of the velocity (its sign, above all).
                 self._model_doubt = abs(velocity - slope[1])
+            envelope = self._envelope
+            if (envelope is not None and envelope.may_rest and envelope.samples < self._state_n
+                    and self._launch is None and self._straddle == 0):
+                # The motor may have stopped since the last estimate the filters made wholly
+                # in the motion: their window may straddle the stop, where the friction is
+                # not mu sign(theta'). The model's velocity since that estimate instead.
+                self._model_doubt = envelope.half_width / ENVELOPE_DEVIATIONS
+                mu, offset = friction
+                return envelope.nominal, acceleration_at(
+                    envelope.nominal, self._model[0] * voltage - offset, mu,
+                    self._model[1]), 0.0
+            self._envelope = VelocityEnvelope(
+                velocity, ENVELOPE_DEVIATIONS * max(noise * gain, self._model_doubt))
         return velocity, acceleration, gain
 
     def _sloped(self, voltage: float,
@@ -1257,17 +1298,11 @@ class AlgebraicEstimator:
         mu, offset = friction
         a_val, b_val = self._model
         drive = a_val * voltage - offset
-        direction = 0.0
-        if previous != 0.0:
-            direction = math.copysign(1.0, previous)
-        elif abs(drive) > mu:
-            direction = math.copysign(1.0, drive)
-        velocity, step = _step_from(previous, drive - mu * direction, direction, b_val,
-                                    self._h)
+        velocity, step = hybrid_step(previous, drive, mu, b_val, self._h)
         self._displacement += step
         # Samples since the motion began: none while the model holds the motor stuck.
         count = count + 1 if velocity != 0.0 else 0
-        acceleration = drive - mu * direction - b_val * velocity if velocity != 0.0 else 0.0
+        acceleration = acceleration_at(velocity, drive, mu, b_val)
         pub = self._published
         relative = pub.A_std / abs(pub.A) if pub is not None and pub.A != 0.0 else 0.0
         self._launch = (velocity, count)
@@ -1286,32 +1321,28 @@ class AlgebraicEstimator:
             return None
         return (abs(drive) + mu) * pub.A_std / abs(pub.A)
 
-    def _stops(self, voltage: float, friction: Tuple[float, float]) -> bool:
-        """Whether the model has the motor stop within this interval, and stay stuck.
+    def _follow_envelope(self, voltage: float,
+                         friction: Tuple[float, float]) -> Optional[VelocityEnvelope]:
+        """Carry the velocities the model allows through the interval that ends now.
 
-        Under a drive within the friction, |A V - c| < mu, a moving motor decelerates by at
-        least mu - |A V - c|, and once stopped it stays. When even the last velocity
-        estimate plus three of its deviations comes to rest within the interval by the
-        model's exact step, the motor is at rest now. The window filters cannot see this:
-        they straddle the stop, where the friction jumps from mu to the static value, and
-        were off by up to 0.9 rad/s on exact data (mu = 71) and 2.7 rad/s behind an encoder
-        of 2000 counts (mu = 287) for the 10-20 samples until the slope test showed the
-        rest. With 1e-3 rad of noise the velocity's deviation (0.03 rad/s) needs mu -
-        |A V - c| above 100 rad/s^2 for this, and it seldom decides there.
+        From the last estimate of the window filters, within ``ENVELOPE_DEVIATIONS`` of its
+        deviation, under the held voltage with the drive's deviation
+        (:meth:`_drive_deviation`): by the hybrid model (``hybrid.VelocityEnvelope``) the
+        motor is at rest now when both ends of that interval are, and it may have stopped
+        when the interval has held 0. None when the filters are not in charge (the rest and
+        the motion from rest are the model's already).
         """
-        last = self._last
-        if last is None or last.velocity == 0.0 or not math.isfinite(last.velocity_std):
-            return False
+        envelope = self._envelope
+        if envelope is None:
+            return None
+        if self._launch is not None:
+            self._envelope = None
+            return None
         mu, offset = friction
         drive = self._model[0] * voltage - offset
-        deviation = self._drive_deviation(drive, mu)
-        if deviation is None or abs(drive) + CREEP_DEVIATIONS * deviation >= mu:
-            return False
-        direction = math.copysign(1.0, last.velocity)
-        fastest = direction * (abs(last.velocity) + 3.0 * last.velocity_std)
-        end, _ = _step_from(fastest, drive - mu * direction, direction, self._model[1],
-                            self._h)
-        return end == 0.0
+        deviation = self._drive_deviation(drive, mu) or 0.0
+        envelope.step(drive, deviation, mu, self._model[1], self._h)
+        return envelope
 
     def _creep_known(self, voltage: float, friction: Tuple[float, float]) -> bool:
         """Whether the model knows that the motor creeps from rest under this voltage.
@@ -1412,32 +1443,6 @@ def _least_squares_slope(values: Sequence[float], h: float) -> Tuple[float, floa
     if denom <= 0.0:
         return 0.0, math.inf
     return float(dev @ (theta - theta.mean())) / (denom * h), 1.0 / (h * math.sqrt(denom))
-
-
-def _step_from(velocity: float, net: float, direction: float, viscous: float,
-               h: float) -> Tuple[float, float]:
-    """Velocity at the end of one held interval and the displacement over it (exact).
-
-    theta'' = net - B theta' with ``net`` the held drive less the friction of ``direction``
-    (0: stuck, no motion); the motor sticks where the velocity reaches 0 against the drive
-    (a restart the other way within the same interval is left to the next interval).
-    """
-    if direction == 0.0:
-        return 0.0, 0.0
-    if abs(viscous) * h <= 1e-12:
-        end = velocity + net * h
-        if end * direction >= 0.0:
-            return end, (velocity + end) * h / 2.0
-        stop = -velocity / net
-        return 0.0, velocity * stop / 2.0
-    terminal = net / viscous
-    decay = math.exp(-viscous * h)
-    end = terminal + (velocity - terminal) * decay
-    if end * direction >= 0.0:
-        return end, terminal * h + (velocity - terminal) * (1.0 - decay) / viscous
-    # Sticks within the interval, at exp(-B t) = -terminal / (velocity - terminal).
-    stop = math.log((velocity - terminal) / -terminal) / viscous
-    return 0.0, terminal * stop + velocity / viscous
 
 
 def _direction_index(sign: int) -> int:

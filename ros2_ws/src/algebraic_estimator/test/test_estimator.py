@@ -11,7 +11,7 @@ from algebraic_estimator import (
     ParameterIdentifier,
     UNKNOWN_STD,
 )
-from algebraic_estimator import estimator as estimator_module
+from algebraic_estimator.hybrid import hybrid_step
 from algebraic_estimator.numerical import backward_difference_weights
 from algebraic_estimator.states import model_free_states
 from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
@@ -317,6 +317,34 @@ def test_a_start_from_rest_is_the_models_response_from_zero_velocity() -> None:
     assert all(e.ready and abs(e.A / PAPER.A - 1.0) < 1e-6 for e in results[450:])
 
 
+@pytest.mark.parametrize(('amplitude', 'turns_at_rest'), [(3.0, 0), (1.0, 3)],
+                         ids=['3V-stops-after-the-turn', '1V-turns-at-rest'])
+def test_exact_data_through_rests_where_the_voltage_changes_sign(amplitude: float,
+                                                                 turns_at_rest: int) -> None:
+    """V = a sin(pi t) on the paper's motor: it stops, rests, and breaks away the other way.
+
+    With 3 V the motor stops 4 ms after the voltage turned, with 1 V it stops before and the
+    voltage changes sign during the rest. Each stop and start would put the window filters'
+    window across a change of the friction (mu sign(theta') in motion, the drive at rest);
+    the hybrid model carries the velocity there instead. On exact data the identification
+    is exact to about 1e-9 relative, and the model's drift over one filter window, (mu + A
+    |V|) 1e-9 x 50 ms, is far below the 1e-6 rad/s asserted at every sample after it.
+    """
+    data = simulate(PAPER, lambda t: amplitude * math.sin(math.pi * t), 4000)
+    _, _, volt, velocity = data
+    results = run_estimator(AlgebraicEstimator(sample_time=H), data)
+    ready = int(np.flatnonzero([e.ready for e in results])[0])
+    resting = velocity == 0.0
+    stops = np.flatnonzero(resting[1:] & ~resting[:-1]) + 1
+    assert np.count_nonzero(stops > ready) >= 3
+    # Samples at rest whose held voltage has the other sign than the one before.
+    turns = resting[1:] & (volt[1:] * volt[:-1] < 0.0)
+    assert np.count_nonzero(turns[ready:]) >= turns_at_rest
+    estimated = np.array([e.velocity for e in results])
+    assert_allclose(estimated[ready:], velocity[ready:], rtol=0.0, atol=1e-6)
+    assert all(e.ready for e in results[ready:])
+
+
 def test_a_slow_start_under_noise_has_the_sign_of_the_motion() -> None:
     # A V = 1.05 mu: the motor crawls away at 1.7 rad/s^2; the filters' noise is 0.03 rad/s.
     law = stop_then_start(1.05 * PAPER.mu / PAPER.A)
@@ -340,11 +368,7 @@ def test_one_step_from_rest_matches_the_simulator(velocity: float, voltage: floa
     """The estimator's exact interval of the model against the simulator's, sticking too."""
     motor = DCMotor(PAPER, position=0.0, velocity=velocity)
     motor.step(voltage, H)
-    drive = PAPER.A * voltage
-    direction = math.copysign(1.0, velocity) if velocity != 0.0 else (
-        math.copysign(1.0, drive) if abs(drive) > PAPER.mu else 0.0)
-    end, step = estimator_module._step_from(velocity, drive - PAPER.mu * direction,
-                                            direction, PAPER.B, H)
+    end, step = hybrid_step(velocity, PAPER.A * voltage, PAPER.mu, PAPER.B, H)
     assert end == pytest.approx(motor.velocity, abs=1e-12)
     assert step == pytest.approx(motor.position, abs=1e-14)
 
