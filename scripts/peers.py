@@ -21,9 +21,12 @@ Peers
   expanding window (recursive normal equations);
 - :func:`svf_rls`: continuous-time identification with a state-variable filter (Young's SVF,
   as in CONTSID) and recursive least squares with forgetting;
-- :func:`output_error_fit`: a batch output-error fit of A, B, mu, theta(0), theta'(0) with
-  ``scipy.optimize.least_squares`` on an exact simulation of the model; with white Gaussian
-  noise this is the maximum-likelihood estimate, which marks the statistical limit;
+- :func:`extended_kalman_filter`: an extended Kalman filter on (theta, theta', A, B, mu)
+  with the exact sampled model, the estimator a practitioner would pick;
+- :func:`output_error_fit`: a batch output-error fit of A, B, mu, theta(0) (and theta'(0)
+  unless it is known) with ``scipy.optimize.least_squares`` on an exact simulation of the
+  model; with white Gaussian noise this is the maximum-likelihood estimate, which marks the
+  statistical limit;
 - :func:`backward_differences` and :func:`savitzky_golay`: velocity and acceleration
   differentiators to compare the state estimates with.
 
@@ -791,14 +794,21 @@ def _linear_responses(voltage: FloatArray, sign: FloatArray, viscous: float,
 
 
 def _profile_start(position: FloatArray, voltage: FloatArray, h: float,
-                   direction: IntArray) -> FloatArray:
-    """Return a global starting point: B on a grid, the other four by linear least squares."""
+                   direction: IntArray, velocity0: Optional[float] = None) -> FloatArray:
+    """Return a global starting point: B on a grid, the others by linear least squares."""
     sign = direction.astype(float)
 
     def solve(log_b: float) -> Tuple[float, FloatArray]:
         cols = _linear_responses(voltage, sign, math.exp(log_b), h)
-        coef, *_ = np.linalg.lstsq(cols, position, rcond=None)
-        resid = cols @ coef - position
+        target = position
+        if velocity0 is not None:
+            # theta0, A, mu free; the known initial velocity's response is subtracted.
+            target = position - velocity0 * cols[:, 1]
+            cols = cols[:, [0, 2, 3]]
+        coef, *_ = np.linalg.lstsq(cols, target, rcond=None)
+        resid = cols @ coef - target
+        if velocity0 is not None:
+            coef = np.array([coef[0], velocity0, coef[1], coef[2]])
         return float(resid @ resid), coef
 
     grid = np.linspace(math.log(0.05), math.log(2000.0), 60)
@@ -819,8 +829,9 @@ def _profile_start(position: FloatArray, voltage: FloatArray, h: float,
 
 def output_error_fit(position: FloatArray, voltage: FloatArray, sample_time: float,
                      starts: Sequence[FloatArray] = (),
-                     direction: Optional[IntArray] = None) -> OutputErrorFit:
-    """Fit A, B, mu, theta(0), theta'(0) to the whole record by output-error least squares.
+                     direction: Optional[IntArray] = None,
+                     velocity0: Optional[float] = None) -> OutputErrorFit:
+    """Fit A, B, mu, theta(0) (and theta'(0)) to the whole record by output-error LS.
 
     Parameters
     ----------
@@ -837,6 +848,9 @@ def output_error_fit(position: FloatArray, voltage: FloatArray, sample_time: flo
         Direction of motion for the starting point; default :func:`motion_direction` (this
         is a batch method: it sees the whole window, so the centered slopes are used as
         they are).
+    velocity0 : float, optional
+        The initial velocity, rad/s, when it is known (0 for a motor that starts at rest:
+        then the unknowns are A, B, mu, theta(0)); None fits it too.
 
     Returns
     -------
@@ -852,7 +866,8 @@ def output_error_fit(position: FloatArray, voltage: FloatArray, sample_time: flo
     starting point always comes from the profile over B (for a fixed B and a fixed direction
     of motion the model is linear in the other four parameters: a grid and a scalar
     refinement over log B, linear least squares for the rest), so that the fit does not
-    depend on a lucky guess.
+    depend on a lucky guess. A known initial velocity is held fixed in the fit (in the
+    profile too: its response is moved to the measurement side).
 
     """
     h = float(sample_time)
@@ -861,28 +876,276 @@ def output_error_fit(position: FloatArray, voltage: FloatArray, sample_time: flo
     voltage[0] = 0.0
     if direction is None:
         direction = motion_direction(position, h)
-    candidates = [_profile_start(position, voltage, h, direction)]
+    candidates = [_profile_start(position, voltage, h, direction, velocity0)]
     candidates += [np.asarray(s, dtype=float) for s in starts]
-    lower = np.array([1e-6, 0.0, 0.0, -np.inf, -np.inf])
-    upper = np.full(5, np.inf)
+    free = 5 if velocity0 is None else 4
+    lower = np.array([1e-6, 0.0, 0.0, -np.inf, -np.inf])[:free]
+    upper = np.full(free, np.inf)
     best: Optional[OutputErrorFit] = None
     evaluations = 0
 
+    def full(x: FloatArray) -> FloatArray:
+        return x if velocity0 is None else np.append(x, velocity0)
+
     def residual(x: FloatArray) -> FloatArray:
-        return simulate_positions(x, voltage, h) - position
+        return simulate_positions(full(x), voltage, h) - position
 
     for start in candidates:
-        x0 = np.clip(start, lower + np.array([1e-6, 0, 0, 0, 0]), upper)
+        x0 = np.clip(start[:free], lower + np.array([1e-6, 0, 0, 0, 0])[:free], upper)
         result = least_squares(residual, x0, bounds=(lower, upper), x_scale='jac',
                                ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=400,
                                diff_step=1e-7)
-        evaluations += int(result.nfev) + 5 * int(result.njev or 0)
+        evaluations += int(result.nfev) + free * int(result.njev or 0)
         rms = float(np.sqrt(np.mean(result.fun ** 2)))
         if best is None or rms < best.rms:
-            x = result.x
+            x = full(result.x)
             best = OutputErrorFit(A=float(x[0]), B=float(x[1]), mu=float(x[2]),
                                   theta0=float(x[3]), velocity0=float(x[4]), rms=rms,
                                   evaluations=0)
     assert best is not None
     return OutputErrorFit(A=best.A, B=best.B, mu=best.mu, theta0=best.theta0,
                           velocity0=best.velocity0, rms=best.rms, evaluations=evaluations)
+
+
+# -- extended Kalman filter --------------------------------------------------------------
+
+#: Below |B h| = 0.5 the propagators come from their series, 20 terms: the first neglected
+#: term is below 0.5^20 / 20! < 1e-24 relative.
+_SERIES_LIMIT = 0.5
+_SERIES_TERMS = 20
+#: Prior mean of (A rad/(s^2 V), B 1/s, mu rad/s^2): the closed loop's initial guesses
+#: A0 = B0 = 1, and no friction.
+EKF_PRIOR_MEAN = (1.0, 1.0, 0.0)
+#: Prior deviation of (A, B, mu) in their units: ten times the largest value of any motor
+#: benchmarked (the fast one, A = 250, B = 40, mu = 80), so that the prior is diffuse on
+#: every motor and the estimates are the data's.
+EKF_PRIOR_STD = (2500.0, 400.0, 800.0)
+
+
+@dataclass(frozen=True)
+class KalmanTrack(ParameterTrack):
+    """Estimates of :func:`extended_kalman_filter` after every sample.
+
+    Attributes
+    ----------
+    velocity : ndarray
+        Filtered velocity, rad/s.
+    deviation : ndarray
+        n x 5: square roots of the diagonal of the filter's covariance of (theta rad,
+        theta' rad/s, A, B, mu) after every sample.
+
+    """
+
+    velocity: FloatArray
+    deviation: FloatArray
+
+
+def _series_functions(z: float) -> Tuple[float, float, float, float]:
+    """Return g1, g2, q1, q2 at z = B t (see :func:`_segment`); any sign of z.
+
+    ``g1 = (1 - e^-z) / z``, ``g2 = (z - 1 + e^-z) / z^2``, ``q1 = (1 - e^-z (1 + z)) / z^2``
+    and ``q2 = q1 - (2 - e^-z (z^2 + 2 z + 2)) / z^3``, summed as the series
+    ``sum_k (-z)^k / k!`` times ``1 / (k + 1)``, ``1 / ((k + 1)(k + 2))``, ``1 / (k + 2)``
+    and ``1 / ((k + 2)(k + 3))`` below :data:`_SERIES_LIMIT` (no cancellation as B -> 0).
+    """
+    if abs(z) < _SERIES_LIMIT:
+        g1 = g2 = q1 = q2 = 0.0
+        power = 1.0
+        for k in range(_SERIES_TERMS):
+            g1 += power / (k + 1)
+            g2 += power / ((k + 1) * (k + 2))
+            q1 += power / (k + 2)
+            q2 += power / ((k + 2) * (k + 3))
+            power *= -z / (k + 1)
+        return g1, g2, q1, q2
+    decay = math.exp(-z)
+    q1 = (1.0 - decay * (1.0 + z)) / (z * z)
+    return (-math.expm1(-z) / z, (z + math.expm1(-z)) / (z * z), q1,
+            q1 - (2.0 - decay * (z * z + 2.0 * z + 2.0)) / z ** 3)
+
+
+def _segment(velocity: float, accel: float, viscous: float, duration: float
+             ) -> Tuple[float, float, FloatArray, FloatArray]:
+    """Return the exact motion over ``duration`` of ``v' = a - B v`` and its derivatives.
+
+    Returns
+    -------
+    travel, velocity : float
+        ``x(t) - x(0) = v0 phi1 + a phi2``, rad, and ``v(t) = v0 e + a phi1``, rad/s, with
+        ``e = exp(-B t)``, ``phi1 = t g1(B t)``, ``phi2 = t^2 g2(B t)``.
+    d_travel, d_velocity : ndarray
+        Their derivatives with respect to (v0, a, B), using ``de/dB = -t e``,
+        ``dphi1/dB = -int_0^t s exp(-B s) ds = -t^2 q1(B t)`` and
+        ``dphi2/dB = -int_0^t s (t - s) exp(-B s) ds = -t^3 q2(B t)``.
+    """
+    t = duration
+    z = viscous * t
+    g1, g2, q1, q2 = _series_functions(z)
+    decay = math.exp(-z)
+    phi1, phi2 = t * g1, t * t * g2
+    d_phi1, d_phi2 = -t * t * q1, -t ** 3 * q2
+    return (velocity * phi1 + accel * phi2, velocity * decay + accel * phi1,
+            np.array([phi1, phi2, velocity * d_phi1 + accel * d_phi2]),
+            np.array([decay, phi1, -velocity * t * decay + accel * d_phi1]))
+
+
+def _predict(mean: FloatArray, cov: FloatArray, voltage: float,
+             h: float) -> Tuple[float, float, FloatArray, FloatArray]:
+    """Return the predicted position, velocity, their Jacobian (2 x 5) and added covariance.
+
+    See :func:`extended_kalman_filter` (Notes) for the derivation.
+    """
+    velocity, gain, viscous, friction = (float(x) for x in mean[1:])
+    velocity_std = math.sqrt(max(float(cov[1, 1]), 0.0))
+    drive = gain * voltage
+    d_accel = np.array([0.0, 0.0, voltage, 0.0, 0.0])
+    if velocity_std > 0.0:
+        u = velocity / (math.sqrt(2.0) * velocity_std)
+        sign = math.erf(u)
+        slope = math.sqrt(2.0 / math.pi) / velocity_std * math.exp(-u * u)
+    elif velocity != 0.0:
+        sign, slope = math.copysign(1.0, velocity), 0.0
+    elif abs(drive) > friction:
+        # Known to be at rest (the first sample): breakaway in the direction of the drive.
+        sign, slope = math.copysign(1.0, drive), 0.0
+    else:
+        # Known to be at rest and stuck: the friction balances the drive, a = 0.
+        sign, slope = (drive / friction if friction > 0.0 else 0.0), 0.0
+        d_accel[2] = 0.0
+    accel = drive - friction * sign
+    travel, end, d_travel, d_end = _segment(velocity, accel, viscous, h)
+    d_accel[1] = -friction * slope
+    d_accel[4] = -sign if d_accel[2] else 0.0
+    jacobian = np.zeros((2, 5))
+    for row, partial in ((0, d_travel), (1, d_end)):
+        jacobian[row] = partial[1] * d_accel
+        jacobian[row, 1] += partial[0]
+        jacobian[row, 3] += partial[2]
+    jacobian[0, 0] += 1.0
+    # The friction's variance that its linearization leaves, through the voltage's path.
+    residual = max(1.0 - sign * sign - (slope * velocity_std) ** 2, 0.0)
+    spread = friction * np.array([d_travel[1], d_end[1]])
+    added = residual * np.outer(spread, spread)
+    # The product B theta': its exact Gaussian mean and variance to first order in h.
+    coupling = np.array([-h * h / 2.0, -h])
+    travel += coupling[0] * cov[1, 3]
+    end += coupling[1] * cov[1, 3]
+    added += (cov[1, 1] * cov[3, 3] + cov[1, 3] ** 2) * np.outer(coupling, coupling)
+    return float(mean[0]) + travel, end, jacobian, added
+
+
+def extended_kalman_filter(position: FloatArray, voltage: FloatArray, sample_time: float,
+                           measurement_std: float,
+                           prior_mean: Sequence[float] = EKF_PRIOR_MEAN,
+                           prior_std: Sequence[float] = EKF_PRIOR_STD) -> KalmanTrack:
+    """Identify A, B, mu with an extended Kalman filter on (theta, theta', A, B, mu).
+
+    Parameters
+    ----------
+    position : ndarray
+        Measured positions at t_k = k h, rad.
+    voltage : ndarray
+        Voltage held over the interval ending at each sample, V.
+    sample_time : float
+        h, s.
+    measurement_std : float
+        Deviation of the position measurement, rad, > 0: the encoder's noise, or a count
+        over sqrt(12) for a quantizing encoder.
+    prior_mean, prior_std : sequence of float
+        Prior of (A, B, mu) in their units (:data:`EKF_PRIOR_MEAN`, :data:`EKF_PRIOR_STD`).
+
+    Returns
+    -------
+    KalmanTrack
+        A, B, mu, the velocity and the deviations after every sample (``rows``: samples
+        used).
+
+    Raises
+    ------
+    ValueError
+        If ``measurement_std`` is not finite and positive.
+
+    Notes
+    -----
+    The state is ``(theta, theta', A, B, mu)``; A, B, mu are constant. The measurement is
+    ``y_k = theta_k + n_k`` with ``R = measurement_std^2``; the update is the scalar Kalman
+    update in Joseph form (the covariance stays symmetric and positive semi-definite).
+
+    Prediction (:func:`_predict`): with the friction term held over the interval like the
+    voltage, the sampled model is exact: ``theta' (t) = e theta' + phi1 a`` and ``theta(t) =
+    theta + phi1 theta' + phi2 a``, ``a = A V - mu s`` (:func:`_segment`, the same exact ZOH
+    step as ``DCMotor``). At 1 kHz this matters: Euler's step is off by ``B h / 2``, 0.75 %
+    on the paper's motor, more than the 1 % race allows on the fast one. The Jacobian is
+    analytic, B included.
+
+    Friction sign: ``sign(theta')`` is not differentiable and its value is uncertain exactly
+    where it matters, near a start, a stop or a reversal. It is replaced by its expectation
+    under the filter's Gaussian, ``s = E[sign theta'] = erf(m / (sqrt(2) sigma))`` with m,
+    sigma the filtered velocity and its deviation, whose derivative
+    ``ds/dm = sqrt(2 / pi) / sigma exp(-m^2 / (2 sigma^2))`` enters the Jacobian (statistical
+    linearization); the variance that the linear term leaves, ``mu^2 (1 - s^2 - (sigma
+    ds/dm)^2)``, is added through the voltage's path (``phi2``, ``phi1``). A well-determined
+    velocity gives the exact sign; an uncertain one no friction and a larger covariance.
+    Taking the sign of the mean instead, with the motor's own stop and stiction rule, lets
+    the update flip the sign on noise at the start and locks the filter on a wrong branch
+    (the paper's noisy open loop, 4 seeds: errors of 0.9 % to 42 % at 1.2 s where its
+    deviations say 0.05 % to 0.4 %); at a predicted stop with stiction the velocity's
+    variance is 0 and the filter can only leave rest on its own estimates.
+
+    Viscous term: ``B theta'`` is a product of two uncertain states; over one interval it
+    moves ``(theta, theta')`` by ``-(h^2 / 2, h) B theta'``. For Gaussian B, theta' the exact
+    mean of the product is ``m_B m_v + P_Bv`` and its variance beyond the linear terms
+    ``P_BB P_vv + P_Bv^2``; both are added (the second-order filter's correction, to first
+    order in h). Without it the first, wild estimates of B under the diffuse prior set the
+    linearization, and the deviations fall below the errors: on the paper's noisy runs (4
+    seeds) the 1 % time on A, B, mu was 0.37 s to never in open loop and 0.80-0.89 s in
+    closed loop, against 0.32-0.46 s and 0.49-0.77 s with it.
+
+    Process noise: none other than those two terms. The discretization is exact and the
+    parameters are constant, so a random walk on them models nothing in the data; one of
+    0.3 %, 1 % or 3 % of the estimates per sqrt(s) only delayed the 1 % times on the paper's
+    noisy runs (4 seeds, both loops), and on the sign of the mean (above) neither 1 % nor
+    10 % of the estimates over the run removed the lock.
+
+    What is left is the weakness of any EKF here: the information of the first samples is
+    taken at the linearization of the diffuse prior's first estimates and never revised. On
+    the paper's noisy closed loop the errors at 0.5 s are 3 % to 5 % where the deviations say
+    0.8 % to 1 %, and the 1 % time is 0.49-0.77 s (4 seeds).
+
+    Initial state: the motor starts at rest, ``theta'(0) = 0`` known (variance 0), and
+    ``theta(0)`` is the first measurement (variance R). While the velocity is known to be 0
+    (only over the first interval) the stiction rule gives the sign: that of ``A V`` if
+    ``|A V| > mu``, else the friction balances the drive and the motor stays at rest.
+
+    """
+    h = float(sample_time)
+    measured = np.asarray(position, dtype=float)
+    held = np.asarray(voltage, dtype=float)
+    variance = float(measurement_std) ** 2
+    if not (math.isfinite(variance) and variance > 0.0):
+        raise ValueError(f'measurement_std must be finite and > 0 [rad], got '
+                         f'{measurement_std!r}')
+    n = measured.size
+    mean = np.array([measured[0], 0.0, *(float(v) for v in prior_mean)])
+    cov = np.diag([variance, 0.0, *(float(s) ** 2 for s in prior_std)])
+    means = np.full((n, 5), np.nan)
+    deviations = np.full((n, 5), np.nan)
+    means[0] = mean
+    deviations[0] = np.sqrt(np.diag(cov))
+    transition = np.eye(5)
+    identity = np.eye(5)
+    for k in range(1, n):
+        mean[0], mean[1], transition[:2], added = _predict(mean, cov, float(held[k]), h)
+        cov = transition @ cov @ transition.T
+        cov[:2, :2] += added
+        gain = cov[:, 0] / (cov[0, 0] + variance)
+        mean = mean + gain * (measured[k] - mean[0])
+        update = identity.copy()
+        update[:, 0] -= gain
+        cov = update @ cov @ update.T + variance * np.outer(gain, gain)
+        cov = 0.5 * (cov + cov.T)
+        means[k] = mean
+        deviations[k] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return KalmanTrack(A=means[:, 2].copy(), B=means[:, 3].copy(), mu=means[:, 4].copy(),
+                       rows=np.arange(1, n + 1, dtype=np.int64),
+                       velocity=means[:, 1].copy(), deviation=deviations)

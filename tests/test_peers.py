@@ -224,6 +224,105 @@ def test_output_error_fit_from_a_reversing_record() -> None:
     assert_allclose([fit.A, fit.B, fit.mu], [PAPER.A, PAPER.B, PAPER.mu], rtol=1e-5)
 
 
+def test_output_error_fit_with_the_initial_velocity_known() -> None:
+    """From rest theta'(0) = 0 is known: it stays 0 and A, B, mu come out exact (1e-6)."""
+    for law in (paper_input, lambda t: 4.0 * math.sin(12.0 * t)):
+        position, voltage, _ = exact_run(0.4, law=law)
+        fit = peers.output_error_fit(position, voltage, H, velocity0=0.0)
+        assert fit.velocity0 == 0.0
+        assert_allclose([fit.A, fit.B, fit.mu], [PAPER.A, PAPER.B, PAPER.mu], rtol=1e-6)
+
+
+# -- extended Kalman filter --------------------------------------------------------------
+
+
+@pytest.mark.parametrize(('velocity', 'accel', 'viscous'),
+                         [(3.0, 250.0, 15.15), (-2.0, -40.0, 700.0), (0.5, 10.0, -20.0),
+                          (1.0, -30.0, 0.0)],
+                         ids=['paper', 'closed-form-branch', 'negative-B', 'B-zero'])
+def test_segment_derivatives_are_those_of_the_exact_step(velocity: float, accel: float,
+                                                         viscous: float) -> None:
+    """The motion is the motor's, and (v0, a, B) derivatives match central differences.
+
+    Central differences with steps of 1e-5 (relative to max(1, |x|)): truncation of the
+    order of the step squared, rounding of 1e-16 / 1e-5; the tolerance 1e-7 covers both.
+    700 1/s puts B h above 0.5, on the closed forms' branch.
+    """
+    travel, end, d_travel, d_end = peers._segment(velocity, accel, viscous, H)
+    if viscous >= 0.0:
+        motor = DCMotor(MotorParameters(A=1.0, B=viscous, mu=0.0, voltage_limit=1e3),
+                        velocity=velocity)
+        motor.step(accel, H)
+        assert_allclose([travel, end], [motor.position, motor.velocity], rtol=1e-13,
+                        atol=1e-16)
+    point = np.array([velocity, accel, viscous])
+    for index in range(3):
+        step = 1e-5 * max(1.0, abs(point[index]))
+        high, low = point.copy(), point.copy()
+        high[index] += step
+        low[index] -= step
+        plus = peers._segment(*high, H)[:2]
+        minus = peers._segment(*low, H)[:2]
+        numeric = (np.array(plus) - np.array(minus)) / (2.0 * step)
+        assert_allclose([d_travel[index], d_end[index]], numeric, rtol=1e-7, atol=1e-13)
+
+
+def test_series_and_closed_forms_agree_where_they_switch() -> None:
+    """At |B h| = 0.5 both branches are accurate to about 1e-15: they must agree there."""
+    limit = peers._SERIES_LIMIT
+    for z in (limit, -limit):
+        inside = peers._series_functions(z * (1.0 - 1e-15))
+        outside = peers._series_functions(z * (1.0 + 1e-15))
+        assert_allclose(inside, outside, rtol=1e-13)
+
+
+def test_kalman_prediction_is_the_exact_sampled_model() -> None:
+    """With B known and the prior at the truth, exact data leave the filter at the truth.
+
+    For a fixed B the prediction is linear in (theta, theta', A, mu) and, once the velocity
+    is certain to be positive, it is the motor's exact step: every innovation is rounding,
+    so A, mu and the velocity stay exact. An Euler step would be off by B h / 2 per step,
+    and the innovations would move A and mu by far more than 1e-9.
+    """
+    position, voltage, velocity = exact_run(1.0)
+    truth = np.array([PAPER.A, PAPER.B, PAPER.mu])
+    track = peers.extended_kalman_filter(position, voltage, H, 1e-9, prior_mean=truth,
+                                         prior_std=[0.1 * PAPER.A, 0.0, 0.1 * PAPER.mu])
+    assert_allclose(np.column_stack([track.A, track.B, track.mu]),
+                    np.tile(truth, (position.size, 1)), rtol=1e-9)
+    assert_allclose(track.velocity, velocity, rtol=1e-9, atol=1e-9)
+
+
+def test_kalman_filter_is_consistent_and_claims_no_more_than_the_bound() -> None:
+    """Noisy open loop, 4 seeds: errors within 3 deviations; deviations >= the bound.
+
+    In open loop the motion never stops and, after the start, the model is nearly linear:
+    the filter's covariance is then about the inverse of the Fisher information along its
+    own trajectory, plus what its two second-order terms add, so it can only be larger than
+    the Cramer-Rao bound at the true parameters (to the few per cent by which the two
+    trajectories' sensitivities differ; 5 % allowed). Its errors are then Gaussian-like with
+    at most those deviations: 12 values all within 3 of them (each outside with probability
+    0.3 %).
+    """
+    bound = importlib.import_module('closed_loop_bound')
+    position, voltage, _ = exact_run(1.0)
+    truth = np.array([PAPER.A, PAPER.B, PAPER.mu])
+    crb = bound.bounds_at(voltage[1:], [position.size - 1], truth=PAPER, noise=1e-3)[0]
+    for seed in range(4):
+        noisy = position + 1e-3 * np.random.default_rng(seed).normal(size=position.size)
+        track = peers.extended_kalman_filter(noisy, voltage, H, 1e-3)
+        deviation = track.deviation[-1, 2:] / truth
+        error = np.array([track.A[-1], track.B[-1], track.mu[-1]]) / truth - 1.0
+        assert np.all(np.abs(error) < 3.0 * deviation)
+        assert np.all(deviation > 0.95 * crb)
+
+
+def test_kalman_filter_rejects_a_measurement_deviation_that_is_not_positive() -> None:
+    position, voltage, _ = exact_run(0.01)
+    with pytest.raises(ValueError, match='measurement_std'):
+        peers.extended_kalman_filter(position, voltage, H, 0.0)
+
+
 # -- direction of motion -----------------------------------------------------------------
 
 
