@@ -28,12 +28,15 @@ What is measured (issue 3's targets, then issue 6's peers):
 2. Identification against peers (:mod:`peers`): the time after which A, B and mu all stay
    within 1 % (5 %) and the error at the fixed times, for the algebraic estimator, fifth-order
    numerical derivatives with least squares, a state-variable filter with recursive least
-   squares, and (at the fixed times only) the batch output-error fit; each peer as a ratio
-   to the algebraic estimator on the same data, median and worst over the noise seeds.
+   squares, an extended Kalman filter on (theta, theta', A, B, mu), and (at the fixed times
+   only) the batch output-error fit with theta'(0) = 0 known; each peer as a ratio to the
+   algebraic estimator on the same data, median and worst over the noise seeds. The race to
+   1 % against each on-line peer, and the Cramer-Rao bound (:mod:`closed_loop_bound`, the
+   motor starting at rest) beside every method's errors at the fixed times (issue 15).
 3. State estimation: velocity and acceleration RMS errors from the estimator's ready time to
    the end, against fifth-order backward differences and a causal Savitzky-Golay
    differentiator with the estimator's state window.
-4. The targets of issue 6, met or not and why.
+4. The targets of issue 6 and issue 15's target 3, met or not and why.
 5. The cost per sample at t = 1 s and, in the full run, at t = 600 s.
 
 Further benchmarks (graph, latency, scale) plug in as functions of the :data:`BENCHMARKS`
@@ -62,6 +65,7 @@ if str(SCRIPTS) not in sys.path:
     sys.path.insert(0, str(SCRIPTS))
 peers = importlib.import_module('peers')
 benchmark_docs = importlib.import_module('benchmark_docs')
+closed_loop_bound = importlib.import_module('closed_loop_bound')
 
 H = 1e-3
 MOTORS = {
@@ -69,7 +73,7 @@ MOTORS = {
     'slow': MotorParameters(A=12.0, B=3.0, mu=4.0),
     'fast': MotorParameters(A=250.0, B=40.0, mu=80.0),
 }
-CHECK_TIMES = (0.02, 0.1, 0.4, 1.0)
+CHECK_TIMES = (0.02, 0.1, 0.2, 0.4, 1.0)
 LOOPS = ('open', 'closed')
 #: The peers' settings, the same on every motor and in both loops (see peers.py for why).
 SVF_CUTOFF = peers.SVF_CUTOFF
@@ -79,15 +83,29 @@ STATE_WINDOW_SAMPLES = 51
 #: Savitzky-Golay polynomial degrees tried; the best one on each run is reported (an oracle
 #: choice that favours the peer).
 SAVGOL_ORDERS = (2, 3, 4, 5)
-PEERS = ('numerical', 'svf', 'batch')
+PEERS = ('numerical', 'svf', 'ekf', 'batch')
+#: The peers that run on line and so race the estimator to 1 %.
+RACING_PEERS = ('numerical', 'svf', 'ekf')
 PEER_NAMES = {
     'algebraic': 'algebraic estimator',
     'numerical': 'fifth-order differences + LS',
     'svf': f'SVF + RLS (lambda = {SVF_CUTOFF:g} rad/s)',
-    'batch': 'batch output error',
+    'ekf': "EKF on (theta, theta', A, B, mu)",
+    'batch': "batch output error (theta'(0) = 0 known)",
 }
 #: Issue 6's bound on the algebraic estimator's error over the batch optimum's.
 BATCH_FACTOR = 3.0
+#: Issue 15's: within 2x of the batch optimum wherever the batch is within 5 %
+#: (:data:`BATCH_IDENTIFIED`), and first to 1 % against each peer in at least 90 % of the
+#: noisy runs.
+BATCH_FACTOR_15 = 2.0
+BATCH_IDENTIFIED = 0.05
+RACE_SHARE = 0.9
+#: Measurement deviation the EKF is given for an ideal sensor, rad: far below the
+#: 2000-count encoder's 1.8e-5 rad (a count over sqrt(12)) and far above the float spacing
+#: of positions of a few rad (1e-15), so the filter takes noise-free data as nearly exact
+#: without its covariance update losing accuracy to rounding.
+IDEAL_SENSOR_STD = 1e-9
 
 
 def exciting(t: float) -> float:
@@ -254,6 +272,20 @@ def relative_errors(A: np.ndarray, B: np.ndarray, mu: np.ndarray,
     return out
 
 
+def sensor_std(case: Case) -> float:
+    """Return the deviation of the position measurement of a case, rad.
+
+    The encoder's Gaussian noise; for a quantizing encoder without noise a count over
+    sqrt(12) (the deviation of a rounding error uniform over one count); for an ideal
+    sensor :data:`IDEAL_SENSOR_STD`.
+    """
+    if case.noise:
+        return float(case.noise)
+    if case.counts:
+        return _encoder(case).params.resolution / math.sqrt(12.0)
+    return IDEAL_SENSOR_STD
+
+
 def _check_indices(duration: float) -> Dict[str, int]:
     return {f'{tc:g}': int(round(tc / H)) for tc in CHECK_TIMES if tc <= duration + 1e-12}
 
@@ -278,7 +310,12 @@ def track_figures(t: np.ndarray, errors: Dict[str, np.ndarray],
 
 def batch_figures(data: Record, params: MotorParameters,
                   duration: float) -> Dict[str, object]:
-    """Fit the output-error model on [0, t] at the fixed times, warm-started in turn."""
+    """Fit the output-error model on [0, t] at the fixed times, warm-started in turn.
+
+    Every run starts at rest, so theta'(0) = 0 is known: the unknowns are A, B, mu and
+    theta(0), the record is simulated exactly (ZOH, stiction), and with Gaussian noise the
+    fit is the maximum-likelihood estimate whose bound :func:`bound_figures` computes.
+    """
     starts: List[np.ndarray] = []
     errors: Dict[str, Optional[float]] = {}
     by_param: Dict[str, Dict[str, Optional[float]]] = {}
@@ -287,7 +324,7 @@ def batch_figures(data: Record, params: MotorParameters,
     for key, k in _check_indices(duration).items():
         begin = time.perf_counter()
         fit = peers.output_error_fit(data['position'][:k + 1], data['voltage'][:k + 1], H,
-                                     starts=starts)
+                                     starts=starts, velocity0=0.0)
         seconds += time.perf_counter() - begin
         evaluations += fit.evaluations
         starts = [fit.vector]
@@ -297,6 +334,24 @@ def batch_figures(data: Record, params: MotorParameters,
     return {'t_1pct': None, 't_5pct': None, 'errors_at': errors,
             'errors_at_by_parameter': by_param, 'fit_seconds': seconds,
             'simulations': evaluations}
+
+
+def bound_figures(data: Record, case: Case, duration: float) -> Dict[str, object]:
+    """Return the Cramer-Rao bound on A, B, mu at the fixed times (theta'(0) = 0 known).
+
+    ``closed_loop_bound.bounds_at`` on the record's applied voltages, at the true parameters
+    and the case's :func:`sensor_std`: exact for Gaussian noise; for the quantizing encoder
+    only the bound of Gaussian noise of the quantization's deviation (the rounding error is
+    neither Gaussian nor independent of the motion). None for an ideal sensor.
+    """
+    if not (case.noise or case.counts):
+        return {}
+    checks = _check_indices(duration)
+    values = closed_loop_bound.bounds_at(data['voltage'][1:], list(checks.values()),
+                                         truth=MOTORS[case.motor], noise=sensor_std(case),
+                                         sample_time=H)
+    return {key: {p: float(values[row, col]) for col, p in enumerate(('A', 'B', 'mu'))}
+            for row, key in enumerate(checks)}
 
 
 def _rms(x: np.ndarray) -> Optional[float]:
@@ -373,8 +428,15 @@ def evaluate(case: Case, duration: float) -> Dict[str, object]:
     methods['svf'] = track_figures(t, relative_errors(track.A, track.B, track.mu, params),
                                    duration)
     methods['svf']['seconds'] = time.perf_counter() - begin  # type: ignore[index]
+    begin = time.perf_counter()
+    kalman = peers.extended_kalman_filter(data['position'], data['voltage'], H,
+                                          sensor_std(case))
+    methods['ekf'] = track_figures(t, relative_errors(kalman.A, kalman.B, kalman.mu, params),
+                                   duration)
+    methods['ekf']['seconds'] = time.perf_counter() - begin  # type: ignore[index]
     methods['batch'] = batch_figures(data, params, duration)
     result['identification'] = methods
+    result['bound'] = bound_figures(data, case, duration)
     result['states'] = state_figures(data, alg)
     return result
 
@@ -661,10 +723,49 @@ def _batch_miss_reason(items: List[Dict[str, object]], tc: str) -> str:
 def issue6_targets(results: List[Dict[str, object]],
                    times: Sequence[str]) -> Tuple[List[str], Dict[str, object]]:
     """Return whether each of issue 6's targets is met, with the cases that miss it."""
+    return race_targets(results, times, ('numerical', 'svf'), 1.0, BATCH_FACTOR,
+                        every_time=True)
+
+
+def issue15_targets(results: List[Dict[str, object]],
+                    times: Sequence[str]) -> Tuple[List[str], Dict[str, object]]:
+    """Return issue 15's target 3: first to 1 % against each on-line peer, near the batch."""
+    return race_targets(results, times, RACING_PEERS, RACE_SHARE, BATCH_FACTOR_15,
+                        every_time=False)
+
+
+def race_targets(results: List[Dict[str, object]], times: Sequence[str],
+                 rivals: Sequence[str], share: float, factor: float,
+                 every_time: bool) -> Tuple[List[str], Dict[str, object]]:
+    """Return the race to 1 % and the distance to the batch optimum as target rows.
+
+    Parameters
+    ----------
+    results : list of dict
+        Every run's figures (only the noisy ones are raced).
+    times : sequence of str
+        The fixed times of the batch comparison, s.
+    rivals : sequence of str
+        The peers raced on the time after which A, B, mu all stay within 1 %.
+    share : float
+        Fraction of the noisy runs in which the estimator must be first (a run in which
+        neither converges counts as not first).
+    factor : float
+        Bound on the estimator's error over the batch optimum's (median over seeds).
+    every_time : bool
+        Also check the factor at every fixed time, not only where the batch is within
+        :data:`BATCH_IDENTIFIED`.
+
+    Returns
+    -------
+    rows, raw
+        Markdown rows and their figures.
+    """
     rows = ['| target | met | figures | where not, and why |', '|---|---|---|---|']
     raw: Dict[str, object] = {}
     noisy = [r for r in results if _noisy(r)]
-    for peer in ('numerical', 'svf'):
+    runs_text = 'every noisy run' if share >= 1.0 else f'at least {100 * share:g} % of noisy runs'
+    for peer in rivals:
         lost, ties = [], []
         for r in noisy:
             t_alg = _time(_method(r, 'algebraic')['t_1pct'])  # type: ignore[arg-type]
@@ -680,17 +781,18 @@ def issue6_targets(results: List[Dict[str, object]],
             why += (f' ({len(ties)} runs in which neither is within 1 % at the end: '
                     + ', '.join(sorted({f'{r["loop"]} {r["motor"]} {r["data"]}' for r in ties}))
                     + ')')
-        met = not lost and not ties
+        first = len(noisy) - len(lost) - len(ties)
+        met = bool(noisy) and first >= share * len(noisy) - 1e-9
         raw[f'beats_{peer}_on_1pct_time'] = {
-            'met': met, 'runs': len(noisy), 'lost': len(lost), 'neither': len(ties),
+            'met': met, 'runs': len(noisy), 'first': first, 'lost': len(lost),
+            'neither': len(ties), 'required_share': share,
             'where_lost': [[r['loop'], r['motor'], r['data'], r['seed'], _json_time(ta),
                             _json_time(tp)] for r, ta, tp in lost],
             'where_neither': [[r['loop'], r['motor'], r['data'], r['seed']] for r in ties]}
-        rows.append(f'| algebraic reaches 1 % (A, B, mu) before {PEER_NAMES[peer]}, every noisy '
-                    f'run | {"yes" if met else "no"} | first in '
-                    f'{len(noisy) - len(lost) - len(ties)} of {len(noisy)} runs, second in '
-                    f'{len(lost)}, neither in {len(ties)} | {why} |')
-    # Within BATCH_FACTOR of the batch optimum: median over seeds of err_alg / err_batch, at
+        rows.append(f'| algebraic reaches 1 % (A, B, mu) before {PEER_NAMES[peer]}, {runs_text} '
+                    f'| {"yes" if met else "no"} | first in {first} of {len(noisy)} runs, second '
+                    f'in {len(lost)}, neither in {len(ties)} | {why} |')
+    # Within the factor of the batch optimum: median over seeds of err_alg / err_batch, at
     # every fixed time, and at those where the optimum itself has identified the motor.
     pairs = []
     for (loop, motor, data), items in group_results(noisy).items():
@@ -701,24 +803,76 @@ def issue6_targets(results: List[Dict[str, object]],
             batch_med = _median([_error(_method(it, 'batch')['errors_at'].get(tc))  # type: ignore
                                  for it in items])
             pairs.append((loop, motor, data, tc, _median(ratios), batch_med, items))
-    for scope, selected in (('every noisy case and fixed time', pairs),
-                            ('where the batch optimum is within 5 %',
-                             [p for p in pairs if p[5] <= 0.05])):
-        misses_b = [p for p in selected if not p[4] <= BATCH_FACTOR]
+    identified = f'where the batch optimum is within {100 * BATCH_IDENTIFIED:g} %'
+    scopes = [(identified, [p for p in pairs if p[5] <= BATCH_IDENTIFIED])]
+    if every_time:
+        scopes.insert(0, ('every noisy case and fixed time', pairs))
+    for scope, selected in scopes:
+        misses_b = [p for p in selected if not p[4] <= factor]
         why = _miss_text([
             f'{lp} {mo} {da} at {tc} s: {_ratio_text(med)}x (batch {_num(bm, True)}; '
-            + (_batch_miss_reason(items, tc) if bm <= 0.05 else 'nothing identified yet')
+            + (_batch_miss_reason(items, tc) if bm <= BATCH_IDENTIFIED
+               else 'nothing identified yet')
             + ')' for lp, mo, da, tc, med, bm, items in misses_b])
         met = not misses_b
-        raw[f'within_{BATCH_FACTOR:g}x_of_batch, {scope}'] = {
+        raw[f'within_{factor:g}x_of_batch, {scope}'] = {
             'met': met, 'checked': len(selected), 'misses': len(misses_b),
             'where': [[lp, mo, da, tc, _json_float(med), _json_float(bm)]
                       for lp, mo, da, tc, med, bm, _ in misses_b]}
-        rows.append(f'| algebraic error within {BATCH_FACTOR:g}x the batch optimum error (median '
+        rows.append(f'| algebraic error within {factor:g}x the batch optimum error (median '
                     f'over seeds), {scope} | {"yes" if met else "no"} | '
                     f'{len(selected) - len(misses_b)} of {len(selected)} (case, time) pairs | '
                     f'{why} |')
     return rows, raw
+
+
+def race_table(results: List[Dict[str, object]]) -> List[str]:
+    """Return the race to 1 % on A, B and mu: per case, who is first against each peer.
+
+    For every noisy case (seeds together): the estimator's and each on-line peer's time after
+    which A, B and mu all stay within 1 % (median / worst over the seeds), and in how many
+    runs the estimator is first.
+    """
+    head = ('| loop | motor | data | runs | algebraic, s | '
+            + ' | '.join(f'{PEER_NAMES[p]}, s (algebraic first in)' for p in RACING_PEERS) + ' |')
+    rows = [head, '|' + '---|' * (5 + len(RACING_PEERS))]
+    for (loop, motor, data), items in group_results(results).items():
+        if not _noisy(items[0]):
+            continue
+        t_alg = [_time(_method(it, 'algebraic')['t_1pct']) for it in items]  # type: ignore
+        cells = [_pair(t_alg)]
+        for peer in RACING_PEERS:
+            t_peer = [_time(_method(it, peer)['t_1pct']) for it in items]  # type: ignore
+            first = sum(1 for a, b in zip(t_alg, t_peer) if a < b)
+            cells.append(f'{_pair(t_peer)} ({first} of {len(items)})')
+        rows.append(f'| {loop} | {motor} | {data} | {len(items)} | ' + ' | '.join(cells) + ' |')
+    return rows
+
+
+def bound_table(results: List[Dict[str, object]], times: Sequence[str]) -> List[str]:
+    """Return the Cramer-Rao bound beside every method's errors at the fixed times.
+
+    Median over the seeds of each noisy case: the bound on A, B, mu (theta'(0) = 0 known,
+    the whole record to t) and the largest relative error on A, B, mu of each method at t.
+    """
+    names = ('algebraic', 'batch') + RACING_PEERS
+    head = ('| loop | motor | data | t, s | bound on A / B / mu | '
+            + ' | '.join(f'{PEER_NAMES[n]} error' for n in names) + ' |')
+    rows = [head, '|' + '---|' * (5 + len(names))]
+    for (loop, motor, data), items in group_results(results).items():
+        if not _noisy(items[0]):
+            continue
+        for tc in times:
+            bounds = [it['bound'].get(tc) for it in items]  # type: ignore[attr-defined]
+            if any(b is None for b in bounds):
+                continue
+            crb = ' / '.join(_num(_median([b[p] for b in bounds]), True)
+                             for p in ('A', 'B', 'mu'))
+            errs = [_num(_median([_error(_method(it, n)['errors_at'].get(tc))  # type: ignore
+                                  for it in items]), True) for n in names]
+            rows.append(f'| {loop} | {motor} | {data} | {tc} | {crb} | ' + ' | '.join(errs)
+                        + ' |')
+    return rows
 
 
 def fmt_t(value: float) -> str:
@@ -772,8 +926,9 @@ def estimator_benchmarks(config: BenchConfig) -> List[Section]:
     print(f'[bench] cost per sample over {config.cost_seconds:g} s of samples',
           file=sys.stderr, flush=True)
     cost = cost_profile(config.cost_seconds)
-    times = [tc for tc in ('0.02', '0.1', '0.4', '1') if float(tc) <= config.duration]
+    times = [f'{tc:g}' for tc in CHECK_TIMES if tc <= config.duration + 1e-12]
     target_rows, target_raw = issue6_targets(results, times)
+    race_rows, race_raw = issue15_targets(results, times)
     seeds_text = f'{config.seeds} noise seeds'
     sections = [
         Section('The estimator against its targets (open loop; A and B)',
@@ -792,6 +947,13 @@ def estimator_benchmarks(config: BenchConfig) -> List[Section]:
         Section('Issue 6 targets', target_rows + ['', 'Noisy runs: 1e-3 rad noise and the '
                                                   '2000-count encoder.'],
                 {'targets': target_raw}),
+        Section('The race to 1 % on A, B and mu against every on-line peer', race_table(results)
+                + ['', _race_note()]),
+        Section("The Cramer-Rao bound beside the results (theta'(0) = 0 known)",
+                bound_table(results, times) + ['', _bound_note()]),
+        Section('Issue 15 target 3', race_rows + ['', 'Noisy runs: 1e-3 rad noise and the '
+                                                  '2000-count encoder.'],
+                {'issue15_targets': race_raw}),
         Section('Cost per sample',
                 [f'{cost["t_1s_us"]:.0f} us at t = 1 s, {cost["end_us"]:.0f} us at '
                  f't = {cost["end_s"]:g} s (median; Python, one core).'], {'cost': cost}),
@@ -800,7 +962,10 @@ def estimator_benchmarks(config: BenchConfig) -> List[Section]:
                        'settings': {'svf_cutoff': SVF_CUTOFF, 'svf_forgetting': SVF_FORGETTING,
                                     'direction_half_width': peers.DIRECTION_HALF_WIDTH,
                                     'state_window_samples': STATE_WINDOW_SAMPLES,
-                                    'savgol_orders': list(SAVGOL_ORDERS)}}
+                                    'savgol_orders': list(SAVGOL_ORDERS),
+                                    'ekf_prior_mean': list(peers.EKF_PRIOR_MEAN),
+                                    'ekf_prior_std': list(peers.EKF_PRIOR_STD),
+                                    'ideal_sensor_std': IDEAL_SENSOR_STD}}
     return sections
 
 
@@ -813,6 +978,24 @@ def _ident_note(seeds_text: str) -> str:
             'samples behind (the estimator 10); the batch fit is evaluated only at the fixed '
             'times, on [0, t], warm-started from the previous fixed time and from a profile '
             'over B.')
+
+
+def _race_note() -> str:
+    return ('Time after which A, B and mu all stay within 1 % (median / worst over the seeds; '
+            '"never" = not within 1 % at the end of the run), and in how many runs the algebraic '
+            'estimator gets there strictly first. The EKF is given the measurement deviation '
+            '(the noise, or a count over sqrt(12)), a diffuse prior and the exact sampled model '
+            '(see peers.extended_kalman_filter).')
+
+
+def _bound_note() -> str:
+    return ('Median over the seeds. Bound: Cramer-Rao deviations relative to A, B, mu from the '
+            "samples on [0, t] with theta(0), A, B, mu unknown and theta'(0) = 0 known (the "
+            'motor starts at rest), at the true parameters, given the recorded voltages '
+            '(closed_loop_bound.bounds_at). For the 2000-count encoder it is the bound of '
+            'Gaussian noise of a count over sqrt(12), only a guide: quantization error is '
+            'neither Gaussian nor independent of the motion. Errors: the largest of |A/A_true - '
+            '1|, |B/B_true - 1|, |mu/mu_true - 1| at t; "none" = no estimate yet.')
 
 
 def _ratio_note() -> str:

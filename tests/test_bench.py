@@ -22,7 +22,9 @@ def test_bench_quick_writes_tables_and_json(tmp_path: Path,
     report = (tmp_path / 'bench.md').read_text()
     for title in ('The estimator against its targets', 'Identification, open loop',
                   'Identification, closed loop', 'peers over the algebraic estimator',
-                  'State estimation', 'Issue 6 targets', 'Cost per sample'):
+                  'State estimation', 'Issue 6 targets', 'The race to 1 %',
+                  'The Cramer-Rao bound beside the results', 'Issue 15 target 3',
+                  'Cost per sample'):
         assert title in report
     assert '| paper | noise-free |' in report
     raw = json.loads((tmp_path / 'bench.json').read_text())
@@ -31,10 +33,19 @@ def test_bench_quick_writes_tables_and_json(tmp_path: Path,
     assert {r['noise'] for r in results} == {0.0, 1e-3}
     assert {r['loop'] for r in results} == {'open', 'closed'}
     for run in results:
-        assert set(run['identification']) == {'algebraic', 'numerical', 'svf', 'batch'}
-        assert set(run['identification']['batch']['errors_at']) == {'0.02', '0.1', '0.4'}
+        assert set(run['identification']) == {'algebraic', 'numerical', 'svf', 'ekf', 'batch'}
+        times = {'0.02', '0.1', '0.2', '0.4'}
+        assert set(run['identification']['batch']['errors_at']) == times
         assert 'from' in run['states']
+        if run['noise'] or run['counts']:
+            assert set(run['bound']) == times
+            assert all(value > 0.0 for at in run['bound'].values() for value in at.values())
+        else:
+            assert run['bound'] == {}
     assert raw['targets']
+    assert set(raw['issue15_targets']) == {
+        'beats_numerical_on_1pct_time', 'beats_svf_on_1pct_time', 'beats_ekf_on_1pct_time',
+        'within_2x_of_batch, where the batch optimum is within 5 %'}
     assert raw['cost']['t_1s_us'] > 0.0
 
 
