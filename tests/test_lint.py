@@ -21,7 +21,8 @@ TYPED_CORES = [
     str(SRC / package / package / f'{module}.py')
     for package, modules in (
         ('algebraic_estimator',
-         ('estimator', 'hybrid', 'identifier', 'states', 'kernels', 'numerical', '__init__')),
+         ('estimator', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
+          'output_error', '__init__')),
         ('adaptive_pd', ('control', 'reference', 'settings', '__init__')),
         ('dc_motor_sim', ('motor', 'settings', '__init__')),
     )

@@ -25,6 +25,7 @@ from .identifier import (
     WindowInformation)
 from .kernels import FloatArray
 from .numerical import NumericalDifferentiator
+from .output_error import OutputErrorStage
 from .states import model_free_states, StateObserver
 
 STATE_METHODS = ('algebraic', 'numerical')
@@ -177,6 +178,26 @@ class EstimatorSettings:
         the ordinary least-squares estimate of the error variance; a changed motor is not
         detected (restart identification instead), and once ready the reported estimate is the
         pooled one of all windows so far whenever that is confident.
+    output_error : bool
+        Follow the algebraic start with the output-error stage (``output_error.py``): an
+        extended Kalman filter on (theta, theta', A, B, mu) over the whole record from the first
+        sample, through reversals and stops, on the exact sampled model with stiction. It
+        assumes the motor at rest at the first sample (and after a reset), and is dropped
+        after a gap or a detected change of the motor. Its own deviations decide readiness
+        (``output_error_ready_rel_std``), and its estimate is reported whenever its predicted
+        variance is below the reported one's. Needs ``misfit_policy`` 'reject' and no
+        ``friction_offset``.
+    output_error_ready_rel_std : float
+        Readiness from the output-error stage: its predicted deviations of A and B, relative
+        as for ``ready_rel_std``, must both be within this (dimensionless). 0.005 puts 1 % at
+        two deviations, the calibration's criterion of the benchmark
+        (``scripts/switch_bench.py``).
+    output_error_prior_rel_std : float
+        The stage starts once the algebraic deviations of A and B, relative, are within a
+        third of this, from the algebraic estimates with prior deviations of this fraction
+        of |A|, max(|B|, ``viscous_scale``) and max(mu, |A| times the largest voltage so far,
+        the friction the drive could show at most) (dimensionless). Wide against the start's
+        error, so that the record, not the start (which comes from the same record), decides.
 
     """
 
@@ -203,6 +224,9 @@ class EstimatorSettings:
     stall_rel_std: float = 0.01
     friction_offset: bool = False
     misfit_policy: str = 'reject'
+    output_error: bool = False
+    output_error_ready_rel_std: float = 0.005
+    output_error_prior_rel_std: float = 0.3
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
@@ -215,7 +239,8 @@ class EstimatorSettings:
                     raise ValueError(f'{field.name} must be finite, got {value!r}')
         positive = ('sample_time', 'state_window', 'initial_state_window', 'ready_rel_std',
                     'consistency_tol', 'max_window', 'change_tolerance', 'noise_floor',
-                    'time_restart_threshold', 'viscous_scale', 'stall_rel_std')
+                    'time_restart_threshold', 'viscous_scale', 'stall_rel_std',
+                    'output_error_ready_rel_std', 'output_error_prior_rel_std')
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)!r}')
@@ -233,6 +258,11 @@ class EstimatorSettings:
                              f'got {self.misfit_policy!r}')
         if not isinstance(self.friction_offset, bool):
             raise ValueError(f'friction_offset must be a bool, got {self.friction_offset!r}')
+        if not isinstance(self.output_error, bool):
+            raise ValueError(f'output_error must be a bool, got {self.output_error!r}')
+        if self.output_error and (self.friction_offset or self.misfit_policy != 'reject'):
+            raise ValueError(f'output_error needs misfit_policy {"reject"!r} and friction_offset '
+                             f'false, got {self.misfit_policy!r} and {self.friction_offset!r}')
         if self.state_method not in STATE_METHODS:
             raise ValueError(
                 f'state_method must be one of {STATE_METHODS}, got {self.state_method!r}')
@@ -531,9 +561,14 @@ class AlgebraicEstimator:
         self._solution: Optional[IdentifierSolution] = None
         self._clear_archive()
         self._restart_windows()
+        # The output-error stage follows the record from this sample, the motor at rest.
+        self._stage: Optional[OutputErrorStage] = (
+            OutputErrorStage(self._h) if s.output_error else None)
 
     def _restart_windows(self) -> None:
         """Forget the samples (after a reset, a gap or a time reversal), not the results."""
+        # The output-error stage needs the whole record from rest: a gap ends it.
+        self._stage = None
         self._last_t: Optional[float] = None
         self._observer.reset()
         self._numerical.reset()
@@ -703,6 +738,8 @@ class AlgebraicEstimator:
             self._last_measured = position
         self._observer.push(position, voltage)
         self._numerical.push(position)
+        if self._stage is not None:
+            self._stage.push(position if measured else None, voltage)
         self._recent.append((position, voltage, self._omega2, measured))
         self._since_origin += 1
         if len(self._recent) >= 5:
@@ -992,6 +1029,7 @@ class AlgebraicEstimator:
         self._published = None
         self._identified = False
         self._change_count = 0
+        self._stage = None  # its record is the old motor's
         info, ok, sign = self._window_info, self._window_ok, self._window_sign
         self._clear_archive()
         self._window_info, self._window_ok, self._window_sign = info, ok, sign
@@ -1030,6 +1068,52 @@ class AlgebraicEstimator:
         mu, offset = self._friction(sol)
         return _Published(A=sol.A, B=sol.B, mu=mu, c=offset, var=rel_a ** 2 + rel_b ** 2,
                           A_std=a_std, B_std=b_std, duration=sol.duration, stalled=stalled)
+
+    def _output_error(self, noise: float) -> None:
+        """Start, advance and judge the output-error stage (``output_error`` setting).
+
+        The stage's predicted deviations are scaled by the root of its mean squared
+        normalized innovation where that exceeds 1: the residuals' own estimate of the noise
+        when it is larger than the noise monitor's (or the model holds less well than the
+        noise says). Noise-free, the noise is floored at ``MISFIT_FLOOR``, the rounding the
+        exact model still leaves.
+        """
+        s = self._settings
+        stage = self._stage
+        assert stage is not None
+        stage_noise = max(noise, MISFIT_FLOOR)
+        if not stage.started:
+            sol = self._solution
+            if sol is None or sol.A * s.A0 <= 0.0:
+                return
+            _, _, rel_a, rel_b = self._relative_std(sol, noise * self._std_scale)
+            prior = s.output_error_prior_rel_std
+            if max(rel_a, rel_b) > prior / 3.0:
+                return
+            mu, _ = self._friction(sol)
+            scales = (abs(sol.A), max(abs(sol.B), s.viscous_scale),
+                      max(mu, abs(sol.A) * stage.largest_voltage))
+            if not stage.start((sol.A, sol.B, mu), (prior * scales[0], prior * scales[1],
+                                                    prior * scales[2]), stage_noise):
+                return
+        state = stage.advance(stage_noise)
+        if state is None or state.A * s.A0 <= 0.0 or not state.mu >= 0.0:
+            return
+        inflation = math.sqrt(max(state.innovation_chi2, 1.0))
+        a_std, b_std = inflation * state.A_std, inflation * state.B_std
+        rel_a = a_std / abs(state.A)
+        rel_b = b_std / max(abs(state.B), s.viscous_scale)
+        ready = s.output_error_ready_rel_std
+        if not (rel_a <= ready and rel_b <= ready and math.isfinite(state.B)):
+            return
+        candidate = _Published(A=state.A, B=state.B, mu=state.mu, c=0.0,
+                               var=rel_a ** 2 + rel_b ** 2, A_std=a_std, B_std=b_std,
+                               duration=state.t)
+        pub = self._published
+        if pub is None:
+            self._publish(candidate)
+        elif candidate.var < pub.var:
+            self._refine(candidate)
 
     def _consistent(self, sol: IdentifierSolution) -> bool:
         s = self._settings
@@ -1075,6 +1159,8 @@ class AlgebraicEstimator:
         noise = self.noise_std()
         if self._published is None and sol is not None:
             self._check_stall(t, sol, noise)
+        if self._stage is not None and math.isfinite(noise):
+            self._output_error(noise)
         pub = self._published
         if pub is not None:
             a_val, b_val, mu, offset = pub.A, pub.B, pub.mu, pub.c

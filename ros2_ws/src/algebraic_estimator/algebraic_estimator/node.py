@@ -91,6 +91,10 @@ _FIELD_SPECS: Dict[str, Tuple[str, Optional[Tuple[float, float]], str]] = {
     'stall_rel_std': ('dimensionless', (0.0, _INF), '> 0'),
     'friction_offset': ('', None, 'true or false'),
     'misfit_policy': ('', None, "one of 'reject', 'scale'"),
+    'output_error': ('', None, "true or false; true needs misfit_policy 'reject' and no "
+                     'friction_offset'),
+    'output_error_ready_rel_std': ('dimensionless', (0.0, _INF), '> 0'),
+    'output_error_prior_rel_std': ('dimensionless', (0.0, _INF), '> 0'),
 }
 
 

@@ -1,0 +1,520 @@
+"""Recursive output-error identification on the exact hybrid model of the motor.
+
+Pure numpy. The algebraic identifier's windows each carry one direction of motion and their own
+initial conditions, so every reversal and every stop closes one and throws its boundary
+information away. This stage instead follows the whole record with one set of initial
+conditions, through reversals and stops, on the exact sampled model of
+
+    theta'' + B theta' + mu sign(theta') = A V,    at rest while |A V| <= mu,
+
+under the voltage V held over each sample interval (zero-order hold), and estimates
+x = (theta, theta', A, B, mu) by an extended Kalman filter without process noise: a recursive
+Gauss-Newton fit of the positions with the exact sensitivities of the model's output to the
+unknowns (``docs/derivation.md``, section "The output-error stage"). Its covariance
+approximates the inverse Fisher information of the record, the Cramer-Rao bound, and the
+readiness of the estimator is judged from it.
+
+One step costs the same whatever the record's length: the exact step and its 2x5 Jacobian in
+plain floats, then a few 5x5 products.
+"""
+
+from array import array
+from dataclasses import dataclass
+import math
+from typing import Optional, Tuple
+
+#: Below this |B t| the propagators and their B-derivatives are summed from their series (eight
+#: terms: the first neglected one is below 0.05^8 / 10! = 1e-17 of the sum), which needs no
+#: division by B and so holds for B = 0; above, the closed forms lose at most eps / 0.05^3 =
+#: 2e-12 of the B-derivative of phi2 to cancellation.
+_SERIES_LIMIT = 0.05
+_TERMS = 8
+#: Series coefficients, highest power first for Horner, of phi1 / t, phi2 / t^2 and of
+#: -dphi1/dB / t^2, -dphi2/dB / t^3, in powers of -z (z = B t).
+_PHI1 = tuple(1.0 / math.factorial(k + 1) for k in range(_TERMS - 1, -1, -1))
+_PHI2 = tuple(1.0 / math.factorial(k + 2) for k in range(_TERMS - 1, -1, -1))
+_DPHI1 = tuple((k + 1.0) / math.factorial(k + 2) for k in range(_TERMS - 1, -1, -1))
+_DPHI2 = tuple((k + 1.0) / math.factorial(k + 3) for k in range(_TERMS - 1, -1, -1))
+
+#: Indices of the unknowns in the state of the filter.
+POSITION, VELOCITY, GAIN, VISCOUS, FRICTION = range(5)
+
+Sensitivity = Tuple[float, float, float, float, float]
+_STUCK: Sensitivity = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def _horner(coefficients: Tuple[float, ...], x: float) -> float:
+    total = 0.0
+    for c in coefficients:
+        total = total * x + c
+    return total
+
+
+def propagators(viscous: float, duration: float
+                ) -> Tuple[float, float, float, float, float]:
+    """Coefficients of the exact solution of v' = a - B v over ``duration``, and their B-slopes.
+
+    Parameters
+    ----------
+    viscous : float
+        B, 1/s (any sign).
+    duration : float
+        t >= 0, s.
+
+    Returns
+    -------
+    tuple of float
+        exp(-B t) (dimensionless), phi1 = (1 - exp(-B t)) / B (s), phi2 = (t - phi1) / B (s^2),
+        d phi1 / dB (s^2) and d phi2 / dB (s^3); exp(-B t)'s B-slope is -t exp(-B t).
+
+    Notes
+    -----
+    From (x, v) the motion is v(t) = v exp(-B t) + a phi1(t), x(t) = x + v phi1(t) + a phi2(t);
+    d phi1 / dt = exp(-B t) and d phi2 / dt = phi1.
+    """
+    z = viscous * duration
+    decay = math.exp(-z)
+    if abs(z) < _SERIES_LIMIT:
+        tt = duration * duration
+        return (decay, duration * _horner(_PHI1, -z), tt * _horner(_PHI2, -z),
+                -tt * _horner(_DPHI1, -z), -tt * duration * _horner(_DPHI2, -z))
+    phi1 = -math.expm1(-z) / viscous
+    phi2 = (duration - phi1) / viscous
+    dphi1 = (duration * decay - phi1) / viscous
+    return decay, phi1, phi2, dphi1, -(dphi1 + phi2) / viscous
+
+
+def _time_to_stop(speed: float, deceleration: float, viscous: float) -> float:
+    """Time for |v| to fall from ``speed`` to 0 under v' = -deceleration - B v, s (plant's)."""
+    ratio = speed / deceleration
+    z = viscous * ratio
+    if z > 1.0:
+        return math.log1p(z) / viscous
+    if z > 0.0:
+        return ratio * (math.log1p(z) / z)
+    if z < 0.0:
+        # B < 0 (only an estimate can be): the viscous term speeds the motion up.
+        return math.log1p(z) / viscous if z > -1.0 else math.inf
+    return ratio
+
+
+def exact_step(position: float, velocity: float, voltage: float, gain: float,
+               viscous: float, friction: float, h: float
+               ) -> Tuple[float, float, Sensitivity, Sensitivity]:
+    """Advance the hybrid model over one held interval; return the state and its Jacobian.
+
+    Parameters
+    ----------
+    position, velocity : float
+        State at the start of the interval, rad and rad/s.
+    voltage : float
+        Voltage held over the interval, V.
+    gain, viscous, friction : float
+        A (rad/(s^2 V)), B (1/s), mu (rad/s^2, >= 0).
+    h : float
+        Length of the interval, s.
+
+    Returns
+    -------
+    tuple
+        Position and velocity at the end, and the sensitivities of each to (theta, theta', A,
+        B, mu) at the start (units: rad or rad/s per unit of each).
+
+    Notes
+    -----
+    The plant's integration (``dc_motor_sim.motor``): at rest the motor stays while
+    |A V| <= mu, otherwise it moves in the direction of A V; a decelerating motion that stops
+    within the interval is split at the stop time t_s, and then sticks or reverses. The
+    position at t_s does not depend on t_s to first order (the velocity is 0 there), the
+    reversed motion does, through the remaining time h - t_s, with dt_s = -dF / a from
+    F = v exp(-B t_s) + a phi1(t_s) = 0 (dF/dt_s = a, the acceleration at the stop). At rest
+    and after a stop that sticks the velocity is 0 whatever the unknowns nearby: its
+    sensitivities are 0, so the filter keeps the velocity at exactly 0 there. The switching
+    conditions themselves (|A V| = mu, the stop falling at the interval's end) are not
+    differentiated: they move by a sample under a change of the unknowns.
+    """
+    drive = gain * voltage
+    if velocity == 0.0:
+        if abs(drive) <= friction:
+            return position, 0.0, (1.0, 0.0, 0.0, 0.0, 0.0), _STUCK
+        direction = math.copysign(1.0, drive)
+    else:
+        direction = math.copysign(1.0, velocity)
+    accel = drive - friction * direction
+    if accel * direction < 0.0:
+        stop = _time_to_stop(abs(velocity), abs(accel), viscous)
+        if stop < h:
+            decay, phi1, phi2, dphi1, dphi2 = propagators(viscous, stop)
+            moved = position + velocity * phi1 + accel * phi2
+            d_moved = (1.0, phi1, voltage * phi2, velocity * dphi1 + accel * dphi2,
+                       -direction * phi2)
+            if abs(drive) <= friction:
+                return moved, 0.0, d_moved, _STUCK
+            # dt_s / d(theta, theta', A, B, mu) = -dF / a.
+            inv = -1.0 / accel
+            d_stop = (0.0, decay * inv, voltage * phi1 * inv,
+                      (-stop * decay * velocity + accel * dphi1) * inv,
+                      -direction * phi1 * inv)
+            back = -direction
+            accel2 = drive - friction * back
+            decay2, phi1r, phi2r, dphi1r, dphi2r = propagators(viscous, h - stop)
+            d_accel2 = (0.0, 0.0, voltage, 0.0, -back)
+            end_v = accel2 * phi1r
+            end_x = moved + accel2 * phi2r
+            jv = [d_accel2[i] * phi1r - accel2 * decay2 * d_stop[i] for i in range(5)]
+            jx = [d_moved[i] + d_accel2[i] * phi2r - accel2 * phi1r * d_stop[i]
+                  for i in range(5)]
+            jv[VISCOUS] += accel2 * dphi1r
+            jx[VISCOUS] += accel2 * dphi2r
+            return (end_x, end_v, (jx[0], jx[1], jx[2], jx[3], jx[4]),
+                    (jv[0], jv[1], jv[2], jv[3], jv[4]))
+    decay, phi1, phi2, dphi1, dphi2 = propagators(viscous, h)
+    end_v = velocity * decay + accel * phi1
+    end_x = position + velocity * phi1 + accel * phi2
+    if accel * direction < 0.0 and end_v * direction <= 0.0:
+        # The stop falls within rounding of the end of the interval: at rest (the plant's rule).
+        return end_x, 0.0, (1.0, phi1, voltage * phi2, velocity * dphi1 + accel * dphi2,
+                            -direction * phi2), _STUCK
+    return (end_x, end_v,
+            (1.0, phi1, voltage * phi2, velocity * dphi1 + accel * dphi2, -direction * phi2),
+            (0.0, decay, voltage * phi1, -h * decay * velocity + accel * dphi1,
+             -direction * phi1))
+
+
+@dataclass(frozen=True)
+class OutputErrorState:
+    """The fit after its last processed sample.
+
+    Attributes
+    ----------
+    t : float
+        Time of the last sample the filter has processed, s.
+    A, B, mu : float
+        Gain rad/(s^2 V), viscous coefficient 1/s, Coulomb coefficient rad/s^2.
+    A_std, B_std, mu_std : float
+        Their predicted standard deviations (square roots of the filter's covariance), same
+        units.
+    position, velocity : float
+        The fitted model's state at ``t``, rad and rad/s.
+    innovation_chi2 : float
+        Mean of the squared prediction errors over their predicted variances in this pass:
+        about 1 while the model and the noise level hold (dimensionless).
+    samples : int
+        Measured samples processed.
+    """
+
+    t: float
+    A: float
+    B: float
+    mu: float
+    A_std: float
+    B_std: float
+    mu_std: float
+    position: float
+    velocity: float
+    innovation_chi2: float
+    samples: int
+
+
+class OutputErrorFilter:
+    """One Gauss-Newton pass: the linearized fit of (theta(0), A, B, mu), one sample at a time.
+
+    Parameters
+    ----------
+    sample_time : float
+        h, s.
+    position : float
+        Measured position at the start (the origin), rad.
+    nominal : tuple of float
+        (A, B, mu) at which the model is simulated and linearized in this pass.
+    prior : tuple of float
+        (A, B, mu) the prior is centred on: the algebraic estimates.
+    prior_std : tuple of float
+        The prior deviations of (A, B, mu): wide against the start's error, so that the data,
+        not the start, decide (the start comes from the same data).
+    noise_std : float
+        Position noise, rad (> 0).
+
+    Notes
+    -----
+    The model is simulated from (theta(0) = the measured origin, theta'(0) = 0) at the nominal
+    values, with the sensitivities S_k = d(theta_k, theta'_k) / d(theta(0), A, B, mu) carried
+    by the chain rule through :func:`exact_step`. The correction d of the unknowns is the
+    least-squares solution of theta_meas,k - theta_k = S_k[0] d + noise with the prior, updated
+    recursively (recursive least squares is exactly the batch solution): the first sample
+    measures theta(0), so d starts at (0, prior - nominal) with variances (noise^2, prior_std^2).
+    """
+
+    def __init__(self, sample_time: float, position: float,
+                 nominal: Tuple[float, float, float], prior: Tuple[float, float, float],
+                 prior_std: Tuple[float, float, float], noise_std: float) -> None:
+        self._h = sample_time
+        self.nominal = nominal
+        self._x, self._v = position, 0.0
+        # Sensitivities of the nominal position and velocity to (theta(0), A, B, mu).
+        self._sx = [1.0, 0.0, 0.0, 0.0]
+        self._sv = [0.0, 0.0, 0.0, 0.0]
+        self._d = [0.0, prior[0] - nominal[0], prior[1] - nominal[1], prior[2] - nominal[2]]
+        deviations = (noise_std, *prior_std)
+        self._p = [[deviations[i] ** 2 if i == j else 0.0 for j in range(4)] for i in range(4)]
+        self._chi2_sum = 0.0
+        self._samples = 0
+        self.t = 0.0
+
+    def step(self, voltage: float, position: Optional[float], noise_std: float) -> None:
+        """Simulate one held interval, then fit the measured position at its end.
+
+        Parameters
+        ----------
+        voltage : float
+            Voltage held over the interval, V.
+        position : float or None
+            Measured position at its end, rad (None: not measured, simulate only).
+        noise_std : float
+            Position noise, rad (> 0).
+        """
+        gain, viscous, friction = self.nominal
+        end_x, end_v, jx, jv = exact_step(self._x, self._v, voltage, gain, viscous,
+                                          max(friction, 0.0), self._h)
+        self._x, self._v = end_x, end_v
+        sx, sv = self._sx, self._sv
+        # S <- [jx; jv][:, :2] S + [0 | [jx; jv][:, 2:]]: d/dtheta(0) has no direct term.
+        self._sx = [jx[0] * a + jx[1] * b for a, b in zip(sx, sv)]
+        self._sv = [jv[0] * a + jv[1] * b for a, b in zip(sx, sv)]
+        for i in range(3):
+            self._sx[1 + i] += jx[2 + i]
+            self._sv[1 + i] += jv[2 + i]
+        self.t += self._h
+        if position is None:
+            return
+        row = self._sx
+        d = self._d
+        p = self._p
+        residual = position - end_x - (row[0] * d[0] + row[1] * d[1] + row[2] * d[2]
+                                       + row[3] * d[3])
+        pj = [r[0] * row[0] + r[1] * row[1] + r[2] * row[2] + r[3] * row[3] for r in p]
+        total = pj[0] * row[0] + pj[1] * row[1] + pj[2] * row[2] + pj[3] * row[3] \
+            + noise_std * noise_std
+        k = [value / total for value in pj]
+        for i in range(4):
+            d[i] += k[i] * residual
+            ki = k[i]
+            p[i] = [value - ki * c for value, c in zip(p[i], pj)]
+        self._chi2_sum += residual * residual / total
+        self._samples += 1
+
+    def state(self) -> OutputErrorState:
+        """Return the current fit: the nominal values plus the correction."""
+        d, row, vel = self._d, self._sx, self._sv
+        std = [math.sqrt(max(self._p[i][i], 0.0)) for i in range(4)]
+        chi2 = self._chi2_sum / self._samples if self._samples else 0.0
+        gain, viscous, friction = self.nominal
+        return OutputErrorState(
+            t=self.t, A=gain + d[1], B=viscous + d[2], mu=friction + d[3], A_std=std[1],
+            B_std=std[2], mu_std=std[3],
+            position=self._x + sum(r * c for r, c in zip(row, d)),
+            velocity=self._v + sum(r * c for r, c in zip(vel, d)),
+            innovation_chi2=chi2, samples=self._samples)
+
+
+class OutputErrorStage:
+    """The whole record from its start, and the Gauss-Newton passes that catch up with it.
+
+    Parameters
+    ----------
+    sample_time : float
+        h, s.
+    catch_up : int
+        Samples of the record a pass processes per new sample while behind (>= 2): the cost
+        per sample stays bounded, and a pass reaches the newest sample after
+        backlog / (catch_up - 1) samples.
+
+    Notes
+    -----
+    Gauss-Newton iterates on a fixed stretch of data; the record grows while a pass catches
+    up. So each pass is judged at the sample where the one before it was begun (for the first,
+    where it was begun itself, from the algebraic estimates): there both saw the same samples,
+    and if the pass's fit there is within ``CONVERGED`` of its deviations of its own nominal
+    values for A, B and mu, it was linearized at its result: converged. If not, the next pass
+    starts at once, linearized at that fit, and is judged at the same sample. A converged pass
+    goes on through the rest of the record and then follows each new sample as it comes; its
+    fit is reported. New samples move the fit away from the linearization; where any of A, B,
+    mu moves by more than ``RELINEARIZE`` of its prior deviation, a new pass is begun (judged
+    at the newest sample), and the old one goes on following the new samples, and is reported,
+    until the new one has converged and caught up: one more step a sample meanwhile. After
+    ``MAX_PASSES`` passes in a row without convergence the model does not explain the record,
+    and the stage gives up (:attr:`failed`). The record (two
+    floats a sample) is kept up to ``MAX_RECORD`` samples; beyond, the current pass follows the
+    samples on its linearization and no new pass starts.
+    """
+
+    #: A pass has converged when its fit of A, B and mu is each within this many of their
+    #: deviations of its nominal values (dimensionless), on the samples its nominal values came
+    #: from: the neglected second-order terms are then a fraction of that.
+    CONVERGED = 0.5
+    #: Relinearize once the fit moves by this fraction of the prior deviations (with the
+    #: estimator's 30 % priors: 1 % of A, B, mu). The output is linear in A and mu for a given
+    #: pattern of stops and reversals and nearly so in B; a 1 % correction leaves a second-order
+    #: error of about 1e-4, a few hundredths of the deviations a switch needs (0.5 %).
+    RELINEARIZE = 1.0 / 30.0
+    #: Passes in a row without convergence before the stage gives up: Gauss-Newton from a
+    #: start within the prior converges in one to three on the motor's records.
+    MAX_PASSES = 6
+    #: Samples of the record kept for new passes: 2^20, 17 min at 1 kHz, 16 MB.
+    MAX_RECORD = 1 << 20
+
+    def __init__(self, sample_time: float, catch_up: int = 4) -> None:
+        if catch_up < 2:
+            raise ValueError(f'catch_up must be an integer >= 2, got {catch_up!r}')
+        self._h = sample_time
+        self._catch_up = catch_up
+        self._voltages = array('d')
+        self._positions = array('d')
+        self._next = 0
+        self._check = 0
+        self._origin: Optional[float] = None
+        self._filter: Optional[OutputErrorFilter] = None
+        # The converged pass that is reported while a relinearized one catches up.
+        self._follower: Optional[OutputErrorFilter] = None
+        self._follower_next = 0
+        self._prior: Tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._prior_std: Tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._noise = 0.0
+        self._unconverged = 0
+        self.passes = 0
+        self.converged = False
+        self.failed = False
+        self.largest_voltage = 0.0
+
+    @property
+    def started(self) -> bool:
+        """Whether the passes have begun (or given up)."""
+        return self._filter is not None or self.failed
+
+    @property
+    def backlog(self) -> int:
+        """Samples of the record the current pass has not processed yet."""
+        return len(self._voltages) - self._next
+
+    def push(self, position: Optional[float], voltage: float) -> None:
+        """Add a sample: position at its time (None: not measured), rad; voltage before it, V.
+
+        The first sample's voltage is unknown and unused: it is the origin.
+        """
+        if self._origin is None:
+            self._origin = position if position is not None else math.nan
+            return
+        self.largest_voltage = max(self.largest_voltage, abs(voltage))
+        if self.failed:
+            return
+        if len(self._voltages) >= self.MAX_RECORD and self._filter is not None and \
+                self.converged and self.backlog == 0:
+            # Full: the converged pass follows on its linearization, without the record.
+            self._filter.step(voltage, position, self._noise)
+            return
+        self._voltages.append(voltage)
+        self._positions.append(position if position is not None else math.nan)
+
+    def start(self, parameters: Tuple[float, float, float],
+              parameter_std: Tuple[float, float, float], noise_std: float) -> bool:
+        """Start the first pass at the origin; False if there is no measured origin."""
+        if self._origin is None or not math.isfinite(self._origin):
+            return False
+        self._prior, self._prior_std = parameters, parameter_std
+        self._noise = noise_std
+        self._begin_pass(parameters, len(self._voltages), noise_std)
+        return True
+
+    def _begin_pass(self, nominal: Tuple[float, float, float], check: int,
+                    noise_std: float) -> None:
+        assert self._origin is not None
+        self.passes += 1
+        self._unconverged += 1
+        self.converged = False
+        self._next = 0
+        self._check = check
+        self._filter = OutputErrorFilter(self._h, self._origin, nominal, self._prior,
+                                         self._prior_std, noise_std)
+
+    def advance(self, noise_std: float) -> Optional[OutputErrorState]:
+        """Process up to ``catch_up`` samples; return the fit while a converged pass is current.
+
+        Parameters
+        ----------
+        noise_std : float
+            Position noise, rad (> 0), for the samples processed now.
+        """
+        filt = self._filter
+        if filt is None:
+            return None
+        self._noise = noise_std
+        follower = self._follower
+        if follower is not None:
+            for index in range(self._follower_next, len(self._voltages)):
+                follower.step(*self._sample(index), noise_std)
+            self._follower_next = len(self._voltages)
+        state = self._advance_pass(filt, noise_std)
+        if state is not None:
+            self._follower = None
+            return state
+        follower = self._follower  # a relinearization may have begun just now
+        return follower.state() if follower is not None else None
+
+    def _sample(self, index: int) -> Tuple[float, Optional[float]]:
+        position = self._positions[index]
+        return self._voltages[index], position if math.isfinite(position) else None
+
+    def _advance_pass(self, filt: OutputErrorFilter,
+                      noise_std: float) -> Optional[OutputErrorState]:
+        """Advance the current pass; return its fit once converged and caught up."""
+        end = min(self._next + self._catch_up, len(self._voltages))
+        if not self.converged:
+            end = min(end, max(self._check, self._next))
+        for index in range(self._next, end):
+            filt.step(*self._sample(index), noise_std)
+        self._next = end
+        if not self.converged:
+            if end < self._check:
+                return None
+            state = filt.state()
+            if not all(math.isfinite(v) for v in (state.A, state.B, state.mu)):
+                self._give_up()
+                return None
+            if self._moved(state, filt.nominal) <= self.CONVERGED:
+                self.converged = True
+                self._unconverged = 0
+            elif self._unconverged >= self.MAX_PASSES:
+                self._give_up()
+                return None
+            else:
+                self._begin_pass((state.A, state.B, max(state.mu, 0.0)), self._check,
+                                 noise_std)
+                return None
+        if self._next < len(self._voltages):
+            return None
+        state = filt.state()
+        drift = max(abs(value - nominal) / std if std > 0.0 else math.inf
+                    for value, nominal, std in zip((state.A, state.B, state.mu), filt.nominal,
+                                                   self._prior_std))
+        if drift > self.RELINEARIZE and len(self._voltages) < self.MAX_RECORD:
+            self._unconverged = 0
+            self._follower, self._follower_next = filt, len(self._voltages)
+            self._begin_pass((state.A, state.B, max(state.mu, 0.0)), len(self._voltages),
+                             noise_std)
+            return None
+        return state
+
+    @staticmethod
+    def _moved(state: OutputErrorState, nominal: Tuple[float, float, float]) -> float:
+        """Largest |fit - nominal| of A, B, mu in units of the fit's deviations."""
+        return max(abs(value - start) / std if std > 0.0 else 0.0
+                   for value, start, std in zip((state.A, state.B, state.mu), nominal,
+                                                (state.A_std, state.B_std, state.mu_std)))
+
+    def _give_up(self) -> None:
+        self.failed = True
+        self._filter = None
+        self._follower = None
+        self._voltages = array('d')
+        self._positions = array('d')
+        self._next = 0

@@ -1,0 +1,281 @@
+"""The output-error stage: the exact hybrid step, its sensitivities, and the filter on data.
+
+Noise-free data are exact solutions of the model (``dc_motor_sim.DCMotor`` integrates each
+held interval exactly, stiction included), so the filter's model is the plant to rounding.
+"""
+
+import math
+from typing import List, Tuple
+
+from algebraic_estimator import AlgebraicEstimator
+from algebraic_estimator.output_error import (
+    exact_step, OutputErrorFilter, OutputErrorStage, OutputErrorState, propagators)
+from dc_motor_sim import DCMotor, MotorParameters
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+H = 1e-3
+PAPER = MotorParameters()
+
+
+def reversing(t: float) -> float:
+    """Return a voltage that reverses the paper's motor and stops it at rest, V."""
+    if t % 0.5 >= 0.35:
+        return 0.0  # no drive: the motor stops (within 0.12 s) and sticks
+    return (3.0 if int(t / 0.5) % 2 == 0 else -3.0) + math.sin(20.0 * t)
+
+
+def record(samples: int, noise: float = 0.0, seed: int = 0,
+           params: MotorParameters = PAPER) -> Tuple[np.ndarray, np.ndarray]:
+    """Return positions (rad, with Gaussian noise) and the voltage before each sample (V)."""
+    rng = np.random.default_rng(seed)
+    motor = DCMotor(params)
+    positions, voltages = [motor.position], [0.0]
+    for k in range(1, samples):
+        voltages.append(motor.step(reversing(k * H), H))
+        positions.append(motor.position)
+    return np.array(positions) + noise * rng.standard_normal(samples), np.array(voltages)
+
+
+def run_stage(positions: np.ndarray, voltages: np.ndarray, start: Tuple[float, float, float],
+              noise: float, started: int = 0) -> OutputErrorStage:
+    """Return the stage after the record, started at sample ``started`` with 10 % priors."""
+    prior = (0.1 * start[0], 0.1 * start[1], 0.1 * start[0] * 10.0)
+    stage = OutputErrorStage(H)
+    for k, (position, voltage) in enumerate(zip(positions, voltages)):
+        stage.push(float(position), float(voltage))
+        if k == started:
+            assert stage.start(start, prior, noise)
+        stage.advance(noise)
+    return stage
+
+
+def fit(stage: OutputErrorStage, noise: float) -> OutputErrorState:
+    """Return the stage's converged fit of the whole record (passes run on to the end)."""
+    state = stage.advance(noise)
+    for _ in range(10000):
+        if state is not None and stage.converged and stage.backlog == 0:
+            break
+        state = stage.advance(noise)
+    assert state is not None and stage.converged and stage.backlog == 0
+    return state
+
+
+@pytest.mark.parametrize('viscous', [0.0, 1e-3, 15.15, 600.0, -2.0],
+                         ids=['B=0', 'series', 'paper', 'closed-form', 'negative'])
+def test_propagators_agree_with_their_definitions(viscous: float) -> None:
+    decay, phi1, phi2, dphi1, dphi2 = propagators(viscous, H)
+    assert decay == pytest.approx(math.exp(-viscous * H), rel=1e-15)
+    if viscous == 0.0:
+        assert (phi1, phi2) == pytest.approx((H, H * H / 2.0), rel=1e-15)
+        assert (dphi1, dphi2) == pytest.approx((-H * H / 2.0, -H ** 3 / 6.0), rel=1e-15)
+        return
+    assert phi1 == pytest.approx(-math.expm1(-viscous * H) / viscous, rel=1e-12)
+    assert phi2 == pytest.approx((H - phi1) / viscous, rel=1e-6)
+    # The B-slopes against central differences of the closed forms in extended steps.
+    step = 1e-4 * max(abs(viscous), 1.0)
+    above, below = propagators(viscous + step, H), propagators(viscous - step, H)
+    assert dphi1 == pytest.approx((above[1] - below[1]) / (2.0 * step), rel=1e-6)
+    assert dphi2 == pytest.approx((above[2] - below[2]) / (2.0 * step), rel=1e-6)
+
+
+def step_cases() -> List[Tuple[float, float]]:
+    """(velocity rad/s, voltage V) that exercise each branch of the paper's motor's step."""
+    return [(0.0, 0.3), (0.0, 2.0), (0.0, -2.0), (1.0, 2.0), (1.0, -8.0), (0.02, 0.1),
+            (0.02, -3.0), (-0.02, 3.0), (-1.5, 0.0)]
+
+
+@pytest.mark.parametrize('velocity,voltage', step_cases(),
+                         ids=['stuck', 'breakaway', 'breakaway back', 'moving', 'braking',
+                              'stops and sticks', 'stops and reverses', 'reverses forward',
+                              'coasting back'])
+def test_exact_step_is_the_plant_and_its_jacobian_its_slopes(velocity: float,
+                                                             voltage: float) -> None:
+    motor = DCMotor(PAPER, position=0.3, velocity=velocity)
+    motor.step(voltage, H)
+    state = np.array([0.3, velocity, PAPER.A, PAPER.B, PAPER.mu])
+    end_x, end_v, jx, jv = exact_step(0.3, velocity, voltage, PAPER.A, PAPER.B, PAPER.mu, H)
+    assert end_x == pytest.approx(motor.position, abs=1e-15)
+    assert end_v == pytest.approx(motor.velocity, abs=1e-14)
+    # Central differences, the velocity not perturbed where it is 0 (a kink: the motion's
+    # direction there is the drive's, not the velocity's).
+    steps = (1e-6, 1e-7 if velocity != 0.0 else 0.0, 1e-4, 1e-4, 1e-4)
+    for index, step in enumerate(steps):
+        if step == 0.0:
+            continue
+        delta = np.zeros(5)
+        delta[index] = step
+        up = exact_step(*(state + delta)[:2], voltage, *(state + delta)[2:], H)
+        down = exact_step(*(state - delta)[:2], voltage, *(state - delta)[2:], H)
+        assert jx[index] == pytest.approx((up[0] - down[0]) / (2.0 * step), rel=1e-5,
+                                          abs=1e-12)
+        assert jv[index] == pytest.approx((up[1] - down[1]) / (2.0 * step), rel=1e-5,
+                                          abs=1e-9)
+
+
+def test_the_record_has_reversals_and_stops() -> None:
+    """The premise of the tests below: the record reverses and sticks at rest."""
+    motor = DCMotor(PAPER)
+    rests, reversals, direction = 0, 0, 0.0
+    for k in range(1, 1500):
+        motor.step(reversing(k * H), H)
+        if motor.velocity == 0.0:
+            rests += 1
+        elif direction and math.copysign(1.0, motor.velocity) != direction:
+            reversals += 1
+        direction = math.copysign(1.0, motor.velocity) if motor.velocity else direction
+    assert rests >= 20 and reversals >= 2
+
+
+def test_exact_data_give_the_exact_parameters_at_the_exact_linearization() -> None:
+    positions, voltages = record(1500)
+    truth = (PAPER.A, PAPER.B, PAPER.mu)
+    # The noise the fit assumes is the estimator's floor on exact data (MISFIT_FLOOR).
+    stage = run_stage(positions, voltages, truth, 1e-8)
+    state = fit(stage, 1e-8)
+    assert stage.passes == 1
+    assert_allclose([state.A, state.B, state.mu], truth, rtol=1e-9)
+    assert state.position == pytest.approx(float(positions[-1]), abs=1e-9)
+    assert state.velocity == 0.0  # the record ends at rest, and so does the model
+
+
+def test_exact_data_from_five_percent_off_within_the_linearization_error() -> None:
+    """Passes converge; the fit then moves up to 0.33 % from its last linearization.
+
+    RELINEARIZE of the 10 % priors: a second-order error of about 1e-5 of the values.
+    """
+    positions, voltages = record(1500)
+    start = (1.05 * PAPER.A, 0.95 * PAPER.B, 1.05 * PAPER.mu)
+    stage = run_stage(positions, voltages, start, 1e-8)
+    state = fit(stage, 1e-8)
+    assert stage.passes >= 2 and not stage.failed
+    assert_allclose([state.A, state.B, state.mu], [PAPER.A, PAPER.B, PAPER.mu], rtol=1e-4)
+
+
+def test_noisy_data_errors_agree_with_the_predicted_deviations() -> None:
+    """Over seeds the errors of A, B, mu divided by their deviations have about unit spread.
+
+    The filter's covariance approximates the inverse Fisher information; if it is calibrated,
+    the normalized errors of 12 seeds x 3 parameters are about N(0, 1): their root mean
+    square within 0.6-1.5 (the 99 % range of a chi-square with 36 degrees of freedom is
+    0.69-1.35 for the root mean square; the errors of one seed's parameters are correlated,
+    hence the wider band), and at least 30 of 36 within two deviations.
+    """
+    noise = 1e-3
+    normalized = []
+    for seed in range(12):
+        positions, voltages = record(800, noise, seed)
+        start = (1.03 * PAPER.A, 0.97 * PAPER.B, 1.03 * PAPER.mu)
+        state = fit(run_stage(positions, voltages, start, noise, started=100), noise)
+        normalized += [(state.A - PAPER.A) / state.A_std, (state.B - PAPER.B) / state.B_std,
+                       (state.mu - PAPER.mu) / state.mu_std]
+        assert 0.7 < state.innovation_chi2 < 1.3
+    z = np.array(normalized)
+    assert 0.6 < math.sqrt(float(np.mean(z * z))) < 1.5
+    assert np.count_nonzero(np.abs(z) <= 2.0) >= 30
+
+
+def test_a_pass_catches_up_with_the_record_at_three_samples_a_sample() -> None:
+    positions, voltages = record(400)
+    stage = OutputErrorStage(H, catch_up=4)
+    caught_up_at = None
+    for k, (position, voltage) in enumerate(zip(positions, voltages)):
+        stage.push(float(position), float(voltage))
+        if k == 100:
+            # At the exact values the first pass is linearized at its result: it converges.
+            assert stage.start((PAPER.A, PAPER.B, PAPER.mu), (6.0, 1.5, 60.0), 1e-8)
+            assert stage.backlog == 100
+        state = stage.advance(1e-8)
+        if k >= 100 and state is None:
+            # Four samples at the start, then three more each sample than come in.
+            assert stage.backlog == 96 - 3 * (k - 100)
+        if state is not None and caught_up_at is None:
+            caught_up_at = k
+    # 96 samples behind, gaining 3 a sample: caught up 32 samples later.
+    assert caught_up_at == 132 and stage.passes == 1
+    assert state is not None and state.samples == 399
+    assert state.t == pytest.approx(399 * H, rel=1e-12)
+    # The same record through one pass directly gives the same numbers.
+    direct = OutputErrorFilter(H, float(positions[0]), (PAPER.A, PAPER.B, PAPER.mu),
+                               (PAPER.A, PAPER.B, PAPER.mu), (6.0, 1.5, 60.0), 1e-8)
+    for position, voltage in zip(positions[1:], voltages[1:]):
+        direct.step(float(voltage), float(position), 1e-8)
+    assert direct.state() == state
+
+
+def test_one_pass_is_the_batch_least_squares_solution() -> None:
+    """Recursive least squares is the batch solution of the linearized problem with the prior."""
+    positions, voltages = record(300, 1e-3, seed=3)
+    nominal = (1.02 * PAPER.A, 0.99 * PAPER.B, 1.01 * PAPER.mu)
+    prior_std = (6.0, 1.5, 60.0)
+    one = OutputErrorFilter(H, float(positions[0]), nominal, nominal, prior_std, 1e-3)
+    rows, residuals = [[1.0, 0.0, 0.0, 0.0]], [0.0]
+    x, v = float(positions[0]), 0.0
+    sensitivity = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    for position, voltage in zip(positions[1:], voltages[1:]):
+        one.step(float(voltage), float(position), 1e-3)
+        x, v, jx, jv = exact_step(x, v, float(voltage), *nominal, H)
+        jacobian = np.array([jx, jv])
+        sensitivity = jacobian[:, :2] @ sensitivity
+        sensitivity[:, 1:] += jacobian[:, 2:]
+        rows.append(list(sensitivity[0]))
+        residuals.append(float(position) - x)
+    design = np.array(rows) / 1e-3
+    information = design.T @ design + np.diag([0.0, *(1.0 / np.square(prior_std))])
+    correction = np.linalg.solve(information, design.T @ np.array(residuals) / 1e-3)
+    state = one.state()
+    assert_allclose([state.A, state.B, state.mu], np.array(nominal) + correction[1:],
+                    rtol=1e-9)
+    covariance = np.linalg.inv(information)
+    assert_allclose([state.A_std, state.B_std, state.mu_std],
+                    np.sqrt(np.diag(covariance))[1:], rtol=1e-6)
+
+
+def test_the_stage_needs_a_measured_origin() -> None:
+    stage = OutputErrorStage(H)
+    assert not stage.start((1.0, 1.0, 0.0), (0.1, 0.1, 0.1), 1e-3)  # no origin yet
+    stage.push(None, 0.0)
+    assert not stage.start((1.0, 1.0, 0.0), (0.1, 0.1, 0.1), 1e-3)
+    with pytest.raises(ValueError, match='catch_up'):
+        OutputErrorStage(H, catch_up=1)
+
+
+def run_estimator(positions: np.ndarray, voltages: np.ndarray, **settings: object
+                  ) -> List[object]:
+    estimator = AlgebraicEstimator(sample_time=H, **settings)
+    return [estimator.update(k * H, float(p), float(v))
+            for k, (p, v) in enumerate(zip(positions, voltages))]
+
+
+def test_the_estimator_with_the_stage_reports_the_exact_parameters() -> None:
+    positions, voltages = record(600)
+    estimates = run_estimator(positions, voltages, output_error=True)
+    last = estimates[-1]
+    assert last.ready
+    assert_allclose([last.A, last.B, last.mu], [PAPER.A, PAPER.B, PAPER.mu], rtol=1e-6)
+
+
+def test_the_stage_is_ready_earlier_than_the_windows_on_noisy_data_and_right() -> None:
+    """Through reversals and stops the stage's fit keeps what the windows lose at each one.
+
+    The record stops, sticks at rest and reverses every 0.5 s. With the
+    stage's readiness (1 % at two deviations) the errors are within 1 % on each seed.
+    """
+    for seed in range(3):
+        positions, voltages = record(1500, 1e-3, seed)
+        with_stage = run_estimator(positions, voltages, output_error=True)
+        without = run_estimator(positions, voltages)
+        ready = next(e for e in with_stage if e.ready)
+        ready_without = next((e for e in without if e.ready), None)
+        assert ready_without is None or ready.t < ready_without.t
+        assert abs(ready.A / PAPER.A - 1.0) < 0.01 and abs(ready.B / PAPER.B - 1.0) < 0.01
+
+
+def test_settings_refuse_the_stage_with_an_offset_or_scaled_misfit() -> None:
+    with pytest.raises(ValueError, match='output_error'):
+        AlgebraicEstimator(sample_time=H, output_error=True, friction_offset=True)
+    with pytest.raises(ValueError, match='output_error'):
+        AlgebraicEstimator(sample_time=H, output_error=True, misfit_policy='scale')
+    with pytest.raises(ValueError, match='output_error must be a bool'):
+        AlgebraicEstimator(sample_time=H, output_error=1)
