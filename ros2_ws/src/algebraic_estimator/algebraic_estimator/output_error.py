@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import math
 from typing import Optional, Tuple
 
+from .hybrid import time_to_stop
+
 #: Below this |B t| the propagators and their B-derivatives are summed from their series (eight
 #: terms: the first neglected one is below 0.05^8 / 10! = 1e-17 of the sum), which needs no
 #: division by B and so holds for B = 0; above, the closed forms lose at most eps / 0.05^3 =
@@ -84,20 +86,6 @@ def propagators(viscous: float, duration: float
     return decay, phi1, phi2, dphi1, -(dphi1 + phi2) / viscous
 
 
-def _time_to_stop(speed: float, deceleration: float, viscous: float) -> float:
-    """Time for |v| to fall from ``speed`` to 0 under v' = -deceleration - B v, s (plant's)."""
-    ratio = speed / deceleration
-    z = viscous * ratio
-    if z > 1.0:
-        return math.log1p(z) / viscous
-    if z > 0.0:
-        return ratio * (math.log1p(z) / z)
-    if z < 0.0:
-        # B < 0 (only an estimate can be): the viscous term speeds the motion up.
-        return math.log1p(z) / viscous if z > -1.0 else math.inf
-    return ratio
-
-
 def exact_step(position: float, velocity: float, voltage: float, gain: float,
                viscous: float, friction: float, h: float
                ) -> Tuple[float, float, Sensitivity, Sensitivity]:
@@ -142,7 +130,7 @@ def exact_step(position: float, velocity: float, voltage: float, gain: float,
         direction = math.copysign(1.0, velocity)
     accel = drive - friction * direction
     if accel * direction < 0.0:
-        stop = _time_to_stop(abs(velocity), abs(accel), viscous)
+        stop = time_to_stop(abs(velocity), abs(accel), viscous)
         if stop < h:
             decay, phi1, phi2, dphi1, dphi2 = propagators(viscous, stop)
             moved = position + velocity * phi1 + accel * phi2
