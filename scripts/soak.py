@@ -93,7 +93,7 @@ def latency_windows(bag: Path) -> List[Dict[str, float]]:
                 values = {kv.key: kv.value for kv in status.values}
                 row = {'t': stamp / 1e9}
                 for key in ('latency_median_ms', 'latency_p99_ms', 'latency_max_ms',
-                            'late_commands', 'missed_deadlines', 'sim_time'):
+                            'late_commands', 'deadline_misses', 'sim_time'):
                     try:
                         row[key] = float(values.get(key, 'nan'))
                     except ValueError:
@@ -170,7 +170,7 @@ def report(figures: Dict[str, object]) -> str:
                                  [w['latency_median_ms'] for w in windows])
         last = windows[-1]
         lines += ['', f'Latency median slope: {slope:+.4f} ms/min. Late commands '
-                  f'{last["late_commands"]:g}, missed deadlines {last["missed_deadlines"]:g} '
+                  f'{last["late_commands"]:g}, missed deadlines {last["deadline_misses"]:g} '
                   f'(cumulative, at sim time {last["sim_time"]:.1f} s).']
     else:
         lines.append('| (no latency report in the bag) | 0 | - | - | - |')

@@ -27,6 +27,13 @@ NS_PER_S = 1_000_000_000
 SAMPLE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# Real-time commands (voltage_command as the simulator takes it in real time): KEEP_LAST 1,
+# latest wins. A reader that fell behind finds only the newest command waiting, never a queue
+# of stale ones. RELIABLE, so that a RELIABLE writer (the controller, SAMPLE_QOS) matches it
+# and a lost packet of the newest command is repaired.
+LATEST_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # Latched state (ground_truth/parameters, estimator/ready). TRANSIENT_LOCAL depth 1 hands the
 # state in effect to a subscriber that joins late (a recorder, a review tool); it must ask
 # for TRANSIENT_LOCAL as well to get it.

@@ -25,6 +25,9 @@
     lockstep:
       wait_for_subscribers: 1
       resend_period: 0.5  # s
+    realtime:                  # off the path of the loop in real time (lock-step: every sample)
+      ground_truth_decimation: 10  # samples between ground_truth messages; 0 = none
+      clock_decimation: 10         # samples between /clock messages; 0 = none
     plant:                     # departures from the paper's model; these values turn them off
       electrical_lag: 0.0      # s, L/R of the lag from voltage to torque
       command_delay: 0         # samples by which each command is applied late

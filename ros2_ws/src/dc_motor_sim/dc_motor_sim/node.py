@@ -18,11 +18,12 @@ import collections
 import math
 import sys
 import time
-from typing import Any, Counter, Deque, List, Optional, Sequence
+from typing import Any, Counter, Deque, List, Optional, Sequence, Tuple
 
 from dc_motor_common.ros_common import (
-    CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, parameter_descriptor,
-    publish_status, quiet_publisher, SAMPLE_QOS, time_msg, with_new_problems)
+    CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, LATEST_QOS, new_problems, NS_PER_S,
+    parameter_descriptor, publish_status, quiet_publisher, SAMPLE_QOS, time_msg,
+    with_new_problems)
 from dc_motor_common.ros_main import run_node
 from dc_motor_sim.motor import DCMotor, Encoder
 from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, SimSettings
@@ -70,28 +71,47 @@ def _histogram_percentile(histogram: Counter[int], total: int, fraction: float) 
 
 
 class _Counters:
-    """Counts of command events since the start, published on /diagnostics."""
+    """Counts of command events since the start, published on /diagnostics.
+
+    A command answers the sample whose stamp it carries. In real time sample k is current
+    from its tick until the tick of k + 1, its deadline (start + (k + 1) sample_time). The
+    command of the current sample is applied: in time before the deadline, late after it
+    (the simulator's own tick is late then). A command of an older sample is stale: it is
+    counted and dropped, never applied. In lock-step the answer of the current sample steps
+    the motor and an answer to an older one is stale.
+    """
 
     def __init__(self) -> None:
         self.commands_received = 0
         self.commands_rejected_nonfinite = 0
         self.commands_clamped = 0
-        self.commands_stale = 0
+        # Real time: first commands of their sample that came before its deadline.
+        self.commands_in_time = 0
+        # Real time: commands of the current sample that came after its deadline (applied).
         self.late_commands = 0
-        self.missed_deadlines = 0
+        # Commands of a sample older than the current one (dropped).
+        self.commands_stale = 0
+        # Commands whose stamp is no published sample: off the sample grid, ahead of the
+        # current sample, or before sample 0 (dropped).
+        self.commands_unmatched = 0
+        # Real time: samples whose deadline passed, from the first answered sample on, and
+        # those of them without a command in time.
+        self.deadlines = 0
+        self.deadline_misses = 0
+        # Real time: samples the simulator itself stepped more than one period late.
+        self.missed_ticks = 0
         self.command_timeouts = 0
         self.resends = 0
-        # Real time: samples whose first command came before the sample's deadline (the
-        # tick of the next sample); the others had theirs late or never.
-        self.answered_in_time = 0
 
     def problems(self) -> dict[str, int]:
         """Counters whose increase deserves a warning."""
         return {
             'commands_rejected_nonfinite': self.commands_rejected_nonfinite,
             'commands_stale': self.commands_stale,
+            'commands_unmatched': self.commands_unmatched,
             'late_commands': self.late_commands,
-            'missed_deadlines': self.missed_deadlines,
+            'deadline_misses': self.deadline_misses,
+            'missed_ticks': self.missed_ticks,
             'command_timeouts': self.command_timeouts,
             'resends': self.resends,
         }
@@ -159,7 +179,9 @@ class MotorSimNode(Node):
         self._answered = [-1] * _PUBLISH_TIME_RING
         self._latest_step_ns = 0  # monotonic time [ns] of the latest sample's publish
         self._first_answered: Optional[int] = None  # k of the first sample with a command
-        self._sample_messages: List[object] = []
+        self._in_time_sample = -1  # k of the latest sample whose command came in time
+        self._sample_messages: Tuple[JointState, JointState, Optional[JointState],
+                                     Optional[ClockMsg]] = (JointState(), JointState(), None, None)
         self._counters = _Counters()
         self._reported_problems = self._counters.problems()
         self._logged_rejection = False
@@ -180,8 +202,11 @@ class MotorSimNode(Node):
             JointState, 'ground_truth/parameters', LATCHED_QOS, event_callbacks=quiet_publisher())
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
+        # Real time: only the latest command may wait (latest wins), so that no backlog of
+        # stale commands can form; lock-step needs every answer.
         self._command_subscription = self.create_subscription(
-            JointState, 'voltage_command', self._on_voltage_command, SAMPLE_QOS)
+            JointState, 'voltage_command', self._on_voltage_command,
+            SAMPLE_QOS if self._lockstep else LATEST_QOS)
 
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -257,34 +282,53 @@ class MotorSimNode(Node):
     # Commands ---------------------------------------------------------------------------
 
     def _on_voltage_command(self, msg: JointState) -> None:
-        """Store or act on a command; in lock-step the answer of sample k steps the motor."""
-        now_ns = time.monotonic_ns()
+        self.receive_command(msg, time.monotonic_ns())
+
+    def receive_command(self, msg: JointState, now_ns: int) -> None:
+        """Act on the command of the current sample; count and drop any other.
+
+        Parameters
+        ----------
+        msg : sensor_msgs.msg.JointState
+            ``effort[0]`` the command [V], ``header.stamp`` the sample it answers.
+        now_ns : int
+            Monotonic wall time of its arrival [ns].
+
+        Notes
+        -----
+        In lock-step the answer of sample k steps the motor. In real time the command of the
+        current sample is held from now on; a command of an older sample is stale: counted
+        and dropped, never applied (``_Counters`` says what counts as in time and late).
+        """
         counters = self._counters
         counters.commands_received += 1
         if self._finished:
             return
         stamp_ns = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         answered, remainder = divmod(stamp_ns, self._period_ns)
-        if not self._started or remainder or answered > self._sample or (
-                self._lockstep and answered != self._sample):
-            counters.commands_stale += 1
+        if not self._started or remainder or answered > self._sample:
+            counters.commands_unmatched += 1
             return
         slot = answered % _PUBLISH_TIME_RING
         first = self._answered[slot] != answered
-        if self._sample - answered < _PUBLISH_TIME_RING:
+        if first and self._sample - answered < _PUBLISH_TIME_RING:
+            # The first command of each sample, stale or not, is the loop's latency.
             self._record_latency(now_ns - self._publish_ns[slot])
             self._answered[slot] = answered
             if self._first_answered is None:
                 self._first_answered = answered
+        if answered < self._sample:
+            counters.commands_stale += 1
+            return
         voltage, valid = self._command_voltage(msg.effort)
         if self._lockstep:
             self._advance(voltage)
             return
-        due_ns = self._start_ns + (answered + 1) * self._period_ns
-        if now_ns > due_ns:
+        if now_ns > self._start_ns + (answered + 1) * self._period_ns:
             counters.late_commands += 1
         elif first:
-            counters.answered_in_time += 1
+            counters.commands_in_time += 1
+            self._in_time_sample = answered
         if valid:
             self._last_command_ns = now_ns
             self._timed_out = False
@@ -333,24 +377,43 @@ class MotorSimNode(Node):
             self._finish()
 
     def _publish_sample(self) -> None:
-        """Publish sample k: applied_voltage, encoder, then ground_truth and /clock."""
-        stamp = time_msg(self._sample * self._period_ns)
+        """Publish sample k: applied_voltage, encoder, then ground_truth and /clock.
+
+        In real time ground_truth and /clock carry every ``realtime.*_decimation``-th sample
+        and the last one (none for 0): they are for review and tools, and every publish costs
+        the loop's process time before the next sample (0.05-0.2 ms per subscriber in another
+        process here).
+        """
+        k = self._sample
+        stamp = time_msg(k * self._period_ns)
         joint = [self._settings.joint_name]
         applied = JointState(name=joint, effort=[self._applied_voltage])
         applied.header.stamp = stamp
-        truth = JointState(
-            name=joint, position=[self._motor.position], velocity=[self._motor.velocity],
-            effort=[self._applied_voltage])
-        truth.header.stamp = stamp
-        reading = self._encoder.measure(self._motor.position,
-                                        self._sample * self._period_ns / NS_PER_S)
+        reading = self._encoder.measure(self._motor.position, k * self._period_ns / NS_PER_S)
         encoder = JointState(name=joint, position=[reading])
         encoder.header.stamp = stamp
-        self._sample_messages = [applied, truth, ClockMsg(clock=stamp), encoder]
+        truth: Optional[JointState] = None
+        clock: Optional[ClockMsg] = None
+        if self._due(k, self._settings.ground_truth_decimation):
+            truth = JointState(
+                name=joint, position=[self._motor.position], velocity=[self._motor.velocity],
+                effort=[self._applied_voltage])
+            truth.header.stamp = stamp
+        if self._clock_publisher is not None and self._due(k, self._settings.clock_decimation):
+            clock = ClockMsg(clock=stamp)
+        self._sample_messages = (applied, encoder, truth, clock)
         now_ns = time.monotonic_ns()
-        self._publish_ns[self._sample % _PUBLISH_TIME_RING] = now_ns
+        self._publish_ns[k % _PUBLISH_TIME_RING] = now_ns
         self._latest_step_ns = now_ns
         self._publish_cached_sample(now_ns)
+
+    def _due(self, k: int, decimation: int) -> bool:
+        """Tell whether sample k goes out on a decimated topic (always in lock-step)."""
+        if self._lockstep:
+            return True
+        if decimation == 0:
+            return False
+        return k % decimation == 0 or k == self._final_sample
 
     def _publish_cached_sample(self, now_ns: int) -> None:
         """(Re)publish the messages of the current sample, unchanged.
@@ -359,11 +422,12 @@ class MotorSimNode(Node):
         answer waits for, go first; the review-only ground truth and the clock after them
         (each publish to a subscriber of another process costs 0.05-0.2 ms here).
         """
-        applied, truth, clock, encoder = self._sample_messages
+        applied, encoder, truth, clock = self._sample_messages
         self._applied_publisher.publish(applied)
         self._encoder_publisher.publish(encoder)
-        self._truth_publisher.publish(truth)
-        if self._clock_publisher is not None:
+        if truth is not None:
+            self._truth_publisher.publish(truth)
+        if clock is not None and self._clock_publisher is not None:
             self._clock_publisher.publish(clock)
         self._last_publish_ns = now_ns
 
@@ -439,8 +503,13 @@ class MotorSimNode(Node):
             due = min(due, self._final_sample)
         if due <= self._sample:
             return
-        self._counters.missed_deadlines += due - self._sample - 1
+        counters = self._counters
+        counters.missed_ticks += due - self._sample - 1
         while self._sample < due and not self._finished:
+            if self._first_answered is not None:
+                counters.deadlines += 1
+                if self._in_time_sample != self._sample:
+                    counters.deadline_misses += 1
             # The step to k + 1 belongs to the deadline of sample k + 1, however late it runs.
             self._check_command_timeout(self._start_ns + (self._sample + 1) * self._period_ns)
             self._advance(self._held_voltage)
@@ -486,9 +555,13 @@ class MotorSimNode(Node):
 
         ``latency_*``: sample-to-command latency over the window since the previous report;
         ``run_latency_*``: over the whole run (10 us bins; p99 is the upper edge of its bin).
-        ``answered_in_time`` (real time): samples whose command came before the next sample
-        was due, counted from ``first_answered_sample`` on; ``loop_wall_time``: monotonic
-        seconds from sample 0 to the latest sample (``sample / loop_wall_time`` is the rate).
+        The latency is that of the first command of each sample, stale ones included.
+        Real time (see ``_Counters``): ``commands_in_time``, ``late_commands`` (applied),
+        ``commands_stale`` (dropped), ``deadlines`` (samples whose deadline passed, from
+        ``first_answered_sample`` on) and ``deadline_misses`` (those without a command in
+        time), ``missed_ticks`` (samples the simulator stepped more than a period late);
+        ``loop_wall_time``: monotonic seconds from sample 0 to the latest sample
+        (``sample / loop_wall_time`` is the rate).
         """
         counters = self._counters
         settings = self._settings
@@ -543,12 +616,15 @@ class MotorSimNode(Node):
             'commands_received': str(counters.commands_received),
             'commands_rejected_nonfinite': str(counters.commands_rejected_nonfinite),
             'commands_clamped': str(counters.commands_clamped),
-            'commands_stale': str(counters.commands_stale),
+            'commands_in_time': str(counters.commands_in_time),
             'late_commands': str(counters.late_commands),
-            'missed_deadlines': str(counters.missed_deadlines),
+            'commands_stale': str(counters.commands_stale),
+            'commands_unmatched': str(counters.commands_unmatched),
+            'deadlines': str(counters.deadlines),
+            'deadline_misses': str(counters.deadline_misses),
+            'missed_ticks': str(counters.missed_ticks),
             'command_timeouts': str(counters.command_timeouts),
             'resends': str(counters.resends),
-            'answered_in_time': str(counters.answered_in_time),
             'first_answered_sample': str(
                 -1 if self._first_answered is None else self._first_answered),
             'loop_wall_time': repr(loop_wall_s),

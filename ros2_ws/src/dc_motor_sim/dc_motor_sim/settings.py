@@ -51,6 +51,8 @@ _SCALAR_FIELDS = {
     'publish_clock': 'publish_clock',
     'lockstep.wait_for_subscribers': 'wait_for_subscribers',
     'lockstep.resend_period': 'resend_period',
+    'realtime.ground_truth_decimation': 'ground_truth_decimation',
+    'realtime.clock_decimation': 'clock_decimation',
     'fault.reversed_wiring': 'reversed_wiring',
 }
 # Relative tolerance [dimensionless] under which duration / sample_time counts as an integer,
@@ -129,6 +131,14 @@ class SimSettings:
     resend_period : float
         Lock-step: wall time without the answering command after which the current sample is
         published again [s], > 0 (ROS parameter ``lockstep.resend_period``).
+    ground_truth_decimation : int
+        Real time: ``ground_truth`` carries every this many-th sample and the last one
+        [samples], >= 0; 0 publishes none (ROS parameter
+        ``realtime.ground_truth_decimation``). Lock-step publishes every sample.
+    clock_decimation : int
+        Real time: ``/clock`` carries every this many-th sample time and the last one
+        [samples], >= 0; 0 publishes none (ROS parameter ``realtime.clock_decimation``).
+        Lock-step publishes every sample time.
     reversed_wiring : bool
         Fault: the motor is wired the other way round, so the plant runs with -A (ROS
         parameter ``fault.reversed_wiring``); ``plant_motor`` is what it runs.
@@ -158,6 +168,8 @@ class SimSettings:
     publish_clock: bool = True
     wait_for_subscribers: int = 1
     resend_period: float = 0.5
+    ground_truth_decimation: int = 10
+    clock_decimation: int = 10
     reversed_wiring: bool = False
 
     def __post_init__(self) -> None:
@@ -191,6 +203,11 @@ class SimSettings:
                 f'lockstep.wait_for_subscribers = {self.wait_for_subscribers!r} is out of '
                 'range: must be an integer >= 0 [subscriptions]')
         _finite('lockstep.resend_period', self.resend_period, 0.0, True, 's')
+        for name, value in (('realtime.ground_truth_decimation', self.ground_truth_decimation),
+                            ('realtime.clock_decimation', self.clock_decimation)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f'{name} = {value!r} is out of range: must be an integer '
+                                 '>= 0 [samples]')
 
     @property
     def plant_motor(self) -> MotorParameters:
@@ -358,6 +375,13 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec('lockstep.resend_period', 'Lock-step: wall time without the answering '
                   'command after which the current sample is published again [s].',
                   0.0, _INF, constraints='> 0'),
+    ParameterSpec('realtime.ground_truth_decimation', 'Real time: ground_truth carries every '
+                  'this many-th sample and the last one [samples]; 0 = none. It is for review '
+                  'only, off the path of the loop. Lock-step publishes every sample.',
+                  0, 1_000_000),
+    ParameterSpec('realtime.clock_decimation', 'Real time: /clock carries every this many-th '
+                  'sample time and the last one [samples]; 0 = none. Lock-step publishes '
+                  'every sample time.', 0, 1_000_000),
     ParameterSpec('plant.electrical_lag', 'Off-model plant: time constant L/R of the '
                   'first-order lag from voltage to torque [s]; 0 = none (the model of the paper). '
                   'Typical DC motors: 5e-5 to 1e-3.', 0.0, 1.0),

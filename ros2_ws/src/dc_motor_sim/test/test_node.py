@@ -336,7 +336,8 @@ def test_lockstep_run_matches_pure_core(run_sim) -> None:
     assert float(diagnostics['sim_time']) == 0.05
     assert diagnostics['commands_received'] == '50'
     for key in ('commands_rejected_nonfinite', 'commands_clamped', 'commands_stale',
-                'late_commands', 'missed_deadlines', 'resends'):
+                'commands_unmatched', 'late_commands', 'deadline_misses', 'missed_ticks',
+                'resends'):
         assert diagnostics[key] == '0', key
     assert float(diagnostics['latency_max_ms']) >= float(diagnostics['latency_median_ms']) > 0
     assert float(diagnostics['A']) == 61.13
@@ -384,7 +385,7 @@ def test_stale_commands_are_counted_and_ignored(run_sim) -> None:
     sim, commander = run_sim(RUN, on_sample=send_stale_too)
     assert_matches_core(commander, SimSettings.from_parameters(RUN))
     diagnostics = final_diagnostics(commander)
-    assert diagnostics['commands_stale'] == '4'
+    assert (diagnostics['commands_stale'], diagnostics['commands_unmatched']) == ('2', '2')
     assert diagnostics['commands_received'] == '54'
 
 
@@ -503,18 +504,22 @@ def test_parameter_descriptors(ros_context, add_node) -> None:
 
 def test_realtime_holds_the_command_then_drops_to_zero_after_the_timeout(
         ros_context, add_node, spin_until) -> None:
-    values = {'mode': 'realtime', 'command_timeout': 0.05}
+    # 100 Hz: one executor spins the simulator and the commander here, and an answer that
+    # comes after the simulator stepped on is stale and never applied.
+    values = {'mode': 'realtime', 'command_timeout': 0.05, 'sample_time': 0.01}
     sim = add_node(MotorSimNode(context=ros_context, namespace='/rt',
                                 parameter_overrides=overrides(values)))
-    # Answers the first encoder sample that reaches it with 3 V, then falls silent.
-    commander = add_node(Commander(lambda k: [3.0], 1_000_000, answer_limit=1,
-                                   context=ros_context, namespace='/rt'))
+    # Answers every encoder sample with 3 V until 3 V is applied, then falls silent.
+    commander = add_node(Commander(lambda k: [3.0], 10_000_000, context=ros_context,
+                                   namespace='/rt'))
     voltages: List[float] = []
     held_then_dropped = Future()
     timeout_reported = Future()
 
     def watch_applied(msg: JointState) -> None:
         voltages.append(msg.effort[0])
+        if msg.effort[0] == 3.0 and commander.answer_limit is None:
+            commander.answer_limit = len(commander.answered)
         if 3.0 in voltages and voltages[-1] == 0.0 and not held_then_dropped.done():
             held_then_dropped.set_result(True)
 
@@ -537,13 +542,15 @@ def test_realtime_holds_the_command_then_drops_to_zero_after_the_timeout(
     status, report = timeout_reported.result()
     assert status.level == b'\x02'  # ERROR while no controller answers
     assert status.message.startswith('no voltage_command')
-    assert (report['mode'], report['commands_received']) == ('realtime', '1')
+    assert (report['mode'], report['commands_received']) == (
+        'realtime', str(len(commander.answered)))
     assert report['applied_voltage'] == '0.0'
 
 
 def test_realtime_tick_steps_missed_samples_and_counts_them(
         ros_context, add_node, wait_until, spin_until) -> None:
-    values = {'mode': 'realtime', 'duration': 0.01}
+    values = {'mode': 'realtime', 'duration': 0.01, 'realtime.ground_truth_decimation': 1,
+              'realtime.clock_decimation': 1}
     # Not spun: its own timer never fires, the test drives it with synthetic times [ns].
     sim = add_node(MotorSimNode(context=ros_context, namespace='/tick',
                                 parameter_overrides=overrides(values)), spin=False)
@@ -561,5 +568,64 @@ def test_realtime_tick_steps_missed_samples_and_counts_them(
     spin_until(commander.done, 'the final sample and the final diagnostics')
     assert_matches_core(commander, SimSettings.from_parameters(values))
     diagnostics = final_diagnostics(commander)
-    assert diagnostics['missed_deadlines'] == '7'
+    assert diagnostics['missed_ticks'] == '7'
     assert diagnostics['sample'] == '10'
+
+
+def command(k: int, voltage: float, offset_ns: int = 0) -> JointState:
+    """Return the command of sample k at 1 kHz [V], its stamp ``offset_ns`` off t_k."""
+    msg = JointState(name=['motor'], effort=[voltage])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
+        k * 1_000_000 + offset_ns, 1_000_000_000)
+    return msg
+
+
+def test_realtime_applies_the_current_command_and_drops_stale_ones(
+        ros_context, add_node, wait_until, spin_until) -> None:
+    values = {'mode': 'realtime', 'duration': 0.01}
+    # Not spun: the test drives ticks and command arrivals with synthetic times [ns].
+    sim = add_node(MotorSimNode(context=ros_context, namespace='/stale',
+                                parameter_overrides=overrides(values)), spin=False)
+    commander = add_node(Commander(lambda k: [], 1_000_000, answer_limit=0,
+                                   context=ros_context, namespace='/stale'))
+    commander.start(sim.get_fully_qualified_name(), 10)
+    wait_until(lambda: all(publisher_of(sim, topic).get_subscription_count() > 0
+                           for topic in RECORDED + ('encoder',)), 'the recorders to match')
+    start = 10**12
+    ms = 1_000_000
+    sim.realtime_tick(start)  # sample 0
+    sim.receive_command(command(0, 2.0), start + ms // 5)  # in time
+    sim.realtime_tick(start + ms)  # sample 1: no command for it
+    sim.realtime_tick(start + 2 * ms)  # sample 2
+    sim.receive_command(command(1, 9.0), start + 2 * ms + 1)  # stale: sample 2 is current
+    sim.receive_command(command(2, -3.0), start + 3 * ms + ms // 2)  # late: applied
+    sim.receive_command(command(5, 7.0), start + 3 * ms + ms // 2)  # not published yet
+    sim.receive_command(command(2, 7.0, offset_ns=1), start + 3 * ms + ms // 2)  # off grid
+    sim.realtime_tick(start + 4 * ms)  # samples 3 and 4: one tick missed
+    sim.realtime_tick(start + 10 * ms)  # samples 5..10: five more
+    spin_until(commander.done, 'the final sample and the final diagnostics')
+    applied = [sample[4][0] for sample in commander.unique(commander.applied)]
+    assert applied == [0.0, 2.0, 2.0] + [-3.0] * 8  # 9 V (stale) and 7 V never applied
+    diagnostics = final_diagnostics(commander)
+    expected = {
+        'commands_received': '5', 'commands_in_time': '1', 'late_commands': '1',
+        'commands_stale': '1', 'commands_unmatched': '2',
+        # Deadlines of samples 0..9 (first answered: 0); only sample 0's command was in time.
+        'deadlines': '10', 'deadline_misses': '9', 'missed_ticks': '6',
+        'first_answered_sample': '0', 'command_timeouts': '0'}
+    assert {key: diagnostics[key] for key in expected} == expected
+    assert diagnostics['level'] == '1'  # warns about the stale, late and missed ones
+    # Off the loop's path in real time (the defaults): every 10th sample and the last one.
+    assert [sample[0] for sample in commander.truth] == [0, 10 * ms]
+    # /clock is KEEP_LAST 1 and the ticks came before any spin: the latest is what is left.
+    assert set(commander.clock) <= {0, 10 * ms} and commander.clock[-1] == 10 * ms
+
+
+@pytest.mark.parametrize(('mode', 'depth'), [('lockstep', SAMPLE_QOS.depth), ('realtime', 1)])
+def test_command_queue_depth(ros_context, add_node, mode: str, depth: int) -> None:
+    sim = add_node(MotorSimNode(context=ros_context, parameter_overrides=overrides(
+        {'mode': mode})), spin=False)
+    subscription = next(s for s in sim.subscriptions
+                        if s.topic_name == sim.resolve_topic_name('voltage_command'))
+    assert subscription.qos_profile.depth == depth
+    assert subscription.qos_profile.reliability == SAMPLE_QOS.reliability
