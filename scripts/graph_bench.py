@@ -538,8 +538,8 @@ def _loop_figures(reports: List[Dict[str, Any]], marks: List[Tuple[float, float]
     if _number(start, 'sample') in sample_cpu and final in sample_cpu and samples > 0:
         cpu_ms = (sample_cpu[final] - sample_cpu[_number(start, 'sample')]) / samples * 1e3
     first = _number(end, 'first_answered_sample')
-    deadlines = final - first if first >= 0 else math.nan
-    in_time = _number(end, 'answered_in_time')
+    deadlines = _number(end, 'deadlines') if first >= 0 else math.nan
+    in_time = deadlines - _number(end, 'deadline_misses')
     return {
         'done': True, 'samples': samples, 'wall_s': wall,
         'rate_hz': samples / wall if wall > 0 else math.nan,
@@ -551,7 +551,8 @@ def _loop_figures(reports: List[Dict[str, Any]], marks: List[Tuple[float, float]
         'first_answered_sample': first, 'deadlines': deadlines, 'answered_in_time': in_time,
         'missed_fraction': 1.0 - in_time / deadlines if deadlines and deadlines > 0 else math.nan,
         'late_commands': _number(end, 'late_commands'),
-        'sim_missed_ticks': _number(end, 'missed_deadlines'),
+        'sim_missed_ticks': _number(end, 'missed_ticks'),
+        'stale_commands': _number(end, 'commands_stale'),
         'command_timeouts': _number(end, 'command_timeouts'),
         'windows': [{key: r.get(key) for key in (
             'sample', 'latency_median_ms', 'latency_p99_ms', 'latency_max_ms')}
