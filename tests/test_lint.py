@@ -25,6 +25,7 @@ TYPED_CORES = [
           'output_error', '__init__')),
         ('adaptive_pd', ('control', 'reference', 'settings', '__init__')),
         ('dc_motor_sim', ('motor', 'settings', '__init__')),
+        ('dc_motor_common', ('parameters',)),
     )
     for module in modules
 ]

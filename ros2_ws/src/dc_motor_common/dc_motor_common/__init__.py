@@ -3,7 +3,11 @@
 - :mod:`dc_motor_common.ros_common`: the QoS profiles every node agrees on, stamp
   conversions, quiet publishers, parameter descriptors and the ``/diagnostics`` status;
 - :mod:`dc_motor_common.ros_main`: ``run_node``, the ``main()`` of every node executable;
-- :mod:`dc_motor_common.parameter_files`: ROS parameter files read as rcl reads them.
+- :mod:`dc_motor_common.parameter_files`: ROS parameter files read as rcl reads them;
+- :mod:`dc_motor_common.parameters`: the ROS parameters declared on the fields of the settings
+  dataclasses (unit, range, read-only, description), without rclpy;
+- :mod:`dc_motor_common.ros_parameters`: their descriptors, declaration on a node and
+  validation of a change at run time.
 
 The package root imports nothing, so that a pure tool can use one module without rclpy.
 """
