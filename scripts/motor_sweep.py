@@ -35,7 +35,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from adaptive_pd import AdaptivePD
 from algebraic_estimator import AlgebraicEstimator
-from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
+from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters, PlantOptions
 import numpy as np
 
 H = 1e-3
@@ -49,29 +49,37 @@ def closed_loop(duration: float, noise: float = 0.0, seed: int = 0,
                 params: MotorParameters = MotorParameters(), a: float = 10.0,
                 chatter_samples: int = 3,
                 estimator_settings: Optional[Dict[str, object]] = None,
-                counts_per_revolution: int = 0) -> Dict[str, object]:
+                counts_per_revolution: int = 0,
+                options: PlantOptions = PlantOptions(),
+                encoder_frozen_from: float = math.inf) -> Dict[str, object]:
     """Run motor, estimator and controller as the lock-step graph does, for ``duration`` s.
 
     The controller's voltage is held over the next sample period, and the estimator is told
-    the voltage that was applied over the interval that ends at each sample. Returns ``log``
-    (arrays ``t``, ``voltage``, ``error`` = reference - true position, ``switched``,
-    ``velocity_error`` = estimated - true velocity), ``at_switch`` ((t, estimate) at the
-    first switch, or None), ``controller`` and ``estimate`` (the last one).
+    the voltage that was applied over the interval that ends at each sample (the command, as
+    the amplifier reports it: with ``options.command_delay`` the motor feels it later).
+    ``options`` makes the plant depart from the paper's model, ``encoder_frozen_from`` [s]
+    freezes the encoder (a fault). Returns ``log`` (arrays ``t``, ``voltage``, ``error`` =
+    reference - true position, ``switched``, ``velocity_error`` = estimated - true velocity,
+    and what the estimator published: ``A``, ``B``, ``mu``, ``A_std``, ``B_std``, ``ready``,
+    ``status``), ``at_switch`` ((t, estimate) at the first switch, or None), ``controller``
+    and ``estimate`` (the last one).
     """
-    motor = DCMotor(params)
+    motor = DCMotor(params, options=options)
     encoder = Encoder(EncoderParameters(noise_std=noise, seed=seed,
-                                        counts_per_revolution=counts_per_revolution))
+                                        counts_per_revolution=counts_per_revolution,
+                                        frozen_from=encoder_frozen_from))
     estimator = AlgebraicEstimator(sample_time=H, **(estimator_settings or {}))
     controller = AdaptivePD(a=a, A0=1.0, B0=1.0, position_source=position_source,
                             chatter_samples=chatter_samples)
     applied = 0.0
-    log: Dict[str, List[float]] = {
-        key: [] for key in ('t', 'voltage', 'error', 'switched', 'velocity_error')}
+    log: Dict[str, List[object]] = {
+        key: [] for key in ('t', 'voltage', 'error', 'switched', 'velocity_error', 'A', 'B',
+                            'mu', 'A_std', 'B_std', 'ready', 'status')}
     at_switch = None
     estimate = None
     for k in range(int(round(duration / H)) + 1):
         t = k * H
-        measured = encoder.measure(motor.position)
+        measured = encoder.measure(motor.position, t)
         estimate = estimator.update(t, measured, applied)
         voltage = controller.update(t, measured, estimate)
         state = controller.state
@@ -84,6 +92,8 @@ def closed_loop(duration: float, noise: float = 0.0, seed: int = 0,
         log['error'].append(state.reference_position - motor.position)
         log['switched'].append(float(state.switched))
         log['velocity_error'].append(estimate.velocity - motor.velocity)
+        for key in ('A', 'B', 'mu', 'A_std', 'B_std', 'ready', 'status'):
+            log[key].append(getattr(estimate, key))
         applied = motor.step(voltage, H)
     arrays = {key: np.array(val) for key, val in log.items()}
     return {'log': arrays, 'at_switch': at_switch, 'controller': controller,
