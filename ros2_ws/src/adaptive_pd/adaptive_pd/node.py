@@ -7,13 +7,15 @@ waiting samples give up on their estimate; a test can call it with a synthetic w
 
 Topics (relative names; units rad, rad/s, V, s; every stamp is the sample time t_k):
 
-- subscribes ``encoder`` (JointState, position[0] in rad) and ``estimator/estimate``
+- subscribes ``encoder`` (JointState, the position of the joint ``joint_name`` in rad,
+  selected by name among several joints in any order) and ``estimator/estimate``
   (JointState named channels A, B, mu, velocity, acceleration, ready, ... in position[]); the
   relative name meets the estimator's private ``~/estimate`` in the same namespace;
-- publishes ``voltage_command`` (JointState name=[joint_name], effort=[V], exactly one per
-  encoder stamp, stamped with it), ``~/state`` (JointState named channels, see
-  ``STATE_CHANNELS``), ``~/events`` (std_msgs/String, latched history of the mode changes)
-  and ``/diagnostics`` (1 Hz wall time).
+- publishes ``voltage_command`` (exactly one per encoder stamp: by ``command_type`` a
+  JointState name=[joint_name], effort=[V], stamped with the sample it answers, or a
+  Float64MultiArray data=[V] for a ros2_control forward_command_controller), ``~/state``
+  (JointState named channels, see ``STATE_CHANNELS``), ``~/events`` (std_msgs/String,
+  latched history of the mode changes) and ``/diagnostics`` (1 Hz wall time).
 
 Pairing. Encoder sample k is answered with the estimate stamped t_k: at once if it is already
 here, else when it arrives. If it has not come within ``estimate_timeout`` wall seconds the
@@ -22,7 +24,8 @@ sample is answered without it: the law falls back to the initial gains, no compe
 cannot use (no position, a non-finite one, or one beyond ``max_abs_position``) is answered at
 once with the held command, so that a lock-step simulator never stalls; the mode is left
 alone. A repeated encoder sample (a lock-step resend) is answered again with the very same
-command, never recomputed.
+command, never recomputed. An encoder message that does not name the joint (another
+joint's broadcaster on the same topic) is not answered: it is counted as ``missing_joint``.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, OrderedDict, Tuple
 
+from dc_motor_common.joint_io import command_message, command_type, joint_index, joint_value
 from dc_motor_common.ros_common import (
     DIAGNOSTICS_QOS, EVENTS_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
     quiet_publisher, SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
@@ -172,6 +176,7 @@ class _Counters:
         self.rejected_non_finite = 0
         self.rejected_malformed = 0
         self.position_out_of_range = 0
+        self.missing_joint = 0
         self.duplicates = 0
         self.out_of_order = 0
         self.time_reversals = 0
@@ -240,7 +245,8 @@ class ControllerNode(Node):
         self._last_answer_timed_out = False
 
         self._command_publisher = self.create_publisher(
-            JointState, 'voltage_command', SAMPLE_QOS, event_callbacks=quiet_publisher())
+            command_type(self._settings.command_type), 'voltage_command', SAMPLE_QOS,
+            event_callbacks=quiet_publisher())
         self._state_publisher = self.create_publisher(
             JointState, '~/state', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._events_publisher = self.create_publisher(
@@ -323,8 +329,15 @@ class ControllerNode(Node):
     def _on_encoder(self, msg: JointState) -> None:
         """Store an encoder sample, or answer it at once if it can be answered now."""
         counters = self._counters
-        counters.samples += 1
         stamp = stamp_to_ns(msg.header.stamp)
+        index = joint_index(msg.name, self._settings.joint_name)
+        if index is None:
+            counters.missing_joint += 1
+            self._log_once('missing_joint', (
+                f'encoder message at {stamp_text(stamp)} s has no joint '
+                f'{self._settings.joint_name!r} (joints {list(msg.name)}): not answered'))
+            return
+        counters.samples += 1
         newest = self._newest_encoder_ns
         threshold_ns = round(self._settings.time_restart_threshold * NS_PER_S)
         if newest is not None and stamp <= newest - threshold_ns:
@@ -354,13 +367,14 @@ class ControllerNode(Node):
             del self._estimates[old]
             counters.unmatched_estimates += 1
 
-        if len(msg.position) == 0:
+        position_or_none = joint_value(msg.position, index)
+        if position_or_none is None:
             counters.rejected_malformed += 1
             self._log_once('malformed', f'encoder sample at {stamp_text(stamp)} s has no '
                            'position: answered with the held command')
             self._compute(stamp, math.nan, None, used_estimate=False)
             return
-        position = float(msg.position[0])
+        position = position_or_none
         if not math.isfinite(position):
             counters.rejected_non_finite += 1
             self._log_once('non_finite', f'encoder sample at {stamp_text(stamp)} s has '
@@ -499,9 +513,9 @@ class ControllerNode(Node):
     # Output -----------------------------------------------------------------------------
 
     def _publish_command(self, stamp: int, voltage: float) -> None:
-        msg = JointState(name=[self._settings.joint_name], effort=[voltage])
-        msg.header.stamp = time_msg(stamp)
-        self._command_publisher.publish(msg)
+        settings = self._settings
+        self._command_publisher.publish(
+            command_message(settings.command_type, settings.joint_name, stamp, voltage))
         self._counters.commands += 1
 
     def _publish_state(self, stamp: int, state: ControllerState, used_estimate: bool) -> None:

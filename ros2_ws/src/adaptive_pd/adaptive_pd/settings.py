@@ -37,7 +37,10 @@ _SCALAR_FIELDS = {
     'time_restart_threshold': 'time_restart_threshold',
     'max_abs_position': 'max_abs_position',
     'joint_name': 'joint_name',
+    'command_type': 'command_type',
 }
+#: Message types of voltage_command (dc_motor_common.joint_io.COMMAND_TYPES).
+COMMAND_TYPES = ('JointState', 'Float64MultiArray')
 # Largest max_abs_position [rad]: beyond it kp * position could overflow.
 _MAX_POSITION_LIMIT = 1e100
 
@@ -78,7 +81,12 @@ class ControllerSettings:
         answered at once with the held command, like a non-finite one, and counted [rad], in
         (0, 1e100]. The default, 1e9 rad, is far beyond any run.
     joint_name : str
-        Joint name of every voltage_command; not empty.
+        The joint whose position is read from the encoder's JointState (selected by name
+        among several joints) and named in every JointState voltage_command; not empty.
+    command_type : str
+        Message type of voltage_command, one of ``COMMAND_TYPES``: ``'JointState'``
+        (``effort = [V]``, stamped with the sample it answers) or ``'Float64MultiArray'``
+        (``data = [V]``, no stamp: what a ros2_control forward_command_controller takes).
 
     Raises
     ------
@@ -93,6 +101,7 @@ class ControllerSettings:
     time_restart_threshold: float = 0.01
     max_abs_position: float = 1e9
     joint_name: str = 'motor'
+    command_type: str = 'JointState'
 
     def __post_init__(self) -> None:
         """Validate the fields (see the class docstring)."""
@@ -109,6 +118,9 @@ class ControllerSettings:
                 f'{_MAX_POSITION_LIMIT:g} [rad]')
         if not isinstance(self.joint_name, str) or not self.joint_name:
             raise ValueError(f'joint_name = {self.joint_name!r} is invalid: must not be empty')
+        if self.command_type not in COMMAND_TYPES:
+            raise ValueError(f'command_type = {self.command_type!r} is invalid: must be one '
+                             f'of {COMMAND_TYPES}')
 
     def make_controller(self) -> AdaptivePD:
         """Build a controller core in its initial state from these settings."""
@@ -297,6 +309,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = tuple(_law_spec(name) for name in _LAW_F
     ParameterSpec('max_abs_position', 'An encoder position larger than this in magnitude is '
                   'no position: answered with the held command, like a non-finite one [rad].',
                   0.0, _MAX_POSITION_LIMIT, constraints='> 0'),
-    ParameterSpec('joint_name', 'Joint name in every voltage_command.',
-                  constraints='not empty'),
+    ParameterSpec('joint_name', 'Joint whose position is read from the encoder JointState '
+                  '(selected by name among several joints), and named in every JointState '
+                  'voltage_command.', constraints='not empty'),
+    ParameterSpec('command_type', "Message type of voltage_command: 'JointState' (effort, "
+                  "stamped with the sample it answers) or 'Float64MultiArray' (data, no "
+                  'stamp), the command of a ros2_control forward_command_controller.',
+                  constraints="one of 'JointState', 'Float64MultiArray'"),
 )

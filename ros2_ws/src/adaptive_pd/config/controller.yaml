@@ -22,3 +22,4 @@
     estimate_timeout: 0.05        # s of wall time; may change at run time
     time_restart_threshold: 0.01  # s; an encoder stamp this much older restarts the controller
     joint_name: motor
+    command_type: JointState      # or Float64MultiArray for a forward_command_controller

@@ -1,13 +1,21 @@
 """ROS 2 node that runs the algebraic estimator on the motor's encoder and applied voltage.
 
 The node only adapts ``algebraic_estimator.estimator`` (the core) to topics: the callbacks
-store the two halves of a sample in a small buffer keyed by stamp, and
-``EstimatorNode.process`` is the one place that runs the core and publishes.
+convert a sample (and, in the two-topic form, store its halves in a small buffer keyed by
+stamp), and ``EstimatorNode.process_sample`` is the one place that runs the core and
+publishes.
 
 Topics (relative names; units rad, rad/s, rad/s^2, V, s; every stamp is the sample time t_k):
 
-- subscribes ``encoder`` (JointState, position[0] in rad) and ``applied_voltage``
-  (JointState, effort[0] in V, the voltage held over the interval that ends at the stamp);
+- subscribes ``encoder`` (JointState; the ``position`` of the joint ``joint_name`` in rad,
+  selected by name from a message of several joints in any order) and, by
+  ``voltage_source``, takes the voltage held over the interval that ends at the stamp from:
+  ``effort`` -- the ``effort`` of the joint in the same ``encoder`` message (one message per
+  sample, no pairing); ``applied_voltage`` -- the ``effort`` of the joint on the topic
+  ``applied_voltage`` with the same stamp (the two-topic form, paired by stamp);
+  ``command`` -- the controller's command that answered the previous sample, on
+  ``voltage_command`` (``command_type`` JointState: paired by stamp; Float64MultiArray: the
+  latest received), for a driver that reports no voltage;
 - publishes ``~/estimate`` (JointState named channels, see ``ESTIMATE_CHANNELS``, one message
   per accepted sample, stamped with it), ``~/ready`` (std_msgs/Bool, latched: False at start,
   then every change) and ``/diagnostics`` (1 Hz wall time);
@@ -18,7 +26,8 @@ Every value published is finite: an unknown predicted deviation is the core's
 as that too. Samples the core rejects (non-finite, duplicate, out-of-order) publish
 nothing; they are counted on /diagnostics and the first of each kind is logged. A finite
 position beyond ``max_abs_position`` is no position: it reaches the core as a missing one
-(bridged or rejected like NaN), so that it cannot overflow the identifier's sums.
+(bridged or rejected like NaN), so that it cannot overflow the identifier's sums. A message
+that does not name the joint is counted as ``missing_joint`` and dropped.
 """
 
 from __future__ import annotations
@@ -29,6 +38,8 @@ import math
 import sys
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
+from dc_motor_common.joint_io import (
+    command_type, COMMAND_TYPES, joint_index, JOINT_STATE, joint_value, read_command)
 from dc_motor_common.ros_common import (
     DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
     quiet_publisher, SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
@@ -46,7 +57,8 @@ from .estimator import AlgebraicEstimator, Estimate, EstimatorSettings, UNKNOWN_
 
 __all__ = [
     'DIAGNOSTICS_QOS', 'ESTIMATE_CHANNELS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD',
-    'EstimatorNode', 'NodeSettings', 'estimate_values', 'main', 'settings_parameters']
+    'VOLTAGE_SOURCES', 'EstimatorNode', 'NodeSettings', 'estimate_values', 'main',
+    'settings_parameters']
 
 
 #: Channels of ~/estimate, in order (name[i] labels position[i]); ready as 1.0 / 0.0.
@@ -62,6 +74,11 @@ _DIAGNOSTICS_PERIOD = 1.0  # s, wall
 # sums of positions, which overflow above about 1e154 rad.
 _MAX_POSITION_LIMIT = 1e100
 _INF = math.inf
+#: Where the voltage of a sample comes from (the ``voltage_source`` parameter).
+VOLTAGE_SOURCES = ('effort', 'applied_voltage', 'command')
+# Bound [entries] of the stamped commands kept for the samples that follow them (command
+# source): more than the depth of SAMPLE_QOS cannot be in flight.
+_MAX_COMMANDS = 100
 
 ParameterValue = Union[bool, int, float, str]
 
@@ -198,6 +215,18 @@ class NodeSettings:
         squares overflow (about 1e154 rad). A sample of 1e300 rad taken as a position
         overflows them (an exception where warnings are errors) and puts a velocity of 1e301
         rad/s in the state estimates for a whole state window.
+    joint_name : str
+        The joint whose position (and effort) the node reads from JointState messages of one
+        or several joints; not empty. A message without names is a single-joint one.
+    voltage_source : str
+        Where the voltage of a sample comes from, one of ``VOLTAGE_SOURCES``: ``'effort'``
+        (the joint's effort in the encoder message), ``'applied_voltage'`` (the topic of that
+        name, paired by stamp) or ``'command'`` (the command that answered the previous
+        sample: the clamp and any delay of the real drive are then unseen).
+    command_type : str
+        Type of ``voltage_command`` with ``voltage_source = 'command'``, one of
+        ``COMMAND_TYPES`` (``'JointState'``, stamped: exact pairing; ``'Float64MultiArray'``:
+        the latest command received before the sample).
 
     Raises
     ------
@@ -208,6 +237,9 @@ class NodeSettings:
     pairing_horizon: int = 50
     ready_warn_time: float = 1.0
     max_abs_position: float = 1e9
+    joint_name: str = 'motor'
+    voltage_source: str = 'applied_voltage'
+    command_type: str = JOINT_STATE
 
     def __post_init__(self) -> None:
         """Validate the fields (see the class docstring)."""
@@ -227,6 +259,14 @@ class NodeSettings:
             raise ValueError(
                 f'max_abs_position = {self.max_abs_position!r} is out of range: must be in '
                 f'(0, {_MAX_POSITION_LIMIT:g}] [rad]')
+        if not isinstance(self.joint_name, str) or not self.joint_name:
+            raise ValueError(f'joint_name = {self.joint_name!r} is invalid: must not be empty')
+        if self.voltage_source not in VOLTAGE_SOURCES:
+            raise ValueError(f'voltage_source = {self.voltage_source!r} is invalid: must be '
+                             f'one of {VOLTAGE_SOURCES}')
+        if self.command_type not in COMMAND_TYPES:
+            raise ValueError(f'command_type = {self.command_type!r} is invalid: must be one '
+                             f'of {COMMAND_TYPES}')
 
 
 _NODE_PARAMETERS: Tuple[Tuple[str, str, Tuple[float, float]], ...] = (
@@ -237,6 +277,18 @@ _NODE_PARAMETERS: Tuple[Tuple[str, str, Tuple[float, float]], ...] = (
      'time without becoming ready [s].', (0.0, 3600.0)),
     ('max_abs_position', 'An encoder position larger than this in magnitude is taken as '
      'missing (bridged or rejected like NaN) and counted [rad].', (0.0, _MAX_POSITION_LIMIT)),
+)
+# Read-only: the subscriptions are made for them at start.
+_IO_PARAMETERS: Tuple[Tuple[str, str, str], ...] = (
+    ('joint_name', 'Joint whose position (and effort) is read from the JointState messages, '
+     'selected by name among several joints.', 'not empty'),
+    ('voltage_source', "Voltage of a sample: 'effort', the joint's effort in the same encoder "
+     "message; 'applied_voltage', that topic's effort with the same stamp; 'command', the "
+     'command that answered the previous sample (for a driver that reports no voltage; the '
+     "drive's clamp and delay are then unseen).", f'one of {VOLTAGE_SOURCES}'),
+    ('command_type', "Type of voltage_command with voltage_source 'command': 'JointState' "
+     "(stamped, paired exactly) or 'Float64MultiArray' (the latest one received).",
+     f'one of {COMMAND_TYPES}'),
 )
 
 
@@ -261,8 +313,11 @@ class EstimatorNode(Node):
     Notes
     -----
     The core is fed t = stamp_ns / 1e9 s, the position of ``encoder`` and the voltage of
-    ``applied_voltage`` with the same stamp; all timing comes from the stamps, so the node
-    works alike with and without ``use_sim_time``.
+    the sample (see ``voltage_source``); all timing comes from the stamps, so the node works
+    alike with and without ``use_sim_time``. With ``voltage_source = 'command'`` the voltage
+    over (t_{k-1}, t_k] is the command that answered t_{k-1}: what the controller asked, not
+    what the drive applied, so a clamp, a dead band or a delay of the drive is unseen and
+    biases the identified A and B.
 
     A half stamped ``time_restart_threshold`` or more before the newest stamp seen is the
     first of a restarted time base (a restarted simulator): the pairing buffer is cleared
@@ -285,11 +340,20 @@ class EstimatorNode(Node):
         self._positions: Dict[int, float] = {}
         self._voltages: Dict[int, float] = {}
         self._newest_ns: Optional[int] = None
+        # Command source: stamp of the previous encoder sample [ns] (its command is the
+        # voltage of the next sample); stamped commands [V] by the stamp they answer; samples
+        # waiting for theirs: stamp -> (previous stamp, position); the latest command [V] of
+        # an unstamped type, and whether one came since the previous sample.
+        self._previous_ns: Optional[int] = None
+        self._commands: Dict[int, float] = {}
+        self._waiting: Dict[int, Tuple[int, float]] = {}
+        self._latest_command = 0.0
+        self._command_since_sample = False
 
         self._node_counters = {
             'rejected_malformed': 0, 'unpaired': 0, 'duplicate_halves': 0,
             'position_out_of_range': 0, 'suppressed_non_finite': 0, 'core_errors': 0,
-            'restarts': 0, 'republished': 0}
+            'restarts': 0, 'republished': 0, 'missing_joint': 0, 'commands_missing': 0}
         self._reported_problems = self._problems()
         self._logged: set[str] = set()
         self._ready = False
@@ -308,8 +372,15 @@ class EstimatorNode(Node):
             DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
         self._encoder_subscription = self.create_subscription(
             JointState, 'encoder', self._on_encoder, SAMPLE_QOS)
-        self._applied_subscription = self.create_subscription(
-            JointState, 'applied_voltage', self._on_applied_voltage, SAMPLE_QOS)
+        source = self._node_settings.voltage_source
+        self._voltage_subscription = None
+        if source == 'applied_voltage':
+            self._voltage_subscription = self.create_subscription(
+                JointState, 'applied_voltage', self._on_applied_voltage, SAMPLE_QOS)
+        elif source == 'command':
+            self._voltage_subscription = self.create_subscription(
+                command_type(self._node_settings.command_type), 'voltage_command',
+                self._on_command, SAMPLE_QOS)
         self._restart_service = self.create_service(Trigger, '~/restart', self._on_restart)
 
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -322,8 +393,9 @@ class EstimatorNode(Node):
         settings = self._core_settings
         self.get_logger().info(
             f'{1.0 / settings.sample_time:g} Hz, A0={settings.A0:g} B0={settings.B0:g}, '
-            f'states {settings.state_method}; pairing horizon '
-            f'{self._node_settings.pairing_horizon} samples')
+            f'states {settings.state_method}; joint {self._node_settings.joint_name!r}, '
+            f'voltage from {source}; pairing horizon {self._node_settings.pairing_horizon} '
+            'samples')
 
     # Parameters -------------------------------------------------------------------------
 
@@ -338,6 +410,11 @@ class EstimatorNode(Node):
             default = getattr(defaults, name)
             descriptor = parameter_descriptor(name, description, default, lower, upper,
                                               read_only=False)
+            node_values[name] = self.declare_parameter(name, default, descriptor).value
+        for name, description, constraints in _IO_PARAMETERS:
+            default = getattr(defaults, name)
+            descriptor = parameter_descriptor(name, description, default, read_only=True,
+                                              constraints=constraints)
             node_values[name] = self.declare_parameter(name, default, descriptor).value
         return EstimatorSettings(**core_values), NodeSettings(**node_values)
 
@@ -377,20 +454,131 @@ class EstimatorNode(Node):
             self._logged.add(kind)
             self.get_logger().warning(f'{text} (later ones are only counted on /diagnostics)')
 
+    def _joint_in(self, topic: str, msg: JointState) -> Optional[int]:
+        """Index of the joint in a JointState, or None (counted and logged once) if absent."""
+        index = joint_index(msg.name, self._node_settings.joint_name)
+        if index is None:
+            self._node_counters['missing_joint'] += 1
+            self._log_once(f'missing_joint_{topic}', (
+                f'{topic} message at {stamp_text(stamp_to_ns(msg.header.stamp))} s has no '
+                f'joint {self._node_settings.joint_name!r} (joints {list(msg.name)}): dropped'))
+        return index
+
     def _on_encoder(self, msg: JointState) -> None:
-        values: Sequence[float] = msg.position
+        index = self._joint_in('encoder', msg)
+        if index is None:
+            return
+        position = joint_value(msg.position, index)
+        values: Sequence[float] = () if position is None else (position,)
         limit = self._node_settings.max_abs_position
-        if len(values) > 0 and math.isfinite(values[0]) and abs(values[0]) > limit:
+        if position is not None and math.isfinite(position) and abs(position) > limit:
             self._node_counters['position_out_of_range'] += 1
             self._log_once('position_out_of_range', (
                 f'encoder sample at {stamp_text(stamp_to_ns(msg.header.stamp))} s has position '
-                f'{values[0]!r} rad, beyond max_abs_position = {limit:g} rad: taken as '
+                f'{position!r} rad, beyond max_abs_position = {limit:g} rad: taken as '
                 'missing'))
-            values = [math.nan]
-        self._store(self._positions, 'encoder', 'position', msg, values)
+            values = (math.nan,)
+        source = self._node_settings.voltage_source
+        if source == 'applied_voltage':
+            self._store(self._positions, 'encoder', 'position', msg, values)
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        if len(values) == 0:
+            self._malformed('encoder', 'position', stamp)
+            return
+        if source == 'effort':
+            voltage = joint_value(msg.effort, index)
+            if voltage is None:
+                self._malformed('encoder', 'effort', stamp)
+                return
+            self.process_sample(stamp, values[0], voltage)
+            return
+        self._on_command_sample(stamp, values[0])
 
     def _on_applied_voltage(self, msg: JointState) -> None:
-        self._store(self._voltages, 'applied_voltage', 'effort', msg, msg.effort)
+        index = self._joint_in('applied_voltage', msg)
+        if index is None:
+            return
+        voltage = joint_value(msg.effort, index)
+        self._store(self._voltages, 'applied_voltage', 'effort', msg,
+                    () if voltage is None else (voltage,))
+
+    def _malformed(self, topic: str, array: str, stamp: int) -> None:
+        self._node_counters['rejected_malformed'] += 1
+        self._log_once(f'malformed_{topic}_{array}', f'{topic} sample at {stamp_text(stamp)} s '
+                       f'has no {array} for joint {self._node_settings.joint_name!r}: dropped')
+
+    # The command as the voltage (voltage_source 'command') --------------------------------
+
+    def _on_command(self, msg: Any) -> None:
+        """Keep a command of the controller: the voltage of the sample after the one it answers.
+
+        A JointState command is kept under its stamp; a Float64MultiArray, which has none, is
+        the latest command.
+        """
+        voltage, stamp = read_command(msg, self._node_settings.joint_name)
+        if voltage is None:
+            self._node_counters['rejected_malformed'] += 1
+            self._log_once('malformed_command', 'voltage_command has no voltage for joint '
+                           f'{self._node_settings.joint_name!r}: ignored')
+            return
+        if stamp is None:
+            self._latest_command = voltage
+            self._command_since_sample = True
+            return
+        self._commands[stamp] = voltage
+        while len(self._commands) > _MAX_COMMANDS:
+            del self._commands[min(self._commands)]
+        for waiting in sorted(key for key, (previous, _) in self._waiting.items()
+                              if previous == stamp):
+            _, position = self._waiting.pop(waiting)
+            self.process_sample(waiting, position, voltage)
+
+    def _on_command_sample(self, stamp: int, position: float) -> None:
+        """Give a sample the command that answered the previous one, now or once it comes.
+
+        The first sample (and the first after a restarted time base) has 0 V, or with
+        Float64MultiArray the latest command if one came before it. A repeated or
+        out-of-order stamp goes to the core (which rejects it) with the latest voltage, and
+        leaves the previous stamp alone.
+        """
+        previous = self._previous_ns
+        if previous is not None and previous - self._restart_ns < stamp <= previous:
+            self.process_sample(stamp, position, self._latest_command)
+            return
+        if previous is not None and stamp <= previous:
+            # A restarted time base: its first sample has 0 V, as at start.
+            self._commands.clear()
+            self._discard(list(self._waiting))
+            self._waiting.clear()
+            self._latest_command = 0.0
+            previous = None
+        self._previous_ns = stamp
+        voltage: Optional[float] = self._latest_command
+        if self._node_settings.command_type == JOINT_STATE:
+            if previous is not None:
+                voltage = self._commands.pop(previous, None)
+            for old in [key for key in self._commands if key < stamp]:
+                del self._commands[old]
+        elif previous is not None:
+            if not self._command_since_sample:
+                # The command answering the previous sample had not come: the latest one
+                # stands for it, as a forward controller holds its latest command.
+                self._node_counters['commands_missing'] += 1
+                self._log_once('commands_missing', (
+                    f'no voltage_command since the sample before {stamp_text(stamp)} s: '
+                    'its voltage is the command before'))
+        self._command_since_sample = False
+        if voltage is None:
+            self._waiting[stamp] = (previous, position)
+            horizon = self._node_settings.pairing_horizon * self._period_ns
+            stale = [key for key in self._waiting if key < stamp - horizon]
+            for key in stale:
+                del self._waiting[key]
+            self._discard(stale)
+            return
+        self._latest_command = voltage
+        self.process_sample(stamp, position, voltage)
 
     def _store(self, buffer: Dict[int, float], topic: str, array: str, msg: JointState,
                values: Sequence[float]) -> None:
@@ -454,13 +642,32 @@ class EstimatorNode(Node):
         Returns
         -------
         Estimate or None
-            The core's output (``accepted`` False for a rejected sample), or None if a half
-            is missing (nothing happens then) or the core raised.
+            As ``process_sample``, or None if a half is missing (nothing happens then).
         """
         if stamp_ns not in self._positions or stamp_ns not in self._voltages:
             return None
-        position = self._positions.pop(stamp_ns)
-        voltage = self._voltages.pop(stamp_ns)
+        return self.process_sample(
+            stamp_ns, self._positions.pop(stamp_ns), self._voltages.pop(stamp_ns))
+
+    def process_sample(self, stamp_ns: int, position: float,
+                       voltage: float) -> Optional[Estimate]:
+        """Run the core on one complete sample and publish its estimate.
+
+        Parameters
+        ----------
+        stamp_ns : int
+            Stamp of the sample, t_k [ns].
+        position : float
+            Measured position at t_k [rad] (NaN: missing).
+        voltage : float
+            Voltage applied over the interval that ends at t_k [V].
+
+        Returns
+        -------
+        Estimate or None
+            The core's output (``accepted`` False for a rejected sample), or None if the core
+            raised.
+        """
         counters = self._estimator.counters
         before = dict(counters)
         t = stamp_ns / NS_PER_S
@@ -549,7 +756,7 @@ class EstimatorNode(Node):
         return {key: counters[key] for key in sorted(counters) if key.startswith('rejected')
                 or key in ('unpaired', 'duplicate_halves', 'position_out_of_range',
                            'suppressed_non_finite', 'core_errors', 'time_reversals',
-                           'bridged')}
+                           'bridged', 'missing_joint', 'commands_missing')}
 
     def _on_diagnostics_timer(self) -> None:
         self.publish_diagnostics()

@@ -22,6 +22,7 @@
     duration: 0.0         # s; 0 = run until stopped
     joint_name: motor
     publish_clock: true
+    publish_applied_voltage: true  # also on applied_voltage (the encoder carries it as effort)
     lockstep:
       wait_for_subscribers: 1
       resend_period: 0.5  # s

@@ -6,10 +6,15 @@ place that steps the motor and publishes a sample.
 
 Topics (relative names; units rad, rad/s, V; every stamp is the sample time t_k):
 
-- publishes ``applied_voltage``, ``encoder``, ``ground_truth``, ``/clock`` (in that order for
-  each sample: the two that the estimator and the controller wait for first),
-  ``ground_truth/parameters`` (latched) and ``/diagnostics`` (1 Hz wall time);
-- subscribes ``voltage_command`` (effort[0] in V, stamp = the encoder sample it answers).
+- publishes ``applied_voltage`` (unless ``publish_applied_voltage`` is false), ``encoder``,
+  ``ground_truth``, ``/clock`` (in that order for each sample: the ones that the estimator
+  and the controller wait for first), ``ground_truth/parameters`` (latched) and
+  ``/diagnostics`` (1 Hz wall time). ``encoder`` is the one sample message of the driver
+  contract: ``position`` (the encoder reading at t_k, rad) and ``effort`` (the voltage
+  applied over (t_{k-1}, t_k], V) of the joint; ``applied_voltage`` repeats that voltage for
+  drivers of the two-topic form;
+- subscribes ``voltage_command`` (JointState: the effort of the joint ``joint_name`` in V,
+  stamp = the encoder sample it answers).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import sys
 import time
 from typing import Any, Counter, Deque, List, Optional, Sequence, Tuple
 
+from dc_motor_common.joint_io import joint_index, joint_value
 from dc_motor_common.ros_common import (
     CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, LATEST_QOS, new_problems, NS_PER_S,
     parameter_descriptor, publish_status, quiet_publisher, SAMPLE_QOS, time_msg,
@@ -188,8 +194,10 @@ class MotorSimNode(Node):
         self._logged_clamp = False
         self._logged_timeout = False
 
-        self._applied_publisher = self.create_publisher(
-            JointState, 'applied_voltage', SAMPLE_QOS, event_callbacks=quiet_publisher())
+        self._applied_publisher = (
+            self.create_publisher(
+                JointState, 'applied_voltage', SAMPLE_QOS, event_callbacks=quiet_publisher())
+            if settings.publish_applied_voltage else None)
         self._truth_publisher = self.create_publisher(
             JointState, 'ground_truth', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._clock_publisher = (
@@ -320,7 +328,9 @@ class MotorSimNode(Node):
         if answered < self._sample:
             counters.commands_stale += 1
             return
-        voltage, valid = self._command_voltage(msg.effort)
+        index = joint_index(msg.name, self._settings.joint_name)
+        effort = None if index is None else joint_value(msg.effort, index)
+        voltage, valid = self._command_voltage(() if effort is None else (effort,))
         if self._lockstep:
             self._advance(voltage)
             return
@@ -343,7 +353,7 @@ class MotorSimNode(Node):
     def _command_voltage(self, effort: Sequence[float]) -> tuple[float, bool]:
         """Voltage to hold for a command: clamped if valid, else the last valid one [V]."""
         if len(effort) == 0:
-            reason = 'effort is empty'
+            reason = f'no effort for joint {self._settings.joint_name!r}'
         elif not math.isfinite(effort[0]):
             reason = f'effort[0] = {effort[0]!r} is not finite'
         else:
@@ -377,7 +387,7 @@ class MotorSimNode(Node):
             self._finish()
 
     def _publish_sample(self) -> None:
-        """Publish sample k: applied_voltage, encoder, then ground_truth and /clock.
+        """Publish sample k: applied_voltage, encoder (with the same voltage), then the rest.
 
         In real time ground_truth and /clock carry every ``realtime.*_decimation``-th sample
         and the last one (none for 0): they are for review and tools, and every publish costs
@@ -390,7 +400,7 @@ class MotorSimNode(Node):
         applied = JointState(name=joint, effort=[self._applied_voltage])
         applied.header.stamp = stamp
         reading = self._encoder.measure(self._motor.position, k * self._period_ns / NS_PER_S)
-        encoder = JointState(name=joint, position=[reading])
+        encoder = JointState(name=joint, position=[reading], effort=[self._applied_voltage])
         encoder.header.stamp = stamp
         truth: Optional[JointState] = None
         clock: Optional[ClockMsg] = None
@@ -423,7 +433,8 @@ class MotorSimNode(Node):
         (each publish to a subscriber of another process costs 0.05-0.2 ms here).
         """
         applied, encoder, truth, clock = self._sample_messages
-        self._applied_publisher.publish(applied)
+        if self._applied_publisher is not None:
+            self._applied_publisher.publish(applied)
         self._encoder_publisher.publish(encoder)
         if truth is not None:
             self._truth_publisher.publish(truth)

@@ -49,6 +49,7 @@ _SCALAR_FIELDS = {
     'duration': 'duration',
     'joint_name': 'joint_name',
     'publish_clock': 'publish_clock',
+    'publish_applied_voltage': 'publish_applied_voltage',
     'lockstep.wait_for_subscribers': 'wait_for_subscribers',
     'lockstep.resend_period': 'resend_period',
     'realtime.ground_truth_decimation': 'ground_truth_decimation',
@@ -125,6 +126,9 @@ class SimSettings:
         Name of the joint in every JointState the node publishes; not empty.
     publish_clock : bool
         True to publish the simulated time on ``/clock``.
+    publish_applied_voltage : bool
+        True to publish the applied voltage also on ``applied_voltage``, apart from the
+        ``encoder`` message that carries it as ``effort`` (the two-topic form of a driver).
     wait_for_subscribers : int
         Lock-step: matched subscriptions of ``encoder`` needed before sample 0 is published,
         >= 0 (ROS parameter ``lockstep.wait_for_subscribers``).
@@ -166,6 +170,7 @@ class SimSettings:
     duration: float = 0.0
     joint_name: str = 'motor'
     publish_clock: bool = True
+    publish_applied_voltage: bool = True
     wait_for_subscribers: int = 1
     resend_period: float = 0.5
     ground_truth_decimation: int = 10
@@ -196,6 +201,9 @@ class SimSettings:
             raise ValueError(f'joint_name = {self.joint_name!r} is invalid: must not be empty')
         if not isinstance(self.publish_clock, bool):
             raise ValueError(f'publish_clock = {self.publish_clock!r} must be a bool')
+        if not isinstance(self.publish_applied_voltage, bool):
+            raise ValueError(f'publish_applied_voltage = {self.publish_applied_voltage!r} '
+                             'must be a bool')
         if (isinstance(self.wait_for_subscribers, bool)
                 or not isinstance(self.wait_for_subscribers, int)
                 or self.wait_for_subscribers < 0):
@@ -367,9 +375,13 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   'the voltage drops to 0 V [s]; 0 disables it.', 0.0, _INF, read_only=False),
     ParameterSpec('duration', 'Simulated time after which the sim stops stepping and idles '
                   '[s]; 0 runs until stopped.', 0.0, _INF),
-    ParameterSpec('joint_name', 'Joint name in every JointState published.',
+    ParameterSpec('joint_name', 'Joint name in every JointState published, and the joint '
+                  'whose effort a voltage_command of several joints gives.',
                   constraints='not empty'),
     ParameterSpec('publish_clock', 'Publish the simulated time on /clock.'),
+    ParameterSpec('publish_applied_voltage', 'Publish the applied voltage also on '
+                  'applied_voltage (the two-topic form), besides the effort of each encoder '
+                  'message.'),
     ParameterSpec('lockstep.wait_for_subscribers', 'Lock-step: matched subscriptions of encoder '
                   'needed before sample 0 is published [subscriptions].', 0, 1000),
     ParameterSpec('lockstep.resend_period', 'Lock-step: wall time without the answering '
