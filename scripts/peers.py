@@ -989,6 +989,72 @@ def _segment(velocity: float, accel: float, viscous: float, duration: float
             np.array([decay, phi1, -velocity * t * decay + accel * d_phi1]))
 
 
+def _stop_step(state: FloatArray, voltage: float,
+               h: float) -> Optional[Tuple[float, float, FloatArray]]:
+    """Return the step of the mean if it stops inside the interval, with its Jacobian.
+
+    Parameters
+    ----------
+    state : ndarray
+        (theta rad, theta' rad/s != 0, A, B, mu) at the start of the interval.
+    voltage : float
+        Voltage held over the interval, V.
+    h : float
+        Interval, s.
+
+    Returns
+    -------
+    (position, velocity, jacobian) or None
+        None if, under ``a = A V - mu sign(theta')``, the velocity does not reach zero
+        within the interval. Otherwise ``dc_motor_sim.DCMotor.step`` with the parameters of
+        ``state``: the stop at ``tau``, then stiction or breakaway for the rest of the
+        interval; the 2 x 5 Jacobian of (position, velocity) on that branch.
+
+    Notes
+    -----
+    ``v(tau) = 0`` defines tau, so ``dtau = -dv / a`` (``dv/dt = a`` at the stop), and the
+    position at the stop has ``dx_stop = dtravel`` at fixed tau (``dx/dt = v(tau) = 0``). At
+    rest the motor sticks while ``|A V| <= mu``: position fixed and velocity exactly 0
+    whatever the state, a zero row; otherwise it breaks away with the sign of ``A V`` for
+    ``h - tau``.
+    """
+    theta, velocity, gain, viscous, friction = (float(x) for x in state)
+    drive = gain * voltage
+    sign = math.copysign(1.0, velocity)
+    accel = drive - friction * sign
+    if accel * sign >= 0.0:
+        return None
+    ratio = viscous * abs(velocity) / abs(accel)
+    if ratio <= -1.0:
+        return None
+    tau = math.log1p(ratio) / viscous if ratio != 0.0 else abs(velocity / accel)
+    if tau >= h:
+        return None
+    jacobian = np.zeros((2, 5))
+    jacobian[0, 0] = 1.0
+    d_accel = np.array([0.0, 0.0, voltage, 0.0, -sign])
+    travel, _, d_travel, d_end = _segment(velocity, accel, viscous, tau)
+    d_velocity = d_end[1] * d_accel
+    d_velocity[1] += d_end[0]
+    d_velocity[3] += d_end[2]
+    d_remaining = d_velocity / accel  # d(h - tau) = -dtau
+    jacobian[0] += d_travel[1] * d_accel
+    jacobian[0, 1] += d_travel[0]
+    jacobian[0, 3] += d_travel[2]
+    end = 0.0
+    if abs(drive) > friction:
+        away = math.copysign(1.0, drive)
+        accel_away = drive - friction * away
+        d_away = np.array([0.0, 0.0, voltage, 0.0, -away])
+        extra, end, d_extra, d_end_away = _segment(0.0, accel_away, viscous, h - tau)
+        for row, partial, rate in ((0, d_extra, end),
+                                   (1, d_end_away, accel_away - viscous * end)):
+            jacobian[row] += partial[1] * d_away + rate * d_remaining
+            jacobian[row, 3] += partial[2]
+        travel += extra
+    return theta + travel, end, jacobian
+
+
 def _predict(mean: FloatArray, cov: FloatArray, voltage: float,
              h: float) -> Tuple[float, float, FloatArray, FloatArray]:
     """Return the predicted position, velocity, their Jacobian (2 x 5) and added covariance.
@@ -998,6 +1064,10 @@ def _predict(mean: FloatArray, cov: FloatArray, voltage: float,
     velocity, gain, viscous, friction = (float(x) for x in mean[1:])
     velocity_std = math.sqrt(max(float(cov[1, 1]), 0.0))
     drive = gain * voltage
+    if velocity != 0.0 and velocity_std < abs(drive - math.copysign(friction, velocity)) * h:
+        stop = _stop_step(mean, voltage, h)
+        if stop is not None:
+            return stop[0], stop[1], stop[2], np.zeros((2, 2))
     d_accel = np.array([0.0, 0.0, voltage, 0.0, 0.0])
     if velocity_std > 0.0:
         u = velocity / (math.sqrt(2.0) * velocity_std)
@@ -1023,7 +1093,8 @@ def _predict(mean: FloatArray, cov: FloatArray, voltage: float,
         jacobian[row, 3] += partial[2]
     jacobian[0, 0] += 1.0
     # The friction's variance that its linearization leaves, through the voltage's path.
-    residual = max(1.0 - sign * sign - (slope * velocity_std) ** 2, 0.0)
+    residual = (max(1.0 - sign * sign - (slope * velocity_std) ** 2, 0.0)
+                if velocity_std > 0.0 else 0.0)
     spread = friction * np.array([d_travel[1], d_end[1]])
     added = residual * np.outer(spread, spread)
     # The product B theta': its exact Gaussian mean and variance to first order in h.
@@ -1085,12 +1156,24 @@ def extended_kalman_filter(position: FloatArray, voltage: FloatArray, sample_tim
     ``ds/dm = sqrt(2 / pi) / sigma exp(-m^2 / (2 sigma^2))`` enters the Jacobian (statistical
     linearization); the variance that the linear term leaves, ``mu^2 (1 - s^2 - (sigma
     ds/dm)^2)``, is added through the voltage's path (``phi2``, ``phi1``). A well-determined
-    velocity gives the exact sign; an uncertain one no friction and a larger covariance.
-    Taking the sign of the mean instead, with the motor's own stop and stiction rule, lets
-    the update flip the sign on noise at the start and locks the filter on a wrong branch
-    (the paper's noisy open loop, 4 seeds: errors of 0.9 % to 42 % at 1.2 s where its
-    deviations say 0.05 % to 0.4 %); at a predicted stop with stiction the velocity's
-    variance is 0 and the filter can only leave rest on its own estimates.
+    velocity gives the exact sign; an uncertain one less friction and a larger covariance.
+    Where the mean itself stops inside the interval (its velocity reaches zero under
+    ``a = A V - mu sign(m)``) and the velocity is known to better than the change of one
+    interval (``sigma < |a| h``: the data have located the stop to within a sample; an
+    uncertain stop is left to the expectation), the motor's own rule applies
+    (:func:`_stop_step`): the stop, then stiction, with the velocity exactly 0 and its
+    variance 0 (a stuck motor's velocity is known), or breakaway; at rest the stiction rule
+    with the current estimates decides when it breaks away. Without the rule a stuck motor
+    is a velocity that chatters around zero in the filter, and on the fast motor's closed
+    loop the filter never got within 1 % (1.3 % at 1 s noise-free, 8.8 % and 7.7 % with
+    noise on seeds 0 and 1; with it the 1 % times were 0.014 s, 0.48 s and 0.71 s). Without
+    the condition on sigma the noisy start can stop the filter on a wild first estimate and
+    hold it there (the paper's noisy open loop, seed 3: 16 % at 1.2 s instead of within 1 %
+    from 0.34 s).
+    The sign of the mean everywhere instead (with that rule) lets the update flip the sign
+    on noise at the start and locks the filter on a wrong branch: on the paper's noisy open
+    loop (4 seeds) errors of 0.9 % to 42 % at 1.2 s, where its deviations of A and B at
+    0.4 s were already 0.03 % to 0.4 %.
 
     Viscous term: ``B theta'`` is a product of two uncertain states; over one interval it
     moves ``(theta, theta')`` by ``-(h^2 / 2, h) B theta'``. For Gaussian B, theta' the exact
@@ -1098,8 +1181,8 @@ def extended_kalman_filter(position: FloatArray, voltage: FloatArray, sample_tim
     ``P_BB P_vv + P_Bv^2``; both are added (the second-order filter's correction, to first
     order in h). Without it the first, wild estimates of B under the diffuse prior set the
     linearization, and the deviations fall below the errors: on the paper's noisy runs (4
-    seeds) the 1 % time on A, B, mu was 0.37 s to never in open loop and 0.80-0.89 s in
-    closed loop, against 0.32-0.46 s and 0.49-0.77 s with it.
+    seeds) the 1 % time on A, B, mu was 0.37 s to never in open loop, against 0.34-0.46 s
+    with it.
 
     Process noise: none other than those two terms. The discretization is exact and the
     parameters are constant, so a random walk on them models nothing in the data; one of
@@ -1109,8 +1192,8 @@ def extended_kalman_filter(position: FloatArray, voltage: FloatArray, sample_tim
 
     What is left is the weakness of any EKF here: the information of the first samples is
     taken at the linearization of the diffuse prior's first estimates and never revised. On
-    the paper's noisy closed loop the errors at 0.5 s are 3 % to 5 % where the deviations say
-    0.8 % to 1 %, and the 1 % time is 0.49-0.77 s (4 seeds).
+    the paper's noisy closed loop (seed 0) the errors at 0.5 s were 3.6 % to 5 % where the
+    deviations said 0.8 % to 1 %.
 
     Initial state: the motor starts at rest, ``theta'(0) = 0`` known (variance 0), and
     ``theta(0)`` is the first measurement (variance R). While the velocity is known to be 0

@@ -267,6 +267,37 @@ def test_segment_derivatives_are_those_of_the_exact_step(velocity: float, accel:
         assert_allclose([d_travel[index], d_end[index]], numeric, rtol=1e-7, atol=1e-13)
 
 
+@pytest.mark.parametrize(('velocity', 'voltage'), [(0.01, 0.3), (-0.02, 0.2), (0.02, -3.0)],
+                         ids=['stop-and-stick', 'stop-and-stick-backwards', 'reversal'])
+def test_stop_step_is_the_motor_and_its_jacobian_the_branch(
+        velocity: float, voltage: float) -> None:
+    """A stop inside the interval: the motor's step, and the Jacobian of that branch.
+
+    The states are chosen well inside their branch (the stop at a fraction of the interval,
+    the drive 16 or 23 rad/s^2 below mu or 148 above), so central differences with steps of
+    1e-7 (relative to max(1, |x|)) stay on it. theta = 0, so that the rounding of the
+    positions is that of the travel (1e-5 rad): 1e-21 rad over steps of 1e-6 leave 1e-15
+    on sensitivities of 1e-9 and more, and the truncation is of the order of the step
+    squared; tolerance 1e-5 relative.
+    """
+    state = np.array([0.0, velocity, PAPER.A, PAPER.B, PAPER.mu])
+    position, end, jacobian = peers._stop_step(state, voltage, H)
+    motor = DCMotor(PAPER, position=0.0, velocity=velocity)
+    motor.step(voltage, H)
+    assert_allclose([position, end], [motor.position, motor.velocity], rtol=1e-13,
+                    atol=1e-16)
+    numeric = np.zeros((2, 5))
+    for index in range(5):
+        step = 1e-7 * max(1.0, abs(state[index]))
+        high, low = state.copy(), state.copy()
+        high[index] += step
+        low[index] -= step
+        numeric[:, index] = (np.array(peers._stop_step(high, voltage, H)[:2])
+                             - np.array(peers._stop_step(low, voltage, H)[:2])) / (2.0 * step)
+    assert_allclose(jacobian, numeric, rtol=1e-5, atol=1e-12)
+    assert peers._stop_step(np.array([0.0, 5.0, PAPER.A, PAPER.B, PAPER.mu]), 5.0, H) is None
+
+
 def test_series_and_closed_forms_agree_where_they_switch() -> None:
     """At |B h| = 0.5 both branches are accurate to about 1e-15: they must agree there."""
     limit = peers._SERIES_LIMIT
