@@ -29,8 +29,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 import math
 from typing import (
-    Any, Callable, Dict, Generic, List, Mapping, Optional, Sequence, Tuple, Type, TypeVar,
-    Union)
+    Any, Callable, Dict, Generic, Iterator, List, Mapping, Optional, Sequence, Tuple, Type,
+    TypeVar, Union)
 
 __all__ = [
     'Parameter', 'ParameterSet', 'ParameterSpec', 'ParameterValue', 'group', 'parameter',
@@ -45,6 +45,7 @@ S = TypeVar('S')
 # Keys of the field metadata.
 _PARAMETER_KEY = 'dc_motor_common.parameter'
 _GROUP_KEY = 'dc_motor_common.group'
+_NAME_KEY = 'dc_motor_common.name'
 # Bounds of a ROS integer parameter (int64), for an integer range with one side open.
 INT64_MIN = -2 ** 63
 INT64_MAX = 2 ** 63 - 1
@@ -86,7 +87,7 @@ class ParameterSpec:
 
 def parameter(default: T, description: str, unit: str = '', *,
               lower: Optional[Bound] = None, upper: Optional[Bound] = None,
-              read_only: bool = True, constraints: str = '') -> T:
+              read_only: bool = True, constraints: str = '', name: str = '') -> T:
     """Return a dataclass field with ``default`` that is a ROS parameter.
 
     Parameters
@@ -95,6 +96,9 @@ def parameter(default: T, description: str, unit: str = '', *,
         Default value; its type is the parameter's ROS type.
     description, unit, lower, upper, read_only, constraints
         See :class:`ParameterSpec`.
+    name : str
+        ROS name, when it is not the field's name (with the prefix of its group), e.g.
+        ``'lockstep.resend_period'`` for a field ``resend_period``.
 
     Returns
     -------
@@ -105,7 +109,7 @@ def parameter(default: T, description: str, unit: str = '', *,
         raise TypeError(f'a parameter default must be a bool, int, float or str, got '
                         f'{default!r}')
     spec = ParameterSpec(description, unit, lower, upper, read_only, constraints)
-    made: T = field(default=default, metadata={_PARAMETER_KEY: spec})
+    made: T = field(default=default, metadata={_PARAMETER_KEY: spec, _NAME_KEY: name})
     return made
 
 
@@ -263,7 +267,8 @@ class ParameterSet(Generic[S]):
                 if not isinstance(value, (bool, int, float, str)):
                     raise TypeError(f'{owner}.{item.name}: default {value!r} is not a ROS '
                                     'parameter value')
-                name = names.get(item.name, prefix + item.name)
+                name = (names.get(item.name) or item.metadata.get(_NAME_KEY)
+                        or prefix + item.name)
                 described = Parameter(name, path + (item.name,), value, spec)
                 found.append(described)
                 leaves.append((item.name, described))
@@ -286,6 +291,14 @@ class ParameterSet(Generic[S]):
     def names(self) -> Tuple[str, ...]:
         """ROS names, in order."""
         return tuple(self._by_name)
+
+    def __iter__(self) -> Iterator[Parameter]:
+        """Iterate over the parameters, in order."""
+        return iter(self.parameters)
+
+    def __len__(self) -> int:
+        """Return the number of parameters."""
+        return len(self.parameters)
 
     def __getitem__(self, name: str) -> Parameter:
         """Return the parameter of ROS name ``name``."""

@@ -36,7 +36,8 @@ class Settings:
                                    constraints='> 0')
     mode: str = parameter('lockstep', 'How steps are timed.', constraints="'lockstep'")
     publish_clock: bool = parameter(True, 'Publish /clock.')
-    timeout: float = parameter(0.1, 'Timeout.', 's', lower=0.0, read_only=False)
+    timeout: float = parameter(0.1, 'Timeout.', 's', lower=0.0, read_only=False,
+                               name='lockstep.timeout')
 
     def __post_init__(self) -> None:
         if not self.sample_time > 0.0:
@@ -49,12 +50,12 @@ PARAMETERS = ParameterSet(Settings)
 def test_names_follow_the_fields_with_prefix_and_renames() -> None:
     assert PARAMETERS.names == (
         'sensor.counts', 'sensor.noise_std', 'fault.frozen_from', 'sensor.low', 'sensor.high',
-        'sample_time', 'mode', 'publish_clock', 'timeout')
+        'sample_time', 'mode', 'publish_clock', 'lockstep.timeout')
     assert PARAMETERS['fault.frozen_from'].path == ('sensor', 'frozen_from')
     assert PARAMETERS.defaults() == {
         'sensor.counts': 0, 'sensor.noise_std': 0.0, 'fault.frozen_from': math.inf,
         'sensor.low': 0.0, 'sensor.high': 1.0, 'sample_time': 0.001, 'mode': 'lockstep',
-        'publish_clock': True, 'timeout': 0.1}
+        'publish_clock': True, 'lockstep.timeout': 0.1}
 
 
 def test_types_ranges_and_texts() -> None:
@@ -69,12 +70,12 @@ def test_types_ranges_and_texts() -> None:
     assert PARAMETERS['sample_time'].spec.text == 'Sample period. [s]'
     assert PARAMETERS['mode'].spec.text == 'How steps are timed.'
     assert [item.name for item in PARAMETERS.parameters if not item.spec.read_only] == [
-        'timeout']
+        'lockstep.timeout']
 
 
 def test_values_and_build_are_inverse() -> None:
     changed = {'sensor.counts': 4096, 'fault.frozen_from': 2.0, 'sample_time': 0.002,
-               'mode': 'x', 'timeout': 0.0, 'not_a_parameter': 'ignored'}
+               'mode': 'x', 'lockstep.timeout': 0.0, 'timeout': 'not a parameter: ignored'}
     settings = PARAMETERS.build(changed)
     assert settings.sensor == Sensor(counts=4096, frozen_from=2.0)
     assert (settings.sample_time, settings.mode, settings.timeout) == (0.002, 'x', 0.0)

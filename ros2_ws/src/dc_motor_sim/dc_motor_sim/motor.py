@@ -1,7 +1,9 @@
 """DC motor with a saturating servo-amplifier, Coulomb friction with stiction, and an encoder.
 
-This is the pure core of the simulator: it imports numpy and the standard library only, never
-ROS. The node in ``dc_motor_sim.node`` adapts it to topics and parameters.
+This is the pure core of the simulator: it imports numpy, the standard library and the pure
+``dc_motor_common.parameters`` (each field of the parameter dataclasses carries the unit,
+range and description of its ROS parameter), never ROS. The node in ``dc_motor_sim.node``
+adapts it to topics and parameters.
 
 Model
 -----
@@ -106,6 +108,7 @@ import math
 import numbers
 from typing import Callable, Deque, Optional
 
+from dc_motor_common.parameters import parameter
 from numpy.random import Generator, PCG64
 
 __all__ = ['DCMotor', 'Encoder', 'EncoderParameters', 'MotorParameters', 'PlantOptions']
@@ -464,10 +467,19 @@ class MotorParameters:
     are the ones that make eq. (4) consistent with theta in rad.
     """
 
-    A: float = 61.13
-    B: float = 15.15
-    mu: float = 34.74
-    voltage_limit: float = 10.0
+    A: float = parameter(
+        61.13, 'Gain from the applied voltage to the acceleration, k/(n J); a change (a new '
+        'load) takes effect at the next step', 'rad/(s^2 V)', lower=0.0, read_only=False,
+        constraints='> 0')
+    B: float = parameter(
+        15.15, 'Viscous friction over inertia, nu/J; a change takes effect at the next step',
+        '1/s', lower=0.0, read_only=False)
+    mu: float = parameter(
+        34.74, 'Coulomb friction over inertia, Gamma_c/(n J); a change takes effect at the '
+        'next step', 'rad/s^2', lower=0.0, read_only=False)
+    voltage_limit: float = parameter(
+        10.0, 'Saturation of the servo-amplifier: commands are clamped to [-voltage_limit, '
+        'voltage_limit]', 'V', lower=0.0, constraints='> 0')
 
     def __post_init__(self) -> None:
         """Validate and normalize the fields (see the class docstring)."""
@@ -569,11 +581,25 @@ class PlantOptions:
     the controller off the model they were derived from.
     """
 
-    electrical_lag: float = 0.0
-    command_delay: int = 0
-    breakaway_ratio: float = 1.0
-    friction_asymmetry: float = 0.0
-    offset: float = 0.0
+    electrical_lag: float = parameter(
+        0.0, 'Off-model plant: time constant L/R of the first-order lag from voltage to '
+        'torque; 0 = none (the model of the paper); typical DC motors: 5e-5 to 1e-3', 's',
+        lower=0.0, upper=1.0)
+    command_delay: int = parameter(
+        0, 'Off-model plant: samples by which each command is applied late; '
+        'applied_voltage still reports the command', 'samples', lower=0, upper=1000)
+    breakaway_ratio: float = parameter(
+        1.0, 'Off-model plant: breakaway (static) friction over Coulomb friction; at rest '
+        'the motor stays until the drive exceeds it; 1 = the stiction of the model',
+        'dimensionless', lower=1.0)
+    friction_asymmetry: float = parameter(
+        0.0, 'Off-model plant: Coulomb friction is mu (1 + value) moving forwards and '
+        'mu (1 - value) backwards', 'dimensionless', lower=-1.0, upper=1.0,
+        constraints='> -1 and < 1')
+    offset: float = parameter(
+        0.0, 'Off-model plant: constant acceleration of a load torque added to the drive '
+        '(a weight, a preload)', 'rad/s^2', lower=-math.inf, upper=math.inf,
+        constraints='finite')
 
     def __post_init__(self) -> None:
         """Validate and normalize the fields (see the class docstring)."""
@@ -626,11 +652,20 @@ class EncoderParameters:
         and the allowed range.
     """
 
-    counts_per_revolution: int = 0
-    gear_ratio: float = 50.0
-    noise_std: float = 0.0
-    seed: int = 0
-    frozen_from: float = math.inf
+    counts_per_revolution: int = parameter(
+        0, 'Encoder counts per revolution of the motor shaft; 0 = no quantization', 'counts',
+        lower=0)
+    gear_ratio: float = parameter(
+        50.0, 'Gear reduction n, motor turns per output turn', 'dimensionless', lower=0.0,
+        constraints='> 0')
+    noise_std: float = parameter(
+        0.0, 'Standard deviation of the Gaussian noise added to the measured position',
+        'rad', lower=0.0)
+    seed: int = parameter(0, 'Seed of the PCG64 generator of the encoder noise',
+                          'dimensionless', lower=0)
+    frozen_from: float = parameter(
+        math.inf, 'Fault: from this simulated time on the encoder repeats its last reading '
+        'while the motor goes on; .inf = never', 's', lower=0.0)
 
     def __post_init__(self) -> None:
         """Validate and normalize the fields (see the class docstring)."""

@@ -28,9 +28,9 @@ from typing import Any, Counter, Deque, List, Optional, Sequence, Tuple
 from dc_motor_common.joint_io import joint_index, joint_value
 from dc_motor_common.ros_common import (
     CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, LATEST_QOS, new_problems, NS_PER_S,
-    parameter_descriptor, publish_status, quiet_publisher, SAMPLE_QOS, time_msg,
-    with_new_problems)
+    publish_status, quiet_publisher, SAMPLE_QOS, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
+from dc_motor_common.ros_parameters import DeclaredSettings
 from dc_motor_sim.motor import DCMotor, Encoder
 from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, SimSettings
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -152,11 +152,13 @@ class MotorSimNode(Node):
 
     def __init__(self, node_name: str = 'motor_sim', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        try:
-            self._settings = self._declare_settings()
-        except Exception:
+        if self.get_parameter('use_sim_time').value:
             self.destroy_node()
-            raise
+            raise ValueError(
+                'use_sim_time = True is not allowed: motor_sim is the source of /clock and '
+                'runs on the wall clock')
+        self._declared = DeclaredSettings(self, PARAMETERS, self._on_settings_change)
+        self.add_on_set_parameters_callback(self._refuse_sim_time)
         settings = self._settings
         self._motor = DCMotor(settings.plant_motor, settings.initial_position,
                               settings.initial_velocity, settings.plant)
@@ -216,9 +218,6 @@ class MotorSimNode(Node):
             JointState, 'voltage_command', self._on_voltage_command,
             SAMPLE_QOS if self._lockstep else LATEST_QOS)
 
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._diagnostics_timer = self.create_timer(
             _DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=wall)
@@ -243,44 +242,22 @@ class MotorSimNode(Node):
 
     # Parameters -------------------------------------------------------------------------
 
-    def _declare_settings(self) -> SimSettings:
-        """Declare every parameter with its descriptor and build the settings from them."""
-        if self.get_parameter('use_sim_time').value:
-            raise ValueError(
-                'use_sim_time = True is not allowed: motor_sim is the source of /clock and '
-                'runs on the wall clock')
-        defaults = SimSettings().parameter_values()
-        values = {}
-        for spec in PARAMETERS:
-            default = defaults[spec.name]
-            parameter = self.declare_parameter(spec.name, default, parameter_descriptor(
-                spec.name, spec.description, default, spec.lower, spec.upper, spec.read_only,
-                spec.constraints))
-            values[spec.name] = parameter.value
-        return SimSettings.from_parameters(values)
+    @property
+    def _settings(self) -> SimSettings:
+        """The settings in effect."""
+        return self._declared.settings
 
-    def _validate_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
-        """Reject a runtime change that would give invalid settings, with the reason."""
-        values = {}
-        for parameter in parameters:
-            if parameter.name == 'use_sim_time' and parameter.value:
-                return SetParametersResult(
-                    successful=False,
-                    reason='use_sim_time cannot be enabled: motor_sim is the clock source')
-            values[parameter.name] = parameter.value
-        try:
-            SimSettings.from_parameters(values, base=self._settings)
-        except ValueError as error:
-            return SetParametersResult(successful=False, reason=str(error))
+    def _refuse_sim_time(self, parameters: List[Parameter]) -> SetParametersResult:
+        """Refuse use_sim_time at run time: this node is the clock source."""
+        if any(item.name == 'use_sim_time' and item.value for item in parameters):
+            return SetParametersResult(
+                successful=False,
+                reason='use_sim_time cannot be enabled: motor_sim is the clock source')
         return SetParametersResult(successful=True)
 
-    def _apply_parameters(self, parameters: List[Parameter]) -> None:
+    def _on_settings_change(self, old: SimSettings, settings: SimSettings) -> None:
         """Adopt an accepted change; a new load takes effect at the next step."""
-        values = {parameter.name: parameter.value for parameter in parameters}
-        settings = SimSettings.from_parameters(values, base=self._settings)
-        old_motor = self._settings.plant_motor
-        self._settings = settings
-        if settings.plant_motor != old_motor:
+        if settings.plant_motor != old.plant_motor:
             self._motor.set_parameters(settings.plant_motor)
             self._publish_parameters()
             self.get_logger().info(

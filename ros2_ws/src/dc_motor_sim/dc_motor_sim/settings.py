@@ -1,61 +1,27 @@
-"""Settings of the motor_sim node as one frozen dataclass, and the table of its ROS parameters.
+"""Settings of the motor_sim node as one frozen dataclass, whose fields are its ROS parameters.
 
-Pure Python (no rclpy): the node in ``dc_motor_sim.node`` declares one ROS parameter per entry
-of ``PARAMETERS``, with the defaults of ``SimSettings()``, and builds a ``SimSettings`` from
-their values with ``SimSettings.from_parameters``. Every validation error is a ``ValueError``
-whose message starts with the ROS name of the offending parameter.
+Pure Python (no rclpy): each field is declared with ``dc_motor_common.parameters`` (the
+motor, the encoder and the plant options with the fields of their core dataclasses), and
+``PARAMETERS`` lists them; the node declares them with their descriptors and builds a
+``SimSettings`` from their values with ``SimSettings.from_parameters``. Every validation error
+is a ``ValueError`` whose message starts with the ROS name of the offending parameter.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 import math
-from typing import Any, Dict, Mapping, Optional, TypeVar, Union
+from typing import Dict, Mapping, Optional
 
+from dc_motor_common.parameters import group, parameter, ParameterSet, ParameterValue
 from dc_motor_sim.motor import EncoderParameters, MotorParameters, PlantOptions
 
-__all__ = ['LOCKSTEP', 'MODES', 'PARAMETERS', 'REALTIME', 'ParameterSpec', 'SimSettings']
-
-ParameterValue = Union[bool, int, float, str]
-_Core = TypeVar('_Core', MotorParameters, EncoderParameters, PlantOptions)
+__all__ = ['LOCKSTEP', 'MODES', 'PARAMETERS', 'REALTIME', 'SimSettings']
 
 LOCKSTEP = 'lockstep'
 REALTIME = 'realtime'
 MODES = (LOCKSTEP, REALTIME)
 
-# ROS parameter name -> field of MotorParameters / EncoderParameters.
-_MOTOR_FIELDS = {'A': 'A', 'B': 'B', 'mu': 'mu', 'voltage_limit': 'voltage_limit'}
-_ENCODER_FIELDS = {
-    'encoder.counts_per_revolution': 'counts_per_revolution',
-    'encoder.gear_ratio': 'gear_ratio',
-    'encoder.noise_std': 'noise_std',
-    'encoder.seed': 'seed',
-    'fault.encoder_frozen_from': 'frozen_from',
-}
-_PLANT_FIELDS = {
-    'plant.electrical_lag': 'electrical_lag',
-    'plant.command_delay': 'command_delay',
-    'plant.breakaway_ratio': 'breakaway_ratio',
-    'plant.friction_asymmetry': 'friction_asymmetry',
-    'plant.offset': 'offset',
-}
-# ROS parameter name -> field of SimSettings, for the scalar fields.
-_SCALAR_FIELDS = {
-    'sample_time': 'sample_time',
-    'mode': 'mode',
-    'initial_position': 'initial_position',
-    'initial_velocity': 'initial_velocity',
-    'command_timeout': 'command_timeout',
-    'duration': 'duration',
-    'joint_name': 'joint_name',
-    'publish_clock': 'publish_clock',
-    'publish_applied_voltage': 'publish_applied_voltage',
-    'lockstep.wait_for_subscribers': 'wait_for_subscribers',
-    'lockstep.resend_period': 'resend_period',
-    'realtime.ground_truth_decimation': 'ground_truth_decimation',
-    'realtime.clock_decimation': 'clock_decimation',
-    'fault.reversed_wiring': 'reversed_wiring',
-}
 # Relative tolerance [dimensionless] under which duration / sample_time counts as an integer,
 # so that duration = 1.0 at sample_time = 0.001 gives N = 1000 and not 1001.
 _WHOLE_SAMPLES_TOLERANCE = 1e-9
@@ -159,23 +125,53 @@ class SimSettings:
     not drift however long the run. The motor is stepped with ``sample_time`` itself.
     """
 
-    motor: MotorParameters = field(default_factory=MotorParameters)
-    encoder: EncoderParameters = field(default_factory=EncoderParameters)
-    plant: PlantOptions = field(default_factory=PlantOptions)
-    sample_time: float = 0.001
-    mode: str = LOCKSTEP
-    initial_position: float = 0.0
-    initial_velocity: float = 0.0
-    command_timeout: float = 0.1
-    duration: float = 0.0
-    joint_name: str = 'motor'
-    publish_clock: bool = True
-    publish_applied_voltage: bool = True
-    wait_for_subscribers: int = 1
-    resend_period: float = 0.5
-    ground_truth_decimation: int = 10
-    clock_decimation: int = 10
-    reversed_wiring: bool = False
+    motor: MotorParameters = group(MotorParameters)
+    encoder: EncoderParameters = group(
+        EncoderParameters, 'encoder.', names={'frozen_from': 'fault.encoder_frozen_from'})
+    plant: PlantOptions = group(PlantOptions, 'plant.')
+    sample_time: float = parameter(
+        0.001, 'Sample period of the encoder and of the command hold', 's', lower=1e-6,
+        upper=1.0)
+    mode: str = parameter(
+        LOCKSTEP, "'lockstep': each step waits for the command answering the previous "
+        "sample; 'realtime': steps follow the wall clock",
+        constraints="one of 'lockstep', 'realtime'")
+    initial_position: float = parameter(0.0, 'Position of the output at t = 0', 'rad',
+                                        constraints='finite')
+    initial_velocity: float = parameter(0.0, 'Velocity of the output at t = 0', 'rad/s',
+                                        constraints='finite')
+    command_timeout: float = parameter(
+        0.1, 'Real-time mode: without a valid command for this long the voltage drops to '
+        '0 V; 0 disables it', 's', lower=0.0, read_only=False)
+    duration: float = parameter(
+        0.0, 'Simulated time after which the sim stops stepping and idles; 0 runs until '
+        'stopped', 's', lower=0.0)
+    joint_name: str = parameter(
+        'motor', 'Joint name in every JointState published, and the joint whose effort a '
+        'voltage_command of several joints gives', constraints='not empty')
+    publish_clock: bool = parameter(True, 'Publish the simulated time on /clock')
+    publish_applied_voltage: bool = parameter(
+        True, 'Publish the applied voltage also on applied_voltage (the two-topic form), '
+        'besides the effort of each encoder message')
+    wait_for_subscribers: int = parameter(
+        1, 'Lock-step: matched subscriptions of encoder needed before sample 0 is published',
+        'subscriptions', lower=0, upper=1000, name='lockstep.wait_for_subscribers')
+    resend_period: float = parameter(
+        0.5, 'Lock-step: wall time without the answering command after which the current '
+        'sample is published again', 's', lower=0.0, constraints='> 0',
+        name='lockstep.resend_period')
+    ground_truth_decimation: int = parameter(
+        10, 'Real time: ground_truth carries every this many-th sample and the last one; '
+        '0 = none; lock-step publishes every sample', 'samples', lower=0, upper=1_000_000,
+        name='realtime.ground_truth_decimation')
+    clock_decimation: int = parameter(
+        10, 'Real time: /clock carries every this many-th sample time and the last one; '
+        '0 = none; lock-step publishes every sample time', 'samples', lower=0,
+        upper=1_000_000, name='realtime.clock_decimation')
+    reversed_wiring: bool = parameter(
+        False, 'Fault: the motor is wired the other way round, so a positive voltage turns '
+        'it backwards (the plant runs with -A; ground_truth/parameters publishes -A)',
+        name='fault.reversed_wiring')
 
     def __post_init__(self) -> None:
         """Validate the fields (see the class docstring)."""
@@ -247,24 +243,15 @@ class SimSettings:
         """Stamp of sample k, t_k = k * sample_period_ns [ns]."""
         return sample * self.sample_period_ns
 
-    def parameter_values(self) -> dict[str, ParameterValue]:
+    def parameter_values(self) -> Dict[str, ParameterValue]:
         """Values of the settings keyed by ROS parameter name (the inverse of from_parameters).
 
         Returns
         -------
         dict
-            One entry per entry of ``PARAMETERS``, in that order.
+            One entry per parameter of ``PARAMETERS``, in that order.
         """
-        values: dict[str, ParameterValue] = {}
-        for name, attribute in _MOTOR_FIELDS.items():
-            values[name] = getattr(self.motor, attribute)
-        for name, attribute in _ENCODER_FIELDS.items():
-            values[name] = getattr(self.encoder, attribute)
-        for name, attribute in _PLANT_FIELDS.items():
-            values[name] = getattr(self.plant, attribute)
-        for name, attribute in _SCALAR_FIELDS.items():
-            values[name] = getattr(self, attribute)
-        return {spec.name: values[spec.name] for spec in PARAMETERS}
+        return PARAMETERS.values(self)
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, object],
@@ -286,133 +273,11 @@ class SimSettings:
         Raises
         ------
         ValueError
-            If a value is invalid; the message starts with the ROS name of the parameter.
+            If a value has the wrong ROS type, is invalid, or is outside the range of its
+            descriptor; the message starts with the ROS name of the parameter.
         """
-        base = cls() if base is None else base
-        motor = _build(base.motor, _MOTOR_FIELDS, values)
-        encoder = _build(base.encoder, _ENCODER_FIELDS, values)
-        plant = _build(base.plant, _PLANT_FIELDS, values)
-        scalars: Dict[str, Any] = {
-            attribute: values[name] for name, attribute in _SCALAR_FIELDS.items()
-            if name in values}
-        return replace(base, motor=motor, encoder=encoder, plant=plant, **scalars)
+        return PARAMETERS.build(values, base)
 
 
-def _build(base: _Core, names: Mapping[str, str], values: Mapping[str, object]) -> _Core:
-    """Rebuild ``base`` (a MotorParameters, EncoderParameters or PlantOptions) with values.
-
-    Each given field is checked on its own first, so that the error names the ROS parameter
-    even though the dataclass of the motor core only knows its field names.
-    """
-    changes: Dict[str, Any] = {
-        attribute: values[name] for name, attribute in names.items() if name in values}
-    for name, attribute in names.items():
-        if attribute in changes:
-            try:
-                replace(base, **{attribute: changes[attribute]})
-            except (TypeError, ValueError) as error:
-                raise ValueError(f'{name}: {error}') from error
-    return replace(base, **changes)
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """How one ROS parameter of the node is described (pure data for a ParameterDescriptor).
-
-    Parameters
-    ----------
-    name : str
-        ROS name.
-    description : str
-        What it is, with its unit.
-    lower, upper : int or float, optional
-        Inclusive range for the descriptor (the dataclass checks strict bounds itself).
-    read_only : bool
-        True if a change at run time makes no sense.
-    constraints : str
-        Further constraints in words (``additional_constraints`` of the descriptor).
-    """
-
-    name: str
-    description: str
-    lower: Optional[Union[int, float]] = None
-    upper: Optional[Union[int, float]] = None
-    read_only: bool = True
-    constraints: str = ''
-
-
-_INF = math.inf
-_INT64_MAX = 2 ** 63 - 1
-
-PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec('A', 'Gain from applied voltage to acceleration, k/(n J) [rad/(s^2 V)]. '
-                  'A change models a change of load; it takes effect at the next step.',
-                  0.0, _INF, read_only=False, constraints='> 0'),
-    ParameterSpec('B', 'Viscous friction over inertia, nu/J [1/s]. Takes effect at the next '
-                  'step.', 0.0, _INF, read_only=False),
-    ParameterSpec('mu', 'Coulomb friction over inertia, Gamma_c/(n J) [rad/s^2]. Takes effect '
-                  'at the next step.', 0.0, _INF, read_only=False),
-    ParameterSpec('voltage_limit', 'Saturation of the servo-amplifier: commands are clamped '
-                  'to [-voltage_limit, voltage_limit] [V].', 0.0, _INF, constraints='> 0'),
-    ParameterSpec('sample_time', 'Sample period of the encoder and of the command hold [s].',
-                  1e-6, 1.0),
-    ParameterSpec('mode', "'lockstep': each step waits for the command answering the previous "
-                  "sample; 'realtime': steps follow the wall clock.",
-                  constraints="one of 'lockstep', 'realtime'"),
-    ParameterSpec('initial_position', 'Position of the output at t = 0 [rad].',
-                  constraints='finite'),
-    ParameterSpec('initial_velocity', 'Velocity of the output at t = 0 [rad/s].',
-                  constraints='finite'),
-    ParameterSpec('encoder.counts_per_revolution', 'Encoder counts per revolution of the motor '
-                  'shaft [counts]; 0 = no quantization.', 0, _INT64_MAX),
-    ParameterSpec('encoder.gear_ratio', 'Gear reduction n, motor turns per output turn '
-                  '[dimensionless].', 0.0, _INF, constraints='> 0'),
-    ParameterSpec('encoder.noise_std', 'Standard deviation of the Gaussian noise added to the '
-                  'measured position [rad].', 0.0, _INF),
-    ParameterSpec('encoder.seed', 'Seed of the PCG64 generator of the encoder noise.',
-                  0, _INT64_MAX),
-    ParameterSpec('command_timeout', 'Real-time mode: without a valid command for this long '
-                  'the voltage drops to 0 V [s]; 0 disables it.', 0.0, _INF, read_only=False),
-    ParameterSpec('duration', 'Simulated time after which the sim stops stepping and idles '
-                  '[s]; 0 runs until stopped.', 0.0, _INF),
-    ParameterSpec('joint_name', 'Joint name in every JointState published, and the joint '
-                  'whose effort a voltage_command of several joints gives.',
-                  constraints='not empty'),
-    ParameterSpec('publish_clock', 'Publish the simulated time on /clock.'),
-    ParameterSpec('publish_applied_voltage', 'Publish the applied voltage also on '
-                  'applied_voltage (the two-topic form), besides the effort of each encoder '
-                  'message.'),
-    ParameterSpec('lockstep.wait_for_subscribers', 'Lock-step: matched subscriptions of encoder '
-                  'needed before sample 0 is published [subscriptions].', 0, 1000),
-    ParameterSpec('lockstep.resend_period', 'Lock-step: wall time without the answering '
-                  'command after which the current sample is published again [s].',
-                  0.0, _INF, constraints='> 0'),
-    ParameterSpec('realtime.ground_truth_decimation', 'Real time: ground_truth carries every '
-                  'this many-th sample and the last one [samples]; 0 = none. It is for review '
-                  'only, off the path of the loop. Lock-step publishes every sample.',
-                  0, 1_000_000),
-    ParameterSpec('realtime.clock_decimation', 'Real time: /clock carries every this many-th '
-                  'sample time and the last one [samples]; 0 = none. Lock-step publishes '
-                  'every sample time.', 0, 1_000_000),
-    ParameterSpec('plant.electrical_lag', 'Off-model plant: time constant L/R of the '
-                  'first-order lag from voltage to torque [s]; 0 = none (the model of the paper). '
-                  'Typical DC motors: 5e-5 to 1e-3.', 0.0, 1.0),
-    ParameterSpec('plant.command_delay', 'Off-model plant: samples by which each command is '
-                  'applied late [samples]; applied_voltage still reports the command.',
-                  0, 1000),
-    ParameterSpec('plant.breakaway_ratio', 'Off-model plant: breakaway (static) friction over '
-                  'Coulomb friction [dimensionless]; at rest the motor stays until the drive '
-                  'exceeds it. 1 = the stiction of the model.', 1.0, _INF),
-    ParameterSpec('plant.friction_asymmetry', 'Off-model plant: Coulomb friction is '
-                  'mu (1 + value) moving forwards and mu (1 - value) backwards '
-                  '[dimensionless].', -1.0, 1.0, constraints='> -1 and < 1'),
-    ParameterSpec('plant.offset', 'Off-model plant: constant acceleration of a load torque '
-                  'added to the drive (a weight, a preload) [rad/s^2].', -_INF, _INF,
-                  constraints='finite'),
-    ParameterSpec('fault.encoder_frozen_from', 'Fault: from this simulated time on the '
-                  'encoder repeats its last reading while the motor goes on [s]; .inf = '
-                  'never.', 0.0, _INF),
-    ParameterSpec('fault.reversed_wiring', 'Fault: the motor is wired the other way round, so '
-                  'a positive voltage turns it backwards (the plant runs with -A; '
-                  'ground_truth/parameters publishes -A).'),
-)
+#: The ROS parameters of the motor_sim node, in the order of the fields.
+PARAMETERS: ParameterSet[SimSettings] = ParameterSet(SimSettings)

@@ -313,7 +313,8 @@ def test_final_sample(values: Dict[str, object], final: Optional[int]) -> None:
     ('plant.friction_asymmetry', 1.0, r'^plant\.friction_asymmetry: .*< 1'),
     ('plant.command_delay', -1, r'^plant\.command_delay: '),
     ('fault.encoder_frozen_from', -1.0, r'^fault\.encoder_frozen_from: '),
-    ('fault.reversed_wiring', 1, r'^fault\.reversed_wiring = 1 must be a bool'),
+    ('fault.reversed_wiring', 1, r'^fault\.reversed_wiring = 1 has the wrong type: must be '
+     'bool'),
 ], ids=lambda value: str(value) if isinstance(value, str) and '^' not in value else None)
 def test_invalid_setting_names_the_parameter(name: str, value: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
