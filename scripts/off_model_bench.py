@@ -212,7 +212,7 @@ def summary(rows: Sequence[Dict[str, object]]) -> List[str]:
             f'| {row["negative"]} | {row["uncovered"]} of {row["published"]}'
             f'{"" if checks["covered"] else " ✗"} '
             f'| {_seconds(row["t_switch"])} | {railed} '
-            f'| {row["rest_error"]:.2g} ({row["rest_tolerance"]:.2g}) '
+            f'| {row["rest_error"]:.3g} ({row["rest_tolerance"]:.3g}) '
             f'| {_mark(bool(row["pass"]))} |')
     return lines
 
