@@ -1,7 +1,8 @@
 r"""Adaptive pole-placement PD position control law with Coulomb friction compensation.
 
-Pure Python (``math`` only), no ROS imports: the node adapts it to rclpy, the tests and the
-benchmarks call it directly with synthetic time.
+Pure Python (``math`` and the pure ``dc_motor_common.parameters``, whose field declarations
+carry the unit, range and description of each ROS parameter), no ROS imports: the node adapts
+it to rclpy, the tests and the benchmarks call it directly with synthetic time.
 
 Model (paper eq. 4, scaled form):
 
@@ -15,6 +16,8 @@ A = 61.13, B = 15.15, mu = 34.74.
 from dataclasses import dataclass, fields, replace
 import math
 from typing import Callable, Optional, Protocol
+
+from dc_motor_common.parameters import parameter
 
 from .reference import BezierReference
 
@@ -328,18 +331,49 @@ class AdaptivePDParameters:
     limits kv first). The cut gains stay until :meth:`reset`, also after a fallback.
     """
 
-    a: float = 10.0
-    A0: float = 1.0
-    B0: float = 1.0
-    voltage_limit: float = 10.0
-    compensation: bool = True
-    velocity_band: float = 0.001
-    command_band: float = 1e-5
-    velocity_noise_budget: float = 0.5
-    kp_budget_power: float = 0.5
-    position_source: str = 'estimate'
-    refine_tolerance: float = 0.05
-    chatter_samples: int = 3
+    a: float = parameter(
+        10.0, 'Closed-loop double pole at -a of the pole-placement PD design (paper eqs. '
+        '44-46)', '1/s', lower=0.0, constraints='> 0 and > B0/2')
+    A0: float = parameter(
+        1.0, 'Initial model gain used until the estimator is ready; the paper uses 1',
+        'rad/(V s^2)', lower=0.0, constraints='> 0')
+    B0: float = parameter(
+        1.0, 'Initial model viscous coefficient used until the estimator is ready; the paper '
+        'uses 1', '1/s', lower=-math.inf, upper=math.inf, constraints='finite, < 2 a')
+    voltage_limit: float = parameter(
+        10.0, 'Clamp of the command to [-voltage_limit, voltage_limit], the range of the '
+        'amplifier', 'V', lower=0.0, constraints='> 0')
+    compensation: bool = parameter(
+        True, 'Add the Coulomb friction compensation mu/A once the identified gains are '
+        "active (switch s1 of the paper's Fig. 2)")
+    velocity_band: float = parameter(
+        0.001, 'Least velocity band of the compensation sign, widened to three deviations of '
+        'the velocity estimate; 0 is the plain sign', 'rad/s', lower=0.0)
+    command_band: float = parameter(
+        1e-5, 'Least PD-command band of the compensation sign at standstill, widened to three '
+        'deviations of the noise on the PD command; 0 is the plain sign', 'V', lower=0.0)
+    velocity_noise_budget: float = parameter(
+        0.5, 'Before the switch, kv is limited to velocity_noise_budget / velocity_std so '
+        'that the noise of the velocity estimate puts at most this much noise on the '
+        "command; 0 disables the limit (the paper's kv0 always)", 'V', lower=0.0)
+    kp_budget_power: float = parameter(
+        0.5, 'Before the switch, when the budget lowers kv, kp is lowered with it: '
+        'kp = kp0 (kv / kv0)^kp_budget_power, so that the loop does not overshoot and '
+        'reverse; 0 keeps kp0', 'dimensionless', lower=0.0)
+    position_source: str = parameter(
+        'estimate', "Position in the error: 'estimate', the estimator's position (the "
+        'measurement, averaged over the samples since the stop at rest) when it is within '
+        "six noise deviations of the measurement; 'measured', the encoder sample always "
+        "(the paper's)", constraints="'estimate' or 'measured'")
+    refine_tolerance: float = parameter(
+        0.05, 'Once switched, a ready estimate whose A, B, mu and c are each within this '
+        'relative distance of the latched ones replaces them (gains and compensation follow '
+        "the refinements); further ones are ignored; 0 latches once (the paper's)",
+        'dimensionless', lower=0.0)
+    chatter_samples: int = parameter(
+        3, 'Before the switch, after this many commands in a row on alternate rails (the '
+        'sampled velocity loop of the initial gains is unstable) kv0 is halved and kp0 '
+        'divided by sqrt(2); 0 never cuts', 'samples', lower=0, upper=1_000_000)
 
     def __post_init__(self) -> None:
         """Validate every parameter (see the class docstring)."""

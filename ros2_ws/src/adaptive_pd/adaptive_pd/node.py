@@ -39,14 +39,13 @@ from typing import Any, Dict, List, Optional, OrderedDict, Tuple
 
 from dc_motor_common.joint_io import command_message, command_type, joint_index, joint_value
 from dc_motor_common.ros_common import (
-    DIAGNOSTICS_QOS, EVENTS_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
+    DIAGNOSTICS_QOS, EVENTS_QOS, new_problems, NS_PER_S, publish_status,
     quiet_publisher, SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
+from dc_motor_common.ros_parameters import DeclaredSettings
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -223,11 +222,7 @@ class ControllerNode(Node):
 
     def __init__(self, node_name: str = 'controller', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        try:
-            self._settings = self._declare_settings()
-        except Exception:
-            self.destroy_node()
-            raise
+        self._declared = DeclaredSettings(self, PARAMETERS)
         self._controller = self._settings.make_controller()
         self._counters = _Counters()
         self._reported_problems = self._counters.problems()
@@ -258,9 +253,6 @@ class ControllerNode(Node):
         self._estimate_subscription = self.create_subscription(
             JointState, 'estimator/estimate', self._on_estimate, SAMPLE_QOS)
 
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._timeout_timer = self.create_timer(
             _TIMEOUT_CHECK_PERIOD, self._on_timeout_timer, clock=wall)
@@ -277,31 +269,10 @@ class ControllerNode(Node):
 
     # Parameters -------------------------------------------------------------------------
 
-    def _declare_settings(self) -> ControllerSettings:
-        """Declare every parameter with its descriptor and build the settings from them."""
-        defaults = ControllerSettings().parameter_values()
-        values = {}
-        for spec in PARAMETERS:
-            default = defaults[spec.name]
-            parameter = self.declare_parameter(spec.name, default, parameter_descriptor(
-                spec.name, spec.description, default, spec.lower, spec.upper, spec.read_only,
-                spec.constraints))
-            values[spec.name] = parameter.value
-        return ControllerSettings.from_parameters(values)
-
-    def _validate_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
-        """Reject a runtime change that would give invalid settings, with the reason."""
-        values = {parameter.name: parameter.value for parameter in parameters}
-        try:
-            ControllerSettings.from_parameters(values, base=self._settings)
-        except ValueError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
-
-    def _apply_parameters(self, parameters: List[Parameter]) -> None:
-        """Adopt an accepted change (only estimate_timeout is writable)."""
-        values = {parameter.name: parameter.value for parameter in parameters}
-        self._settings = ControllerSettings.from_parameters(values, base=self._settings)
+    @property
+    def _settings(self) -> ControllerSettings:
+        """The settings in effect (only estimate_timeout may change at run time)."""
+        return self._declared.settings
 
     @property
     def settings(self) -> ControllerSettings:

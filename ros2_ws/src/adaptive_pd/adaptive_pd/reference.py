@@ -1,10 +1,13 @@
 """Position reference of the paper: a degree-8 Bezier rest-to-rest move with a 0.2 rad offset.
 
-Pure Python (``math`` only), no ROS imports.
+Pure Python (``math`` and the pure ``dc_motor_common.parameters``, whose field declarations
+carry the unit and description of each ROS parameter), no ROS imports.
 """
 
 from dataclasses import dataclass
 import math
+
+from dc_motor_common.parameters import parameter
 
 __all__ = ['BezierReference']
 
@@ -66,10 +69,16 @@ class BezierReference:
     conditions.
     """
 
-    start: float = 0.2
-    end: float = 1.2
-    start_time: float = 0.0
-    duration: float = 1.0
+    start: float = parameter(
+        0.2, "Position the Bezier reference holds before its start time; the paper's 0.2 rad "
+        'offset', 'rad', constraints='finite')
+    end: float = parameter(1.2, 'Position the Bezier reference holds after the move', 'rad',
+                           constraints='finite')
+    start_time: float = parameter(
+        0.0, 'Time at which the move starts, in the time of the encoder stamps', 's',
+        constraints='finite')
+    duration: float = parameter(1.0, 'Duration of the move', 's', lower=0.0,
+                                constraints='> 0')
 
     def __post_init__(self) -> None:
         """Validate the parameters (see the class docstring)."""

@@ -184,10 +184,10 @@ def test_one_parameter_per_field_of_the_law() -> None:
     assert len(names) == len(set(names))
     assert set(AdaptivePDParameters.__dataclass_fields__) <= set(names)
     numbers = ControllerSettings().parameter_values()
-    for spec in PARAMETERS:
-        assert spec.description, spec.name
-        if isinstance(numbers[spec.name], float):
-            assert '[' in spec.description, spec.name  # a unit
+    for item in PARAMETERS:
+        assert item.spec.description, item.name
+        if isinstance(numbers[item.name], float):
+            assert item.spec.unit and item.spec.text.endswith(f'[{item.spec.unit}]'), item.name
 
 
 def test_defaults_are_the_papers() -> None:
