@@ -45,9 +45,17 @@ def test_noise_free_switches_in_tens_of_ms_and_tracks_to_zero_error() -> None:
     assert abs(log['error'][-1]) < 2e-5
 
 
-@pytest.mark.parametrize('seed', range(4))
-def test_paper_noise_identifies_in_closed_loop_and_switches(seed: int) -> None:
-    run = closed_loop(1.2, noise=1e-3, seed=seed)
+#: A relative change of the noise that only moves the last bits of the trajectory: a
+#: closed-loop outcome must not depend on it (nor on the BLAS kernel, OPENBLAS_CORETYPE).
+LAST_BITS = 1e-12
+
+
+@pytest.mark.parametrize(('seed', 'perturbation'),
+                         [(0, 0.0), (1, 0.0), (2, 0.0), (3, 0.0), (0, LAST_BITS), (3, LAST_BITS)],
+                         ids=['0', '1', '2', '3', '0-perturbed', '3-perturbed'])
+def test_paper_noise_identifies_in_closed_loop_and_switches(seed: int,
+                                                            perturbation: float) -> None:
+    run = closed_loop(1.2, noise=1e-3 * (1.0 + perturbation), seed=seed)
     assert run['at_switch'] is not None, 'no switch within 1.2 s'
     t_switch, estimate = run['at_switch']
     assert relative(estimate.A, TRUE.A) < 0.01 and relative(estimate.B, TRUE.B) < 0.01
@@ -133,6 +141,46 @@ def test_noise_free_velocity_stays_exact_at_standstill_under_compensation() -> N
     assert max(abs(e) for e in errors[-500:]) < 1e-4
 
 
+def exact_loop(params: MotorParameters, duration: float) -> np.ndarray:
+    """Return rows (t, held voltage, true and estimated velocity, ready) of the exact loop."""
+    motor = DCMotor(params)
+    estimator = AlgebraicEstimator(sample_time=H)
+    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    applied = 0.0
+    rows = []
+    for k in range(int(round(duration / H)) + 1):
+        t = k * H
+        estimate = estimator.update(t, motor.position, applied)
+        voltage = controller.update(t, motor.position, estimate)
+        rows.append((t, applied, motor.velocity, estimate.velocity, float(estimate.ready)))
+        applied = motor.step(voltage, H)
+    return np.array(rows)
+
+
+@pytest.mark.parametrize(('params', 'turns_at_rest'), [
+    (TRUE, 0), (MotorParameters(A=21.9, B=5.72, mu=71.31), 1),
+    (MotorParameters(A=101.4, B=1.03, mu=286.76), 0), (MotorParameters(A=12.0, B=3.0, mu=4.0), 0)],
+    ids=['paper', 'high-friction', 'higher-friction', 'weak'])
+def test_exact_data_through_the_loops_rests(params: MotorParameters, turns_at_rest: int) -> None:
+    """Every velocity after identification is the truth to 1e-6 rad/s, through every rest.
+
+    The loop stops, sticks and breaks away again (at least ten times after the switch), on
+    the high-friction motor once with the voltage changing sign at rest. The hybrid model
+    carries the velocity wherever the window filters' window would hold a change of the
+    friction; the identification is exact to about 1e-9 relative, and the model's drift over
+    a filter window, (mu + A |V|) 1e-9 x 50 ms, is far below the tolerance.
+    """
+    t, volt, velocity, estimated, ready = exact_loop(params, 3.0).T
+    first = int(np.flatnonzero(ready)[0])
+    assert np.all(ready[first:] == 1.0)
+    resting = velocity == 0.0
+    stops = np.flatnonzero(resting[1:] & ~resting[:-1]) + 1
+    assert np.count_nonzero(stops > first) >= 10
+    turns = resting[1:] & (volt[1:] * volt[:-1] < 0.0)
+    assert np.count_nonzero(turns[first:]) >= turns_at_rest
+    np.testing.assert_allclose(estimated[first:], velocity[first:], rtol=0.0, atol=1e-6)
+
+
 def test_a_high_friction_motor_settles_on_exact_data() -> None:
     """A = 21.9, B = 5.72, mu = 71.31 (mu/A = 3.3 V, six times the paper's), exact encoder.
 
@@ -159,21 +207,22 @@ def test_a_high_friction_motor_settles_on_exact_data() -> None:
     assert math.sqrt(np.mean(np.square(log['velocity_error'][after]))) < 1e-3
 
 
-def test_a_high_friction_motor_settles_behind_an_encoder() -> None:
+@pytest.mark.parametrize('perturbation', [0.0, 1e-12, -1e-12],
+                         ids=['as-is', 'A-plus-1e-12', 'A-minus-1e-12'])
+def test_a_high_friction_motor_settles_behind_an_encoder(perturbation: float) -> None:
     """A = 101.4, B = 1.03, mu = 286.76 (mu/A = 2.8 V), 2000 counts per revolution.
 
-    The loop overshoots the target by 38 mrad and must creep back. Behind the encoder the
-    counts' noise set the slope test, where the model from rest used to stop at every
-    sample; the filters then straddled each stop and start (up to 2.7 rad/s off), and the
-    loop crawled back at 2.5 mrad/s: 34 mrad RMS off over the last 0.5 s of 3 s. The model
-    now carries the creep where its drive beyond the friction is known, and the stops, with
-    the latest identification (it had kept the first one: A 6e-4 off, its creep 20 % slow);
-    and where the samples disagree with the model from rest, the velocity is the slope of
-    the recent samples, not the filters straddling the rest (up to 5 rad/s off, every time
-    the motor crept across a count on the target: velocity RMS after the switch 0.58 rad/s).
-    Now 6e-6 rad over the last 0.5 s, and 1.8e-3 rad/s.
+    The loop overshoots the target and creeps back; each stop comes under a voltage that the
+    controller turns at once, and the counts cannot show the stop for many samples. The
+    hybrid model recognizes the stop from the last estimate the window filters made wholly
+    in the motion, so the velocity error after the switch stays near the counts' own
+    velocity resolution, q / sqrt(12) over the filter window (about 6e-4 rad/s), far from
+    the mu h = 0.29 rad/s one sample of misread friction costs: 0.01 rad/s is asserted. The
+    trajectory is chaotic in the last bits (stick-slip against a lattice): a change of A by
+    1e-12 relative, or another BLAS kernel, gives another trajectory, and the assertions
+    hold for each.
     """
-    motor = MotorParameters(A=101.4, B=1.03, mu=286.76)
+    motor = MotorParameters(A=101.4 * (1.0 + perturbation), B=1.03, mu=286.76)
     run = closed_loop(3.0, params=motor, counts_per_revolution=2000)
     assert run['at_switch'] is not None
     log = run['log']
@@ -211,7 +260,8 @@ def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> Non
     assert abs(stalled['log']['error'][-1]) > 0.05
 
 
-def test_a_stalled_identification_is_ready_within_stall_rel_std() -> None:
+@pytest.mark.parametrize('perturbation', [0.0, LAST_BITS], ids=['as-is', 'perturbed'])
+def test_a_stalled_identification_is_ready_within_stall_rel_std(perturbation: float) -> None:
     """A = 56.27, B = 17.5, mu = 174.37 (mu/A = 3.1 V), 1e-3 rad noise, seed 157.
 
     Without compensation before the switch the initial loop stops 0.08 rad short once the
@@ -221,7 +271,7 @@ def test_a_stalled_identification_is_ready_within_stall_rel_std() -> None:
     compensation brings the motor to the target.
     """
     motor = MotorParameters(A=56.27, B=17.5, mu=174.37)
-    noise = 1e-3
+    noise = 1e-3 * (1.0 + perturbation)
     run = closed_loop(3.0, noise=noise, seed=157, params=motor)
     assert run['at_switch'] is not None
     t_switch, estimate = run['at_switch']

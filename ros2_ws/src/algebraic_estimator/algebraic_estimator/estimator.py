@@ -130,7 +130,9 @@ class EstimatorSettings:
     change_confirm_time : float
         How long a change must persist before the estimator re-identifies, s.
     speed_threshold : float
-        Speeds below this are treated as standstill whatever the noise, rad/s.
+        Speeds below this are treated as standstill whatever the noise, rad/s. Default 0:
+        standstill is decided by the hybrid model and by the position noise alone, and on
+        exact data a creep of any speed is a motion.
     noise_floor : float
         Lower bound of the position noise used in the predicted deviations, rad: noise-free
         data still carries rounding and quadrature errors.
@@ -216,7 +218,7 @@ class EstimatorSettings:
     max_window: float = 2.0
     change_tolerance: float = 0.03
     change_confirm_time: float = 0.05
-    speed_threshold: float = 1e-4
+    speed_threshold: float = 0.0
     noise_floor: float = 1e-9
     time_restart_threshold: float = 0.01
     viscous_scale: float = 10.0
@@ -598,6 +600,8 @@ class AlgebraicEstimator:
         # The velocities the model allows since the last estimate of the window filters
         # wholly in the motion (see _follow_envelope); None while they are not in charge.
         self._envelope: Optional[VelocityEnvelope] = None
+        # The measured positions since that estimate, less the model's nominal displacement.
+        self._carried: Deque[float] = deque(maxlen=4 * self._state_n)
         self._close_window(archive=True)
 
     def _close_window(self, archive: bool = False) -> None:
@@ -1325,8 +1329,8 @@ class AlgebraicEstimator:
                 # is reported as an uncertainty of the velocity (its sign, above all).
                 self._model_doubt = abs(velocity - slope[1])
             envelope = self._envelope
-            if (envelope is not None and envelope.may_rest and envelope.samples < self._state_n
-                    and self._launch is None and self._straddle == 0):
+            if (envelope is not None and envelope.may_rest and self._launch is None
+                    and self._straddle == 0 and self._model_carries(envelope, noise)):
                 # The motor may have stopped since the last estimate the filters made wholly
                 # in the motion: their window may straddle the stop, where the friction is
                 # not mu sign(theta'). The model's velocity since that estimate instead.
@@ -1337,6 +1341,8 @@ class AlgebraicEstimator:
                     self._model[1]), 0.0
             self._envelope = VelocityEnvelope(
                 velocity, ENVELOPE_DEVIATIONS * max(noise * gain, self._model_doubt))
+            self._carried.clear()
+            self._carried.append(self._recent[-1][0])
         return velocity, acceleration, gain
 
     def _sloped(self, voltage: float,
@@ -1407,6 +1413,30 @@ class AlgebraicEstimator:
             return None
         return (abs(drive) + mu) * pub.A_std / abs(pub.A)
 
+    def _model_carries(self, envelope: VelocityEnvelope, noise: float) -> bool:
+        """Whether the model's velocity since the filters' last estimate is still the one.
+
+        It is, for at least one filter window (``state_window``), and until the filters'
+        window lies wholly after the last rest or reversal of the model's nominal motion:
+        their premise, one friction over the window, then holds by the model. It is not once
+        the samples since that estimate, less the nominal displacement, trend away from a
+        constant by more than four deviations of their slope and the half-width of the
+        model's interval of velocities (the same test as the motion from rest's,
+        :meth:`_rest_agrees`): the data contradict the model's motion.
+        """
+        theta, _, _, measured = self._recent[-1]
+        if measured:
+            self._carried.append(theta - envelope.displacement)
+        quiet = envelope.since_nominal_rest
+        if envelope.samples >= self._state_n and (quiet is None or quiet >= self._state_n):
+            return False
+        values = list(self._carried)
+        if len(values) < 3:
+            return True
+        trend, gain = _least_squares_slope(values, self._h)
+        allowed = 4.0 * max(noise, MISFIT_FLOOR) * gain + envelope.half_width
+        return abs(trend) <= max(self._settings.speed_threshold, allowed)
+
     def _follow_envelope(self, voltage: float,
                          friction: Tuple[float, float]) -> Optional[VelocityEnvelope]:
         """Carry the velocities the model allows through the interval that ends now.
@@ -1456,7 +1486,9 @@ class AlgebraicEstimator:
         the standstill slope test: up to four slope deviations, 0.4 rad/s at 1e-3 rad) shows
         a trend in those values: their least-squares slope, against four of its deviations,
         ends the motion from rest and hands the states back to the window filters. On exact
-        data a right model leaves no trend at all.
+        data a right model leaves no trend beyond the drift its identification allows
+        (three of the deviations of the model's velocity, reported as ``velocity_std``) and
+        the rounding of the displacement (``MISFIT_FLOOR``).
         """
         theta, _, _, measured = self._recent[-1]
         values = list(self._rest)
@@ -1465,7 +1497,9 @@ class AlgebraicEstimator:
         if len(values) < 3:
             return True
         trend, gain = _least_squares_slope(values, self._h)
-        return abs(trend) <= max(self._settings.speed_threshold, 4.0 * noise * gain)
+        allowed = (4.0 * max(noise, MISFIT_FLOOR) * gain
+                   + ENVELOPE_DEVIATIONS * self._model_doubt)
+        return abs(trend) <= max(self._settings.speed_threshold, allowed)
 
     def _rest_slope(self, voltage: float, friction: Tuple[float, float],
                     noise: float) -> Optional[Tuple[bool, float]]:

@@ -20,7 +20,7 @@ certain (both ends stuck) or possible (the interval holds 0).
 """
 
 import math
-from typing import Tuple
+from typing import Optional, Tuple
 
 #: Below this |B t| the coefficients come from the series of g(z) = (z - 1 + exp(-z)) / z^2:
 #: its first neglected term is 0.5^16 / 18! < 3e-21, below the float spacing of g (> 0.3).
@@ -145,7 +145,8 @@ class VelocityEnvelope:
     under the drive plus it; by monotony every velocity the model allows lies between them.
     ``may_rest`` is whether the interval has held 0 at some time since the start (the motor
     may have stopped, so the friction may not have been mu sign(theta') throughout), and
-    ``at_rest`` whether both ends are stuck at 0 now.
+    ``at_rest`` whether both ends are stuck at 0 now. ``since_nominal_rest`` counts the
+    intervals since the nominal motion itself was last at rest or reversed.
     """
 
     def __init__(self, velocity: float, spread: float) -> None:
@@ -154,6 +155,10 @@ class VelocityEnvelope:
         self.high = velocity + spread
         self.may_rest = self.low <= 0.0 <= self.high
         self.samples = 0
+        # The nominal motion: its displacement since the start (rad), and the intervals since
+        # it was last at rest or reversed (None: never since the start).
+        self.displacement = 0.0
+        self.since_nominal_rest: Optional[int] = None
 
     @property
     def at_rest(self) -> bool:
@@ -168,8 +173,13 @@ class VelocityEnvelope:
     def step(self, drive: float, drive_deviation: float, friction: float, viscous: float,
              duration: float) -> None:
         """Advance through one held interval of ``drive`` +- ``drive_deviation`` (rad/s^2)."""
-        low_before, high_before = self.low, self.high
-        self.nominal, _ = hybrid_step(self.nominal, drive, friction, viscous, duration)
+        low_before, high_before, nominal_before = self.low, self.high, self.nominal
+        self.nominal, step = hybrid_step(self.nominal, drive, friction, viscous, duration)
+        self.displacement += step
+        if self.since_nominal_rest is not None:
+            self.since_nominal_rest += 1
+        if self.nominal == 0.0 or self.nominal * nominal_before < 0.0:
+            self.since_nominal_rest = 0
         self.low, _ = hybrid_step(self.low, drive - drive_deviation, friction, viscous,
                                   duration)
         self.high, _ = hybrid_step(self.high, drive + drive_deviation, friction, viscous,
