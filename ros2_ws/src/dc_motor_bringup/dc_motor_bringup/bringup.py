@@ -156,6 +156,9 @@ def node_overrides(node_name: str, duration_s: float, realtime: bool,
     # with the wall clock, as the simulator's are; the recorder files such messages at the
     # latest /clock.
     values: Dict[str, Any] = {}
+    if node_name == 'estimator':
+        # The voltage from motor_sim's encoder message: one message per sample, no pairing.
+        values['voltage_source'] = 'effort'
     if node_name == 'controller' and not realtime:
         values['estimate_timeout'] = LOCKSTEP_ESTIMATE_TIMEOUT
     return values
@@ -401,7 +404,6 @@ def _has_endpoints(node: Node, namespace: str, topic: str, publishers: bool,
 def _peers_ready(node: Node, namespace: str) -> bool:
     """Tell whether the estimator's and the controller's endpoints are in the graph."""
     return (_has_endpoints(node, namespace, 'encoder', False, 'estimator', 'controller')
-            and _has_endpoints(node, namespace, 'applied_voltage', False, 'estimator')
             and _has_endpoints(node, namespace, 'estimator/estimate', False, 'controller')
             and _has_endpoints(node, namespace, 'estimator/estimate', True, 'estimator')
             and _has_endpoints(node, namespace, 'voltage_command', True, 'controller'))

@@ -277,7 +277,10 @@ class PlayerNode(Node):
         joint = [self._settings.joint_name]
         applied = JointState(name=joint, effort=[self._voltages[index]])
         applied.header.stamp = stamp
-        encoder = JointState(name=joint, position=[self._positions[index]])
+        # The encoder message carries the voltage too (the driver contract's one sample
+        # message), so that an estimator reads it with either voltage_source.
+        encoder = JointState(name=joint, position=[self._positions[index]],
+                             effort=[self._voltages[index]])
         encoder.header.stamp = stamp
         self._messages = [applied, ClockMsg(clock=stamp), encoder]
         self._current = index

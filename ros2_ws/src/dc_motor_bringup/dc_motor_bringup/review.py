@@ -197,6 +197,10 @@ def load_recording(bag: Path, namespace: Optional[str] = None) -> Recording:
                                 for key, value in zip(msg.name, msg.position)}
             elif name == 'encoder':
                 table[stamp] = {'position': _first(msg.position)}
+                if len(msg.effort):
+                    # The one sample message of the driver contract carries the applied
+                    # voltage: a bag without applied_voltage has it here.
+                    rows['applied_voltage'].setdefault(stamp, {'voltage': _first(msg.effort)})
             elif name == 'ground_truth':
                 table[stamp] = {'position': _first(msg.position),
                                 'velocity': _first(msg.velocity)}
