@@ -6,8 +6,9 @@ A recording is a uniformly sampled sequence of (time, position, voltage). It is 
   variables or columns the caller names (``time``, ``position``, ``voltage``; for the EMPS
   benchmark ``t``, ``qm``, ``vir``), or
 - a rosbag2 bag (MCAP or sqlite3) of this project's topics: ``encoder`` (JointState,
-  ``position[0]``) and ``applied_voltage`` (JointState, ``effort[0]``), read with the review's
-  bag reader (``dc_motor_bringup.review.load_recording``).
+  ``position[0]``, and ``effort[0]`` the applied voltage) and ``applied_voltage`` (JointState,
+  ``effort[0]``; the encoder's effort where the bag has none), read with the review's bag
+  reader (``dc_motor_bringup.review.load_recording``).
 
 and held as a :class:`Record`: integer stamps [ns], positions and voltages. Units are the
 recording's own (rad for our bags, m for EMPS): nothing here assumes radians.
@@ -44,16 +45,16 @@ grid by at most 3.2e-5 of a step (the rounding of the stored times).
 The bag
 -------
 ``write_bag`` (``python -m dc_motor_bringup.recording convert RECORDING OUT_BAG``) writes, for
-each sample in order, ``applied_voltage``, ``/clock`` and ``encoder``, as motor_sim publishes
-them: the same message types, the joint name (``motor``), an empty frame_id, the stamp t_k,
-bag time = the stamp (sim time). It uses the recorder's pieces (``dc_motor_bringup.recorder``):
-its storages (MCAP by default, or sqlite3), its Jazzy typestore for the RIHS01 type hashes,
-and its conversion of the offered QoS of motor_sim's publishers (encoder and applied_voltage
-RELIABLE, VOLATILE, KEEP_LAST 100; /clock KEEP_LAST 1) into the metadata. The CDR bytes come
-from rosbags' serializer, which reproduces what DDS carries (and the recorder records) byte
-for byte; rclpy's ``serialize_message`` leaves uninitialized padding and trailing bytes in
-this install. A bag the recorder makes of the player's output is identical to the converted
-one, message for message (tested).
+each sample in order, ``applied_voltage``, ``/clock`` and ``encoder`` (with the voltage as its
+effort), as motor_sim publishes them: the same message types, the joint name (``motor``), an
+empty frame_id, the stamp t_k, bag time = the stamp (sim time). It uses the recorder's pieces
+(``dc_motor_bringup.recorder``): its storages (MCAP by default, or sqlite3), its Jazzy
+typestore for the RIHS01 type hashes, and its conversion of the offered QoS of motor_sim's
+publishers (encoder and applied_voltage RELIABLE, VOLATILE, KEEP_LAST 100; /clock KEEP_LAST 1)
+into the metadata. The CDR bytes come from rosbags' serializer, which reproduces what DDS
+carries (and the recorder records) byte for byte; rclpy's ``serialize_message`` leaves
+uninitialized padding and trailing bytes in this install. A bag the recorder makes of the
+player's output is identical to the converted one, message for message (tested).
 """
 
 from __future__ import annotations
@@ -554,7 +555,8 @@ def write_bag(record: Record, bag: 'str | os.PathLike[str]', storage: str = 'mca
                     position=empty, velocity=empty, effort=np.array([voltage]))),
                 ('encoder', joint_state(
                     header=header(stamp=stamp, frame_id=''), name=[joint_name],
-                    position=np.array([position]), velocity=empty, effort=empty))]
+                    position=np.array([position]), velocity=empty,
+                    effort=np.array([voltage])))]
             if clock:
                 messages.insert(1, ('/clock', clock_msg(clock=stamp)))
             for name, message in messages:

@@ -41,6 +41,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 
@@ -200,14 +201,37 @@ def test_converter_round_trip_every_sample_equal(tmp_path: Path, storage: str) -
         assert list(encoder.name) == list(applied.name) == ['motor']
         assert encoder.header.frame_id == applied.header.frame_id == ''
         assert list(encoder.position) == [position[k]]
-        assert len(encoder.effort) == len(applied.position) == 0
-        assert list(applied.effort) == [command[k - 1] if k else 0.0]
+        assert len(applied.position) == 0
+        # The encoder message carries the voltage as its effort, as motor_sim's does.
+        assert list(applied.effort) == list(encoder.effort) == [command[k - 1] if k else 0.0]
     # The bag reads back as the same record.
     again = recording.load(bag)
     original = recording.load(csv_path, 't', 'qm', 'vir')
     for name in ('stamps_ns', 'position', 'voltage'):
         np.testing.assert_array_equal(getattr(again, name), getattr(original, name))
     assert again.sample_time == original.sample_time
+
+
+def test_a_bag_of_the_one_sample_message_reads_the_voltage_from_the_encoder(
+        tmp_path: Path) -> None:
+    # A driver that publishes only the one sample message (encoder with position and effort):
+    # the bag has no applied_voltage, and reads back as the same record.
+    t, position, command = simulate(0.05)
+    csv_path = write_csv(tmp_path / 'run.csv', {'t': t, 'qm': position, 'vir': command})
+    both = tmp_path / 'both'
+    assert recording.main(['convert', str(csv_path), str(both), '--time', 't', '--position',
+                           'qm', '--voltage', 'vir']) == 0
+    encoder_only = tmp_path / 'encoder_only'
+    with AnyReader([both], default_typestore=TYPESTORE) as reader, Writer(
+            encoder_only, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        keep = [c for c in reader.connections if c.topic == '/encoder']
+        out = writer.add_connection('/encoder', JOINT_STATE, typestore=TYPESTORE)
+        for _, timestamp, raw in reader.messages(connections=keep):
+            writer.write(out, timestamp, raw)
+    again = recording.load(encoder_only)
+    original = recording.load(csv_path, 't', 'qm', 'vir')
+    for name in ('stamps_ns', 'position', 'voltage'):
+        np.testing.assert_array_equal(getattr(again, name), getattr(original, name))
 
 
 # The player -----------------------------------------------------------------------------
