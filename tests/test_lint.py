@@ -22,7 +22,7 @@ TYPED_CORES = [
     for package, modules in (
         ('algebraic_estimator',
          ('estimator', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
-          'output_error', '__init__')),
+          'output_error', 'settings', '__init__')),
         ('adaptive_pd', ('control', 'reference', 'settings', '__init__')),
         ('dc_motor_sim', ('motor', 'settings', '__init__')),
         ('dc_motor_common', ('parameters',)),

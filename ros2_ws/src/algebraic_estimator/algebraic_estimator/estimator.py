@@ -17,6 +17,7 @@ from dataclasses import dataclass, fields, replace
 import math
 from typing import Any, Deque, Dict, Optional, Sequence, Tuple
 
+from dc_motor_common.parameters import parameter
 import numpy as np
 
 from .hybrid import acceleration_at, hybrid_step, VelocityEnvelope
@@ -203,32 +204,103 @@ class EstimatorSettings:
 
     """
 
-    sample_time: float = 0.001
-    A0: float = 1.0
-    B0: float = 1.0
-    state_method: str = 'algebraic'
-    initial_state_model: str = 'model-free'
-    state_window: float = 0.05
-    initial_state_window: float = 0.04
-    sign_window: int = 10
-    ready_rel_std: float = 0.0035
-    consistency_window: int = 10
-    consistency_tol: float = 0.002
-    min_identification_time: float = 0.004
-    max_window: float = 2.0
-    change_tolerance: float = 0.03
-    change_confirm_time: float = 0.05
-    speed_threshold: float = 0.0
-    noise_floor: float = 1e-9
-    time_restart_threshold: float = 0.01
-    viscous_scale: float = 10.0
-    stall_time: float = 0.3
-    stall_rel_std: float = 0.01
-    friction_offset: bool = False
-    misfit_policy: str = 'reject'
-    output_error: bool = False
-    output_error_ready_rel_std: float = 0.005
-    output_error_prior_rel_std: float = 0.3
+    # The ROS parameters of the estimator node (dc_motor_common.parameters): one line for a
+    # user, unit and the descriptor's inclusive range; the checks are in __post_init__.
+    sample_time: float = parameter(
+        0.001, 'Sampling period of the position and voltage samples; a gap of more than 1.5 '
+        'periods restarts the windows', 's', lower=0.0, upper=math.inf, constraints='> 0')
+    A0: float = parameter(
+        1.0, 'Initial (arbitrary) gain of the state estimates until A is identified (paper, '
+        'note 1)', 'rad/(s^2 V)', lower=-math.inf, upper=math.inf, constraints='finite, non-zero')
+    B0: float = parameter(
+        1.0, 'Initial (arbitrary) viscous coefficient of the state estimates until B is '
+        'identified', '1/s', lower=-math.inf, upper=math.inf, constraints='finite')
+    state_method: str = parameter(
+        'algebraic', "Velocity and acceleration estimates: 'algebraic' (the window filters) "
+        "or 'numerical' (fifth-order backward differences, the paper's comparison)",
+        constraints="one of 'algebraic', 'numerical'")
+    initial_state_model: str = parameter(
+        'model-free', "State estimates before A and B are identified: 'model-free' (exact "
+        "for any A and B to first order) or 'A0B0' (the paper's filters for A0, B0)",
+        constraints="one of 'model-free', 'A0B0'")
+    state_window: float = parameter(
+        0.05, 'Window of the velocity and acceleration estimates once A and B are identified; '
+        'longer is less noisy but sees a reversal later', 's', lower=0.0, upper=math.inf,
+        constraints='>= 2 sample_time')
+    initial_state_window: float = parameter(
+        0.04, 'Window of the state estimates while the model is still A0, B0 (short: a wrong '
+        'model biases them as the voltage varies)', 's', lower=0.0, upper=math.inf,
+        constraints='>= 2 sample_time')
+    sign_window: int = parameter(
+        10, 'Half-width of the centered slope that decides the direction of motion; the '
+        'identifier runs this far behind the newest sample', 'samples', lower=1,
+        upper=1_000_000, constraints='integer >= 1')
+    ready_rel_std: float = parameter(
+        0.0035, 'Readiness: the predicted deviations of A and B relative to their values must '
+        'both be below this', 'dimensionless', lower=0.0, upper=math.inf, constraints='> 0')
+    consistency_window: int = parameter(
+        10, 'Readiness: the estimates of the last this many samples must agree', 'samples',
+        lower=1, upper=1_000_000, constraints='integer >= 1')
+    consistency_tol: float = parameter(
+        0.002, 'Readiness: the relative spread of those estimates must be below this (guards '
+        'noise-free data)', 'dimensionless', lower=0.0, upper=math.inf, constraints='> 0')
+    min_identification_time: float = parameter(
+        0.004, 'Readiness: the identification window must be at least this long', 's',
+        lower=0.0, upper=math.inf, constraints='>= 0')
+    max_window: float = parameter(
+        2.0, 'An identification window restarts after this long, so that a slowly changing '
+        'motor is followed', 's', lower=0.0, upper=math.inf,
+        constraints='> min_identification_time')
+    change_tolerance: float = parameter(
+        0.03, 'Relative difference between a new confident window and the published estimate '
+        'above which the motor has changed (also beyond five deviations, for '
+        'change_confirm_time)', 'dimensionless', lower=0.0, upper=math.inf, constraints='> 0')
+    change_confirm_time: float = parameter(
+        0.05, 'How long a change must persist before the estimator identifies again', 's',
+        lower=0.0, upper=math.inf, constraints='>= 0')
+    speed_threshold: float = parameter(
+        0.0, 'Speeds below this are standstill whatever the noise; 0: standstill is decided '
+        'by the model and the position noise alone', 'rad/s', lower=0.0, upper=math.inf,
+        constraints='>= 0')
+    noise_floor: float = parameter(
+        1e-9, 'Least position noise in the predicted deviations (noise-free data still have '
+        'rounding and quadrature errors)', 'rad', lower=0.0, upper=math.inf, constraints='> 0')
+    time_restart_threshold: float = parameter(
+        0.01, 'A sample older than the previous one by more than this restarts '
+        'identification (a restarted time base); a smaller step back is dropped', 's',
+        lower=0.0, upper=math.inf, constraints='> 0')
+    viscous_scale: float = parameter(
+        10.0, 'Floor of |B| when its deviation is made relative for readiness (the default is '
+        "the controller's pole a); low for identification alone", '1/s', lower=0.0,
+        upper=math.inf, constraints='> 0')
+    stall_time: float = parameter(
+        0.3, 'If the relative deviations of A and B have not fallen by 5 % for this long, '
+        'identification is ready once both are within stall_rel_std; 0 never', 's',
+        lower=0.0, upper=math.inf, constraints='>= 0 (0: off)')
+    stall_rel_std: float = parameter(
+        0.01, 'Relative deviations of A and B within which a stalled identification is ready',
+        'dimensionless', lower=0.0, upper=math.inf, constraints='> 0')
+    friction_offset: bool = parameter(
+        False, 'Also identify a constant friction offset c besides the Coulomb friction (mu '
+        'and c separate once both directions of motion are seen)',
+        constraints='true or false')
+    misfit_policy: str = parameter(
+        'reject', "Windows whose rows disagree beyond the noise: 'reject' (a well-modelled "
+        "motor: not used) or 'scale' (a real motor: used, deviations scaled by the misfit, "
+        'no change detection)', constraints="one of 'reject', 'scale'")
+    output_error: bool = parameter(
+        False, 'Follow the algebraic start with the output-error stage, a Kalman filter on '
+        "(theta, theta', A, B, mu) over the whole record; the motor at rest at the first "
+        'sample', constraints="true or false; true needs misfit_policy 'reject' and no "
+        'friction_offset')
+    output_error_ready_rel_std: float = parameter(
+        0.005, 'Readiness from the output-error stage: its relative deviations of A and B '
+        'must both be within this', 'dimensionless', lower=0.0, upper=math.inf,
+        constraints='> 0')
+    output_error_prior_rel_std: float = parameter(
+        0.3, 'The output-error stage starts from the algebraic estimates with prior relative '
+        'deviations of this, once theirs are within a third of it', 'dimensionless',
+        lower=0.0, upper=math.inf, constraints='> 0')
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""

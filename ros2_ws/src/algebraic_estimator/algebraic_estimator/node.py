@@ -32,33 +32,30 @@ that does not name the joint is counted as ``missing_joint`` and dropped.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, Field, fields, replace
-import inspect
 import math
 import sys
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from dc_motor_common.joint_io import (
-    command_type, COMMAND_TYPES, joint_index, JOINT_STATE, joint_value, read_command)
+    command_type, joint_index, JOINT_STATE, joint_value, read_command)
 from dc_motor_common.ros_common import (
-    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, parameter_descriptor, publish_status,
+    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, publish_status,
     quiet_publisher, SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
+from dc_motor_common.ros_parameters import DeclaredSettings
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from .estimator import AlgebraicEstimator, Estimate, EstimatorSettings, UNKNOWN_STD
+from .settings import NodeSettings, PARAMETERS, VOLTAGE_SOURCES
 
 __all__ = [
     'DIAGNOSTICS_QOS', 'ESTIMATE_CHANNELS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD',
-    'VOLTAGE_SOURCES', 'EstimatorNode', 'NodeSettings', 'estimate_values', 'main',
-    'settings_parameters']
+    'VOLTAGE_SOURCES', 'EstimatorNode', 'NodeSettings', 'estimate_values', 'main']
 
 
 #: Channels of ~/estimate, in order (name[i] labels position[i]); ready as 1.0 / 0.0.
@@ -70,104 +67,9 @@ ESTIMATE_CHANNELS = (
     'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'A_std', 'B_std', 'noise_std',
     'velocity_std', 'c', 'position', 'position_std')
 _DIAGNOSTICS_PERIOD = 1.0  # s, wall
-# Largest max_abs_position [rad]: the identifier's normal equations hold squares of weighted
-# sums of positions, which overflow above about 1e154 rad.
-_MAX_POSITION_LIMIT = 1e100
-_INF = math.inf
-#: Where the voltage of a sample comes from (the ``voltage_source`` parameter).
-VOLTAGE_SOURCES = ('effort', 'applied_voltage', 'command')
 # Bound [entries] of the stamped commands kept for the samples that follow them (command
 # source): more than the depth of SAMPLE_QOS cannot be in flight.
 _MAX_COMMANDS = 100
-
-ParameterValue = Union[bool, int, float, str]
-
-# Unit, descriptor range (inclusive; the core checks strict bounds itself) and constraints of
-# each EstimatorSettings field. The descriptions come from the core's docstring.
-_FIELD_SPECS: Dict[str, Tuple[str, Optional[Tuple[float, float]], str]] = {
-    'sample_time': ('s', (0.0, _INF), '> 0'),
-    'A0': ('rad/(s^2 V)', (-_INF, _INF), 'finite, non-zero'),
-    'B0': ('1/s', (-_INF, _INF), 'finite'),
-    'state_method': ('', None, "one of 'algebraic', 'numerical'"),
-    'initial_state_model': ('', None, "one of 'model-free', 'A0B0'"),
-    'state_window': ('s', (0.0, _INF), '>= 2 sample_time'),
-    'initial_state_window': ('s', (0.0, _INF), '>= 2 sample_time'),
-    'sign_window': ('samples', (1, 1_000_000), 'integer >= 1'),
-    'ready_rel_std': ('dimensionless', (0.0, _INF), '> 0'),
-    'consistency_window': ('samples', (1, 1_000_000), 'integer >= 1'),
-    'consistency_tol': ('dimensionless', (0.0, _INF), '> 0'),
-    'min_identification_time': ('s', (0.0, _INF), '>= 0'),
-    'max_window': ('s', (0.0, _INF), '> min_identification_time'),
-    'change_tolerance': ('dimensionless', (0.0, _INF), '> 0'),
-    'change_confirm_time': ('s', (0.0, _INF), '>= 0'),
-    'speed_threshold': ('rad/s', (0.0, _INF), '>= 0'),
-    'noise_floor': ('rad', (0.0, _INF), '> 0'),
-    'time_restart_threshold': ('s', (0.0, _INF), '> 0'),
-    'viscous_scale': ('1/s', (0.0, _INF), '> 0'),
-    'stall_time': ('s', (0.0, _INF), '>= 0 (0: off)'),
-    'stall_rel_std': ('dimensionless', (0.0, _INF), '> 0'),
-    'friction_offset': ('', None, 'true or false'),
-    'misfit_policy': ('', None, "one of 'reject', 'scale'"),
-    'output_error': ('', None, "true or false; true needs misfit_policy 'reject' and no "
-                     'friction_offset'),
-    'output_error_ready_rel_std': ('dimensionless', (0.0, _INF), '> 0'),
-    'output_error_prior_rel_std': ('dimensionless', (0.0, _INF), '> 0'),
-}
-
-
-def _attribute_docs(cls: type) -> Dict[str, str]:
-    """Text of each entry of the numpy 'Attributes' section of a class docstring."""
-    docs: Dict[str, List[str]] = {}
-    current: Optional[str] = None
-    in_section = False
-    lines = inspect.cleandoc(cls.__doc__ or '').splitlines()
-    for index, line in enumerate(lines):
-        following = lines[index + 1] if index + 1 < len(lines) else ''
-        if line.strip() == 'Attributes' and following.strip().startswith('---'):
-            in_section = True
-            continue
-        if not in_section or line.strip().startswith('---'):
-            continue
-        if line and not line[0].isspace():
-            if following.strip().startswith('---'):
-                break  # the next section
-            current = line.split(':', 1)[0].strip()
-            docs[current] = []
-        elif current is not None and line.strip():
-            docs[current].append(line.strip())
-    return {name: ' '.join(text) for name, text in docs.items()}
-
-
-def settings_parameters() -> List[Tuple[str, ParameterValue, ParameterDescriptor]]:
-    """(name, default, descriptor) of the ROS parameter of each EstimatorSettings field.
-
-    Returns
-    -------
-    list
-        In the order of the fields. All read-only: the estimator is built once; change a
-        setting by restarting the node (``~/restart`` only restarts identification).
-    """
-    docs = _attribute_docs(EstimatorSettings)
-    declared = []
-    for field in fields(EstimatorSettings):
-        default = _default(field)
-        unit, bounds, constraints = _FIELD_SPECS.get(field.name, ('', None, ''))
-        description = docs.get(field.name, f'EstimatorSettings.{field.name}')
-        if unit:
-            description += f' [{unit}]'
-        lower, upper = bounds if bounds is not None else (None, None)
-        descriptor = parameter_descriptor(field.name, description, default, lower, upper,
-                                          read_only=True, constraints=constraints)
-        declared.append((field.name, default, descriptor))
-    return declared
-
-
-def _default(field: 'Field[Any]') -> ParameterValue:
-    """Return the default of a settings field (a plain float/int/str/bool default)."""
-    value = field.default
-    if not isinstance(value, (bool, int, float, str)):
-        raise TypeError(f'EstimatorSettings.{field.name} has no scalar default')
-    return value
 
 
 def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
@@ -194,102 +96,6 @@ def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
             float(estimate.noise_std), std(getattr(estimate, 'velocity_std', UNKNOWN_STD)),
             float(getattr(estimate, 'c', 0.0)), float(getattr(estimate, 'position', math.nan)),
             std(getattr(estimate, 'position_std', UNKNOWN_STD)))
-
-
-@dataclass(frozen=True)
-class NodeSettings:
-    """Parameters of the node itself (the core's are EstimatorSettings).
-
-    Parameters
-    ----------
-    pairing_horizon : int
-        A half of a sample (encoder or applied_voltage) whose other half has not come when
-        the newest stamp is this many sample times later is discarded [samples], >= 1.
-    ready_warn_time : float
-        /diagnostics warns when identification has run this long in sample time without
-        the estimator becoming ready [s], > 0.
-    max_abs_position : float
-        An encoder position larger than this in magnitude is taken as missing (counted as
-        ``position_out_of_range``, then handed to the core as NaN) [rad], in (0, 1e100]. The
-        default, 1e9 rad, is far beyond any run and far below where the identifier's sums of
-        squares overflow (about 1e154 rad). A sample of 1e300 rad taken as a position
-        overflows them (an exception where warnings are errors) and puts a velocity of 1e301
-        rad/s in the state estimates for a whole state window.
-    joint_name : str
-        The joint whose position (and effort) the node reads from JointState messages of one
-        or several joints; not empty. A message without names is a single-joint one.
-    voltage_source : str
-        Where the voltage of a sample comes from, one of ``VOLTAGE_SOURCES``: ``'effort'``
-        (the joint's effort in the encoder message), ``'applied_voltage'`` (the topic of that
-        name, paired by stamp) or ``'command'`` (the command that answered the previous
-        sample: the clamp and any delay of the real drive are then unseen).
-    command_type : str
-        Type of ``voltage_command`` with ``voltage_source = 'command'``, one of
-        ``COMMAND_TYPES`` (``'JointState'``, stamped: exact pairing; ``'Float64MultiArray'``:
-        the latest command received before the sample).
-
-    Raises
-    ------
-    ValueError
-        Naming the parameter, its value and the allowed range.
-    """
-
-    pairing_horizon: int = 50
-    ready_warn_time: float = 1.0
-    max_abs_position: float = 1e9
-    joint_name: str = 'motor'
-    voltage_source: str = 'applied_voltage'
-    command_type: str = JOINT_STATE
-
-    def __post_init__(self) -> None:
-        """Validate the fields (see the class docstring)."""
-        if (isinstance(self.pairing_horizon, bool) or not isinstance(self.pairing_horizon, int)
-                or not 1 <= self.pairing_horizon <= 100_000):
-            raise ValueError(
-                f'pairing_horizon = {self.pairing_horizon!r} is out of range: must be an '
-                'integer in [1, 100000] [samples]')
-        if (isinstance(self.ready_warn_time, bool) or not isinstance(self.ready_warn_time, float)
-                or not (math.isfinite(self.ready_warn_time) and self.ready_warn_time > 0.0)):
-            raise ValueError(
-                f'ready_warn_time = {self.ready_warn_time!r} is out of range: must be finite '
-                'and > 0 [s]')
-        if (isinstance(self.max_abs_position, bool)
-                or not isinstance(self.max_abs_position, float)
-                or not 0.0 < self.max_abs_position <= _MAX_POSITION_LIMIT):
-            raise ValueError(
-                f'max_abs_position = {self.max_abs_position!r} is out of range: must be in '
-                f'(0, {_MAX_POSITION_LIMIT:g}] [rad]')
-        if not isinstance(self.joint_name, str) or not self.joint_name:
-            raise ValueError(f'joint_name = {self.joint_name!r} is invalid: must not be empty')
-        if self.voltage_source not in VOLTAGE_SOURCES:
-            raise ValueError(f'voltage_source = {self.voltage_source!r} is invalid: must be '
-                             f'one of {VOLTAGE_SOURCES}')
-        if self.command_type not in COMMAND_TYPES:
-            raise ValueError(f'command_type = {self.command_type!r} is invalid: must be one '
-                             f'of {COMMAND_TYPES}')
-
-
-_NODE_PARAMETERS: Tuple[Tuple[str, str, Tuple[float, float]], ...] = (
-    ('pairing_horizon', 'A half of a sample whose other half has not come when the newest '
-     'stamp is this many sample times later is discarded and counted [samples].',
-     (1, 100_000)),
-    ('ready_warn_time', '/diagnostics warns when identification has run this long in sample '
-     'time without becoming ready [s].', (0.0, 3600.0)),
-    ('max_abs_position', 'An encoder position larger than this in magnitude is taken as '
-     'missing (bridged or rejected like NaN) and counted [rad].', (0.0, _MAX_POSITION_LIMIT)),
-)
-# Read-only: the subscriptions are made for them at start.
-_IO_PARAMETERS: Tuple[Tuple[str, str, str], ...] = (
-    ('joint_name', 'Joint whose position (and effort) is read from the JointState messages, '
-     'selected by name among several joints.', 'not empty'),
-    ('voltage_source', "Voltage of a sample: 'effort', the joint's effort in the same encoder "
-     "message; 'applied_voltage', that topic's effort with the same stamp; 'command', the "
-     'command that answered the previous sample (for a driver that reports no voltage; the '
-     "drive's clamp and delay are then unseen).", f'one of {VOLTAGE_SOURCES}'),
-    ('command_type', "Type of voltage_command with voltage_source 'command': 'JointState' "
-     "(stamped, paired exactly) or 'Float64MultiArray' (the latest one received).",
-     f'one of {COMMAND_TYPES}'),
-)
 
 
 class EstimatorNode(Node):
@@ -327,11 +133,7 @@ class EstimatorNode(Node):
 
     def __init__(self, node_name: str = 'estimator', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        try:
-            self._core_settings, self._node_settings = self._declare_settings()
-        except Exception:
-            self.destroy_node()
-            raise
+        self._declared = DeclaredSettings(self, PARAMETERS)
         self._estimator = AlgebraicEstimator(self._core_settings)
         self._period_ns = round(self._core_settings.sample_time * NS_PER_S)
         self._restart_ns = round(self._core_settings.time_restart_threshold * NS_PER_S)
@@ -383,8 +185,6 @@ class EstimatorNode(Node):
                 self._on_command, SAMPLE_QOS)
         self._restart_service = self.create_service(Trigger, '~/restart', self._on_restart)
 
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._diagnostics_timer = self.create_timer(
             _DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=wall)
@@ -399,40 +199,15 @@ class EstimatorNode(Node):
 
     # Parameters -------------------------------------------------------------------------
 
-    def _declare_settings(self) -> Tuple[EstimatorSettings, NodeSettings]:
-        """Declare every parameter with its descriptor and build both settings from them."""
-        core_values = {}
-        for name, default, descriptor in settings_parameters():
-            core_values[name] = self.declare_parameter(name, default, descriptor).value
-        defaults = NodeSettings()
-        node_values = {}
-        for name, description, (lower, upper) in _NODE_PARAMETERS:
-            default = getattr(defaults, name)
-            descriptor = parameter_descriptor(name, description, default, lower, upper,
-                                              read_only=False)
-            node_values[name] = self.declare_parameter(name, default, descriptor).value
-        for name, description, constraints in _IO_PARAMETERS:
-            default = getattr(defaults, name)
-            descriptor = parameter_descriptor(name, description, default, read_only=True,
-                                              constraints=constraints)
-            node_values[name] = self.declare_parameter(name, default, descriptor).value
-        return EstimatorSettings(**core_values), NodeSettings(**node_values)
+    @property
+    def _node_settings(self) -> NodeSettings:
+        """The settings in effect (pairing_horizon, ready_warn_time, max_abs_position change)."""
+        return self._declared.settings
 
-    def _node_values(self, parameters: List[Parameter]) -> Dict[str, Any]:
-        names = {name for name, _, _ in _NODE_PARAMETERS}
-        return {p.name: p.value for p in parameters if p.name in names}
-
-    def _validate_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
-        """Reject a runtime change that would give invalid settings, with the reason."""
-        try:
-            replace(self._node_settings, **self._node_values(parameters))
-        except ValueError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
-
-    def _apply_parameters(self, parameters: List[Parameter]) -> None:
-        """Adopt an accepted change of pairing_horizon or ready_warn_time."""
-        self._node_settings = replace(self._node_settings, **self._node_values(parameters))
+    @property
+    def _core_settings(self) -> EstimatorSettings:
+        """The core's settings (read-only: the core is built once)."""
+        return self._declared.settings.core
 
     # Access for tests and tools -----------------------------------------------------------
 

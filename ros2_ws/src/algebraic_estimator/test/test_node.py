@@ -18,11 +18,13 @@ import subprocess
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 import uuid
 
-from algebraic_estimator import AlgebraicEstimator, EstimatorSettings
+from algebraic_estimator import AlgebraicEstimator, EstimatorSettings, settings
 from algebraic_estimator.node import (
     DIAGNOSTICS_QOS, ESTIMATE_CHANNELS, estimate_values, EstimatorNode, LATCHED_QOS,
-    SAMPLE_QOS, settings_parameters, UNKNOWN_STD)
+    SAMPLE_QOS, UNKNOWN_STD)
+from algebraic_estimator.settings import CORE_PARAMETERS, PARAMETERS
 from ament_index_python.packages import get_package_prefix
+from dc_motor_common import joint_io
 from dc_motor_sim.motor import DCMotor, MotorParameters
 from dc_motor_sim.node import MotorSimNode
 from dc_motor_testing import joint_state, stamp_ns
@@ -251,11 +253,11 @@ def assert_all_finite(recorder: Recorder) -> None:
 def test_one_read_only_parameter_per_settings_field_with_unit_and_range(
         ros_context, add_node) -> None:
     node = add_node(EstimatorNode(context=ros_context), spin=False)
-    declared = settings_parameters()
-    names = [name for name, _, _ in declared]
+    names = list(CORE_PARAMETERS.names)
     assert names == list(EstimatorSettings.__dataclass_fields__)
+    assert names == list(PARAMETERS.names)[:len(names)]
     descriptors = {d.name: d for d in node.describe_parameters(names)}
-    for name, default, _ in declared:
+    for name, default in CORE_PARAMETERS.defaults().items():
         descriptor = descriptors[name]
         assert descriptor.read_only, name
         assert descriptor.description and descriptor.additional_constraints, name
@@ -270,11 +272,14 @@ def test_one_read_only_parameter_per_settings_field_with_unit_and_range(
     assert not horizon.read_only and horizon.integer_range[0].from_value == 1
 
 
+def test_the_pure_settings_name_the_message_types_of_joint_io() -> None:
+    assert settings.COMMAND_TYPES == joint_io.COMMAND_TYPES
+
+
 def test_config_file_sets_declared_parameters_to_their_defaults() -> None:
     document = yaml.safe_load(CONFIG.read_text())
     values = document['/**']['ros__parameters']
-    declared = {name: default for name, default, _ in settings_parameters()}
-    declared.update(pairing_horizon=50, ready_warn_time=1.0)
+    declared = PARAMETERS.defaults()
     assert {'sample_time', 'A0', 'B0', 'pairing_horizon'} <= set(values) <= set(declared)
     assert (values['A0'], values['B0']) == (1.0, 1.0)  # the paper's initial model
     for name, value in values.items():

@@ -38,7 +38,7 @@ no amplifier saturation (the recorded voltage is what was applied). Per horizon:
 Estimator settings come from ``--params-file`` (the node's YAML format, ``estimator:
 ros__parameters: {...}``, any key that matches ``--node-name``, merged as rcl does, with
 ``dc_motor_common.parameter_files.node_parameters``), mapped onto ``EstimatorSettings`` through the
-node's own parameter table (``algebraic_estimator.node.settings_parameters``: names,
+node's own parameter table (``algebraic_estimator.settings.CORE_PARAMETERS``: names,
 defaults, types and ranges) as the node would declare them; the node's own parameters
 (``pairing_horizon``, ...) are accepted and unused. Without a ``sample_time`` the record's
 step is used; with one, it must agree with the record's step.
@@ -121,13 +121,14 @@ def estimator_settings(params_files: Sequence[Path], sample_time_s: float,
         a sample_time that is not the record's step.
     """
     from algebraic_estimator import EstimatorSettings
-    from algebraic_estimator.node import settings_parameters
+    from algebraic_estimator.settings import CORE_PARAMETERS
     from dc_motor_common.parameter_files import node_parameters
 
     given = node_parameters(list(params_files), node_fqn) if params_files else {}
     values: Dict[str, Any] = {}
     used = set()
-    for name, default, descriptor in settings_parameters():
+    for item in CORE_PARAMETERS:
+        name, default = item.name, item.default
         if name not in given:
             values[name] = default
             continue
@@ -138,11 +139,10 @@ def estimator_settings(params_files: Sequence[Path], sample_time_s: float,
                 f'{name} = {value!r}: the estimator node declares it as '
                 f'{_ros_type(default)}, got {_ros_type(value)} (a double needs a decimal '
                 'point)')
-        ranges = list(descriptor.floating_point_range) + list(descriptor.integer_range)
-        for allowed in ranges:
-            if not allowed.from_value <= value <= allowed.to_value:
-                raise ValueError(f"{name} = {value!r} is out of the node's range "
-                                 f'[{allowed.from_value}, {allowed.to_value}]')
+        bounds = item.bounds
+        if bounds is not None and not bounds[0] <= value <= bounds[1]:
+            raise ValueError(f"{name} = {value!r} is out of the node's range "
+                             f'[{bounds[0]}, {bounds[1]}]')
         values[name] = value
     if 'sample_time' in used:
         given_step = float(values['sample_time'])
