@@ -1164,11 +1164,15 @@ class AlgebraicEstimator:
                 return
             _, _, rel_a, rel_b = self._relative_std(sol, noise * self._std_scale)
             prior = s.output_error_prior_rel_std
-            if max(rel_a, rel_b) > prior / 3.0:
-                return
+            # A within a third of its prior, B within its prior: the output is nearly linear
+            # in A and mu, and B is the slowest to come from the windows (30 % until 0.3 s on
+            # the noisy loop at a = 20). A start the model cannot have is no start: B < 0 (a
+            # motor that gains energy) or more friction than the largest drive so far.
             mu, _ = self._friction(sol)
-            scales = (abs(sol.A), max(abs(sol.B), s.viscous_scale),
-                      max(mu, abs(sol.A) * stage.largest_voltage))
+            drive = abs(sol.A) * stage.largest_voltage
+            if rel_a > prior / 3.0 or rel_b > prior or sol.B < 0.0 or mu > drive:
+                return
+            scales = (abs(sol.A), max(abs(sol.B), s.viscous_scale), max(mu, drive))
             if not stage.start((sol.A, sol.B, mu), (prior * scales[0], prior * scales[1],
                                                     prior * scales[2]), stage_noise):
                 return
