@@ -22,8 +22,8 @@ measures issue 15's target 1:
   noisy loop of seed 0 (median and 99th percentile over the samples, microseconds, this
   machine under its load).
 
-Prints Markdown tables and writes them into the ``switch`` block of ``docs/benchmarks.md``
-(with the command, the date and the machine) unless ``--no-docs``.
+Prints Markdown tables and writes them into the ``switch`` block of
+``docs/benchmarks/switch.md`` (with the command, the date and the machine) unless ``--no-docs``.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ import numpy as np
 
 TRUE = MotorParameters()
 NOISE = 1e-3
+DOC = benchmark_docs.ROOT / 'docs' / 'benchmarks' / 'switch.md'
 #: (name, estimator settings).
 VARIANTS: Tuple[Tuple[str, Dict[str, object]], ...] = (
     ('algebraic', {'output_error': False}), ('output-error', {'output_error': True}))
@@ -180,9 +181,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='s per run (1.0; a run that has not switched by then never did)')
     parser.add_argument('--jobs', type=int, default=2, help='processes (2)')
     parser.add_argument('--no-docs', dest='docs', action='store_false',
-                        help='do not write the switch block of docs/benchmarks.md')
-    parser.add_argument('--doc', type=Path, default=benchmark_docs.DOC,
-                        help='the Markdown file of the block (docs/benchmarks.md)')
+                        help='do not write the switch block of the Markdown file')
+    parser.add_argument('--doc', type=Path, default=DOC,
+                        help='the Markdown file of the block (docs/benchmarks/switch.md)')
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.jobs < 1 or not args.duration > 0.0:
         parser.error('--seeds and --jobs must be >= 1, --duration > 0 s')
