@@ -182,25 +182,26 @@ class EstimatorSettings:
         detected (restart identification instead), and once ready the reported estimate is the
         pooled one of all windows so far whenever that is confident.
     output_error : bool
-        Follow the algebraic start with the output-error stage (``output_error.py``): an
-        extended Kalman filter on (theta, theta', A, B, mu) over the whole record from the first
-        sample, through reversals and stops, on the exact sampled model with stiction. It
-        assumes the motor at rest at the first sample (and after a reset), and is dropped
-        after a gap or a detected change of the motor. Its own deviations decide readiness
-        (``output_error_ready_rel_std``), and its estimate is reported whenever its predicted
-        variance is below the reported one's. Needs ``misfit_policy`` 'reject' and no
-        ``friction_offset``.
+        Follow the algebraic start with the output-error stage (``output_error.py``):
+        Gauss-Newton passes that fit (theta(0), A, B, mu) to the whole record from the first
+        sample, through reversals and stops, on the exact sampled model with stiction
+        (``docs/derivation.md``, section 10). It assumes the motor at rest at the first sample
+        (and after a reset), and is dropped after a gap or a detected change of the motor.
+        Its own deviations decide readiness (``output_error_ready_rel_std``), and its
+        estimate is reported whenever its predicted variance is below the reported one's.
+        Needs ``misfit_policy`` 'reject' and no ``friction_offset``.
     output_error_ready_rel_std : float
         Readiness from the output-error stage: its predicted deviations of A and B, relative
         as for ``ready_rel_std``, must both be within this (dimensionless). 0.005 puts 1 % at
         two deviations, the calibration's criterion of the benchmark
         (``scripts/switch_bench.py``).
     output_error_prior_rel_std : float
-        The stage starts once the algebraic deviations of A and B, relative, are within a
-        third of this, from the algebraic estimates with prior deviations of this fraction
-        of |A|, max(|B|, ``viscous_scale``) and max(mu, |A| times the largest voltage so far,
-        the friction the drive could show at most) (dimensionless). Wide against the start's
-        error, so that the record, not the start (which comes from the same record), decides.
+        The stage starts once the algebraic relative deviation of A is within a third of this
+        and that of B within this, from the algebraic estimates with prior deviations of this
+        fraction of |A|, max(|B|, ``viscous_scale``) and max(mu, |A| times the largest
+        voltage so far, the friction the drive could show at most) (dimensionless). Wide
+        against the start's error, so that the record, not the start (which comes from the
+        same record), decides.
 
     """
 
@@ -289,9 +290,9 @@ class EstimatorSettings:
         "motor: not used) or 'scale' (a real motor: used, deviations scaled by the misfit, "
         'no change detection)', constraints="one of 'reject', 'scale'")
     output_error: bool = parameter(
-        False, 'Follow the algebraic start with the output-error stage, a Kalman filter on '
-        "(theta, theta', A, B, mu) over the whole record; the motor at rest at the first "
-        'sample', constraints="true or false; true needs misfit_policy 'reject' and no "
+        False, 'Follow the algebraic start with the output-error stage, a Gauss-Newton fit of '
+        '(theta(0), A, B, mu) to the whole record; the motor at rest at the first sample',
+        constraints="true or false; true needs misfit_policy 'reject' and no "
         'friction_offset')
     output_error_ready_rel_std: float = parameter(
         0.005, 'Readiness from the output-error stage: its relative deviations of A and B '
@@ -299,7 +300,7 @@ class EstimatorSettings:
         constraints='> 0')
     output_error_prior_rel_std: float = parameter(
         0.3, 'The output-error stage starts from the algebraic estimates with prior relative '
-        'deviations of this, once theirs are within a third of it', 'dimensionless',
+        'deviations of this, once A is within a third of it and B within it', 'dimensionless',
         lower=0.0, upper=math.inf, constraints='> 0')
 
     def __post_init__(self) -> None:
