@@ -370,6 +370,14 @@ class ControllerNode(Node):
             oldest, (old_position, _) = self._pending.popitem(last=False)
             self._answer_without_estimate(oldest, old_position)
 
+    def take_estimate(self, msg: JointState) -> None:
+        """Take an estimate message as the ``estimator/estimate`` subscription would.
+
+        For an estimator in the same process (``adaptive_pd.adaptive_loop``), which hands
+        each estimate over by a direct call.
+        """
+        self._on_estimate(msg)
+
     def _on_estimate(self, msg: JointState) -> None:
         """Answer the sample waiting for this estimate, or keep it for its sample."""
         counters = self._counters

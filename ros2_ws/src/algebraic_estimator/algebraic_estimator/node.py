@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from dc_motor_common.joint_io import (
     command_type, joint_index, JOINT_STATE, joint_value, read_command)
@@ -166,6 +166,7 @@ class EstimatorNode(Node):
         self._last_t: Optional[float] = None  # s, time of the newest accepted sample
         self._not_ready_since: Optional[float] = None  # s, sample time
 
+        self._estimate_listeners: List[Callable[[JointState], None]] = []
         self._estimate_publisher = self.create_publisher(
             JointState, '~/estimate', SAMPLE_QOS, event_callbacks=quiet_publisher())
         self._ready_publisher = self.create_publisher(
@@ -467,7 +468,7 @@ class EstimatorNode(Node):
                 # The simulator re-sends a sample whose command did not come, maybe because
                 # this estimate was lost on the way: answer again with the same message, as
                 # the controller does with its command, so that lock-step never waits.
-                self._estimate_publisher.publish(self._last_message)
+                self._publish_estimate(self._last_message)
                 self._node_counters['republished'] += 1
             kinds = [key for key, value in counters.items()
                      if key.startswith('rejected') and value > before.get(key, 0)]
@@ -483,7 +484,7 @@ class EstimatorNode(Node):
             return estimate
         msg = JointState(name=list(ESTIMATE_CHANNELS), position=list(values))
         msg.header.stamp = time_msg(stamp_ns)
-        self._estimate_publisher.publish(msg)
+        self._publish_estimate(msg)
         self._last_message = msg
         self._last_message_stamp = stamp_ns
         self._last_estimate = estimate
@@ -520,6 +521,19 @@ class EstimatorNode(Node):
         return response
 
     # Output -----------------------------------------------------------------------------
+
+    def add_estimate_listener(self, listener: Callable[[JointState], None]) -> None:
+        """Hand every ``~/estimate`` message also to ``listener``, in this process.
+
+        A node of the same process (the controller of ``adaptive_pd.adaptive_loop``) takes
+        the estimate by a direct call, right after it is published, instead of through DDS.
+        """
+        self._estimate_listeners.append(listener)
+
+    def _publish_estimate(self, msg: JointState) -> None:
+        self._estimate_publisher.publish(msg)
+        for listener in self._estimate_listeners:
+            listener(msg)
 
     def _publish_ready(self, ready: bool) -> None:
         self._ready = ready
