@@ -150,3 +150,49 @@ def test_nodes_stop_cleanly_in_the_middle_of_a_lockstep_run(
         code = process.send(signum)
         assert code == 0, process.stderr
         assert 'Traceback' not in process.stderr, process.stderr
+
+
+@pytest.mark.parametrize(('executor_kind', 'mode', 'stop_signal'), [
+    ('events', 'lockstep', 'SIGINT'), ('single', 'lockstep', 'SIGTERM'),
+    ('events', 'realtime', 'SIGINT')], ids=['events-lockstep', 'single-lockstep',
+                                            'events-realtime'])
+def test_two_process_deployment_runs_and_stops_cleanly(
+        ros_context, add_node, wait_until, node_process, executor_kind: str, mode: str,
+        stop_signal: str) -> None:
+    """motor_sim and adaptive_loop (estimator + controller in one process) close the loop.
+
+    The sample and the estimate pass within the loop's process by direct calls: only the
+    estimator subscribes to encoder, nobody to the estimate; in lock-step the controller
+    answers with the identified gains (the loop switched); a signal in the middle of the run
+    stops both processes with status 0.
+    """
+    namespace = '/' + unique('pair')
+    ros_args = ['--ros-args', '-r', f'__ns:={namespace}']
+    loop = node_process('adaptive_pd', 'adaptive_loop', ['--executor', executor_kind, *ros_args])
+    probe = add_node(Node(unique('probe'), namespace=namespace, context=ros_context))
+    wait_until(lambda: len(probe.get_publishers_info_by_topic(f'{namespace}/voltage_command'))
+               >= 1 or loop.process.poll() is not None, 'the loop in the graph')
+    assert loop.process.poll() is None, loop.stderr
+    states: List[Dict[str, float]] = []
+    probe.create_subscription(JointState, 'controller/state',
+                              lambda msg: states.append(dict(zip(msg.name, msg.position))), 10)
+    sim = node_process('dc_motor_sim', 'motor_sim', ros_args + [
+        '-p', f'mode:={mode}', '-p', 'duration:=600.0', '-p', 'lockstep.wait_for_subscribers:=1'])
+    # Lock-step: the loop switches on every machine. Real time: how far it gets depends on
+    # the machine's load; it answers.
+    wait_until(lambda: (any(state['switched'] for state in states) if mode == 'lockstep'
+                        else len(states) >= 100)
+               or sim.process.poll() is not None or loop.process.poll() is not None,
+               'the loop switched to the identified gains' if mode == 'lockstep'
+               else 'the loop answering')
+    subscribers = probe.get_subscriptions_info_by_topic(f'{namespace}/estimator/estimate')
+    assert [info.node_name for info in subscribers] == [], subscribers
+    encoder = probe.get_subscriptions_info_by_topic(f'{namespace}/encoder')
+    assert sorted(info.node_name for info in encoder) == ['estimator'], encoder
+    signum = getattr(signal, stop_signal)
+    for process in (loop, sim):
+        assert process.process.poll() is None, process.stderr
+        code = process.send(signum)
+        assert code == 0, process.stderr
+        assert 'Traceback' not in process.stderr, process.stderr
+    assert f'adaptive_loop: {executor_kind} executor' in loop.stderr

@@ -14,10 +14,11 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>dc_motor_common</exec_depend>
+  <!-- adaptive_loop: the estimator node in the controller's process -->
+  <exec_depend>algebraic_estimator</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>algebraic_estimator</test_depend>
   <test_depend>dc_motor_sim</test_depend>
   <test_depend>dc_motor_testing</test_depend>
   <test_depend>ament_index_python</test_depend>

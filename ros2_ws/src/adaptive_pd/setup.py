@@ -27,6 +27,7 @@ setup(
     entry_points={
         'console_scripts': [
             'controller = adaptive_pd.node:main',
+            'adaptive_loop = adaptive_pd.adaptive_loop:main',
         ],
     },
 )

@@ -39,8 +39,8 @@ from typing import Any, Dict, List, Optional, OrderedDict, Tuple
 
 from dc_motor_common.joint_io import command_message, command_type, joint_index, joint_value
 from dc_motor_common.ros_common import (
-    DIAGNOSTICS_QOS, EVENTS_QOS, new_problems, NS_PER_S, publish_status,
-    quiet_publisher, SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
+    DIAGNOSTICS_QOS, EVENTS_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher,
+    SAMPLE_QOS, SAMPLE_QOS_OVERRIDES, stamp_text, stamp_to_ns, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
 from dc_motor_common.ros_parameters import DeclaredSettings
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -249,7 +249,8 @@ class ControllerNode(Node):
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
         self._encoder_subscription = self.create_subscription(
-            JointState, 'encoder', self._on_encoder, SAMPLE_QOS)
+            JointState, 'encoder', self._on_encoder, SAMPLE_QOS,
+            qos_overriding_options=SAMPLE_QOS_OVERRIDES)
         self._estimate_subscription = self.create_subscription(
             JointState, 'estimator/estimate', self._on_estimate, SAMPLE_QOS)
 
@@ -296,6 +297,14 @@ class ControllerNode(Node):
         if kind not in self._logged:
             self._logged.add(kind)
             self.get_logger().warning(f'{text} (later ones are only counted on /diagnostics)')
+
+    def take_sample(self, msg: JointState) -> None:
+        """Take an encoder sample as the ``encoder`` subscription would.
+
+        For a node of the same process that receives the samples (``adaptive_pd.adaptive_loop``
+        hands over the estimator's), so that both nodes take the same samples.
+        """
+        self._on_encoder(msg)
 
     def _on_encoder(self, msg: JointState) -> None:
         """Store an encoder sample, or answer it at once if it can be answered now."""

@@ -39,8 +39,8 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 from dc_motor_common.joint_io import (
     command_type, joint_index, JOINT_STATE, joint_value, read_command)
 from dc_motor_common.ros_common import (
-    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, publish_status,
-    quiet_publisher, SAMPLE_QOS, stamp_text, stamp_to_ns, time_msg, with_new_problems)
+    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher,
+    SAMPLE_QOS, SAMPLE_QOS_OVERRIDES, stamp_text, stamp_to_ns, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
 from dc_motor_common.ros_parameters import DeclaredSettings
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -174,12 +174,14 @@ class EstimatorNode(Node):
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
         self._encoder_subscription = self.create_subscription(
-            JointState, 'encoder', self._on_encoder, SAMPLE_QOS)
+            JointState, 'encoder', self._on_encoder, SAMPLE_QOS,
+            qos_overriding_options=SAMPLE_QOS_OVERRIDES)
         source = self._node_settings.voltage_source
         self._voltage_subscription = None
         if source == 'applied_voltage':
             self._voltage_subscription = self.create_subscription(
-                JointState, 'applied_voltage', self._on_applied_voltage, SAMPLE_QOS)
+                JointState, 'applied_voltage', self._on_applied_voltage, SAMPLE_QOS,
+                qos_overriding_options=SAMPLE_QOS_OVERRIDES)
         elif source == 'command':
             self._voltage_subscription = self.create_subscription(
                 command_type(self._node_settings.command_type), 'voltage_command',

@@ -16,6 +16,7 @@ from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 NS_PER_S = 1_000_000_000
 
@@ -34,6 +35,12 @@ SAMPLE_QOS = QoSProfile(
 LATEST_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# The sample subscriptions of the estimator and the controller take the standard ROS QoS
+# overrides (history, depth, reliability), read-only parameters such as
+# ``qos_overrides./encoder.subscription.depth``: a real-time deployment sets depth 1 (latest
+# wins, as LATEST_QOS), so that a process that fell behind answers the newest sample instead
+# of working through a queue of old ones; lock-step keeps SAMPLE_QOS.
+SAMPLE_QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 # Latched state (ground_truth/parameters, estimator/ready). TRANSIENT_LOCAL depth 1 hands the
 # state in effect to a subscriber that joins late (a recorder, a review tool); it must ask
 # for TRANSIENT_LOCAL as well to get it.

@@ -1,0 +1,132 @@
+"""The estimator and the controller in one process: ``ros2 run adaptive_pd adaptive_loop``.
+
+The deployment a real motor needs: the driver in its own process (``motor_sim`` here, the
+hardware driver elsewhere) and this process with the two nodes of the loop, ``estimator``
+(``algebraic_estimator.node.EstimatorNode``) and ``controller``
+(``adaptive_pd.node.ControllerNode``), unchanged, on one single-threaded executor. The node
+classes, their topics and parameters are those of the ``estimator`` and ``controller``
+executables; the sample and the estimate pass from one to the other by direct calls
+(``connect``): the estimator's ``encoder`` subscription hands each sample to
+``ControllerNode.take_sample``, and each estimate goes to ``ControllerNode.take_estimate``
+right after it is published on ``estimator/estimate``, which tools and recorders still see.
+
+Why a direct call: handing a 13-channel estimate message from one node to the other through
+DDS in one process (publish, the executor's wake-up, take, conversion) cost 124 us of CPU per
+sample with the EventsExecutor and 455 us with the SingleThreadedExecutor here; the direct
+call after the publish cost 21-43 us, the publish itself (3000 estimates each way, on this
+2-core machine under a load average of 10; the README has the whole loop's figures).
+
+Parameters: both nodes take the process's ``--ros-args``; give each its own with sections
+named after the node in a parameter file (``/**/estimator:``, ``/**/controller:``) and the
+shared ones under ``/**:`` (``sample_time``). Process options (``--executor``,
+``--sched-fifo``, ``--nice``) come before ``--ros-args`` (``dc_motor_common.ros_main``). The
+garbage collector runs right after a command went out (the safe point of this process).
+Exit status as the other executables: 0 after SIGINT or SIGTERM, 2 on an invalid parameter.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, List, Optional, Sequence, Tuple
+
+from algebraic_estimator.node import EstimatorNode
+from dc_motor_common.ros_main import run_nodes
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from .node import ControllerNode
+
+__all__ = ['build_loop', 'connect', 'main']
+
+
+def connect(estimator: EstimatorNode, controller: ControllerNode) -> None:
+    """Hand the estimator's samples and estimates to the controller by direct calls.
+
+    The estimator's ``encoder`` subscription gives each sample to the controller first (it
+    then waits for the estimate), then to the estimator, whose estimate goes on to the
+    controller right after it is published. The controller's own subscriptions of ``encoder``
+    and ``estimator/estimate`` are destroyed: both nodes take the same samples (in real time
+    a KEEP_LAST 1 subscription may skip one, and a sample the estimator skipped would wait
+    for its estimate until the timeout), one take per sample instead of two, and no estimate
+    twice. Call before the nodes are added to an executor.
+
+    Raises
+    ------
+    ValueError
+        If the estimator has no subscription of the controller's ``encoder`` topic (other
+        remappings of the two nodes).
+    """
+    encoder = controller.resolve_topic_name('encoder')
+    estimate = controller.resolve_topic_name('estimator/estimate')
+    sources = [sub for sub in estimator.subscriptions if sub.topic_name == encoder]
+    if not sources:
+        raise ValueError(f'the estimator does not subscribe to {encoder}, the encoder of the '
+                         'controller')
+    for subscription in list(controller.subscriptions):
+        if subscription.topic_name in (encoder, estimate):
+            controller.destroy_subscription(subscription)
+    source = sources[0]
+    estimator_callback = source.callback
+
+    def both(msg: JointState) -> None:
+        controller.take_sample(msg)
+        estimator_callback(msg)
+
+    source.callback = both
+    estimator.add_estimate_listener(controller.take_estimate)
+
+
+def build_loop(estimator_kwargs: Optional[dict[str, Any]] = None,
+               controller_kwargs: Optional[dict[str, Any]] = None
+               ) -> Tuple[EstimatorNode, ControllerNode]:
+    """Create the estimator and the controller and connect them (``connect``).
+
+    Parameters
+    ----------
+    estimator_kwargs, controller_kwargs : dict, optional
+        Forwarded to the node classes (``context``, ``namespace``, ``cli_args``,
+        ``parameter_overrides``, ...).
+
+    Raises
+    ------
+    ValueError, rclpy.exceptions.ParameterException
+        If a parameter is invalid; the node already built is destroyed.
+    """
+    estimator = EstimatorNode(**(estimator_kwargs or {}))
+    try:
+        controller = ControllerNode(**(controller_kwargs or {}))
+    except Exception:
+        estimator.destroy_node()
+        raise
+    connect(estimator, controller)
+    return estimator, controller
+
+
+class _AnswerWatch:
+    """The safe point of the loop: right after the controller published a command."""
+
+    def __init__(self) -> None:
+        self._commands = 0
+
+    def __call__(self, nodes: Sequence[Node]) -> bool:
+        controller = nodes[1]
+        assert isinstance(controller, ControllerNode)
+        commands = controller.counters['commands']
+        answered = commands != self._commands
+        self._commands = commands
+        return answered
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the estimator and the controller in this process until SIGINT or SIGTERM.
+
+    Returns
+    -------
+    int
+        0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
+    """
+    return run_nodes('adaptive_loop', lambda: build_loop(), args, safe_point=_AnswerWatch())
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""The estimator and the controller in one process, connected by direct calls (adaptive_loop).
+
+A lock-step run of the simulator against the connected pair gives, sample for sample, the
+commands of the same pair connected through DDS topics (the three-node graph): the direct
+calls change how the sample and the estimate travel, never what is computed.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, Tuple
+
+from adaptive_pd.adaptive_loop import build_loop, connect
+from adaptive_pd.node import ControllerNode
+from algebraic_estimator.node import EstimatorNode
+from dc_motor_common.ros_common import SAMPLE_QOS
+from dc_motor_sim.node import MotorSimNode
+from dc_motor_testing import stamp_ns
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+
+DURATION = 0.1  # s of sample time: the noise-free loop switches at 0.027 s
+FINAL_STAMP = 100_000_000  # ns, sample 100
+
+
+def run(ros_context, add_node, wait_until, spin_until, namespace: str,
+        direct: bool) -> Tuple[Dict[int, Tuple[float, ...]], ControllerNode]:
+    """Run the loop to DURATION; return the commands by stamp and the controller."""
+    probe = add_node(Node('probe', namespace=namespace, context=ros_context))
+    commands: Dict[int, Tuple[float, ...]] = {}
+    done = Future()
+
+    def on_command(msg: JointState) -> None:
+        commands.setdefault(stamp_ns(msg), tuple(msg.effort))
+        if stamp_ns(msg) == FINAL_STAMP and not done.done():
+            done.set_result(True)
+
+    subscription = probe.create_subscription(JointState, 'voltage_command', on_command,
+                                             SAMPLE_QOS)
+    kwargs = {'context': ros_context, 'namespace': namespace}
+    if direct:
+        estimator, controller = build_loop(kwargs, kwargs)
+    else:
+        estimator, controller = EstimatorNode(**kwargs), ControllerNode(**kwargs)
+    add_node(estimator)
+    add_node(controller)
+    wait_until(lambda: subscription.get_publisher_count() > 0, 'the controller matched')
+    add_node(MotorSimNode(context=ros_context, namespace=namespace, parameter_overrides=[
+        Parameter('duration', value=DURATION),
+        Parameter('lockstep.wait_for_subscribers', value=1 if direct else 2)]))
+    spin_until(done, 'the command of the last sample')
+    return commands, controller
+
+
+def test_direct_calls_give_the_commands_of_the_topics(
+        ros_context, add_node, wait_until, spin_until) -> None:
+    direct, controller = run(ros_context, add_node, wait_until, spin_until, '/direct', True)
+    topics, _ = run(ros_context, add_node, wait_until, spin_until, '/topics', False)
+    assert sorted(direct) == [k * 1_000_000 for k in range(101)]
+    assert direct == topics
+    assert controller.controller_state.switched
+    counters = controller.counters
+    assert (counters['late_estimates'], counters['duplicates'],
+            counters['estimate_timeouts']) == (0, 0, 0)
+    # Neither the sample nor the estimate reaches the controller through DDS.
+    topics_of = {sub.topic_name for sub in controller.subscriptions}
+    assert not topics_of & {'/direct/encoder', '/direct/estimator/estimate'}
+
+
+def test_connect_refuses_nodes_on_different_encoders(ros_context, add_node) -> None:
+    estimator = add_node(EstimatorNode(context=ros_context, namespace='/a'), spin=False)
+    controller = add_node(ControllerNode(context=ros_context, namespace='/b'), spin=False)
+    with pytest.raises(ValueError, match='does not subscribe to /b/encoder'):
+        connect(estimator, controller)
