@@ -23,6 +23,7 @@ from sensor_msgs.msg import JointState
 
 DURATION = 0.1  # s of sample time: the noise-free loop switches at 0.027 s
 FINAL_STAMP = 100_000_000  # ns, sample 100
+LOCKSTEP_ESTIMATE_TIMEOUT = 10.0  # s of wall time
 
 
 def run(ros_context, add_node, wait_until, spin_until, namespace: str,
@@ -40,10 +41,15 @@ def run(ros_context, add_node, wait_until, spin_until, namespace: str,
     subscription = probe.create_subscription(JointState, 'voltage_command', on_command,
                                              SAMPLE_QOS)
     kwargs = {'context': ros_context, 'namespace': namespace}
+    # The wall-clock estimate timeout out of the way, as the bring-up does in lock-step: a
+    # loaded machine must not change the commands.
+    controller_kwargs = dict(kwargs, parameter_overrides=[
+        Parameter('estimate_timeout', value=LOCKSTEP_ESTIMATE_TIMEOUT)])
     if direct:
-        estimator, controller = build_loop(kwargs, kwargs)
+        estimator, controller = build_loop(kwargs, controller_kwargs)
     else:
-        estimator, controller = EstimatorNode(**kwargs), ControllerNode(**kwargs)
+        estimator = EstimatorNode(**kwargs)
+        controller = ControllerNode(**controller_kwargs)
     add_node(estimator)
     add_node(controller)
     wait_until(lambda: subscription.get_publisher_count() > 0, 'the controller matched')
