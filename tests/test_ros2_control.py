@@ -6,8 +6,9 @@
 ``std_msgs/Float64MultiArray`` commands on ``forward_effort_controller/commands``. The nodes
 are wired to it by remapping alone (``encoder:=joint_states``,
 ``voltage_command:=forward_effort_controller/commands``) and parameters (``joint_name``,
-``command_type``, ``voltage_source``). A last test runs motor_sim with three estimators side
-by side, one per voltage source, on the same samples.
+``command_type``, ``voltage_source``). Another runs motor_sim with three estimators side by
+side, one per voltage source, on the same samples; the last injects stamped commands after
+the sample they are the voltage of, and loses one.
 
 Everything runs on the per-test SingleThreadedExecutor of conftest.py; each run waits on
 Futures completed by callbacks, never on a timer, and asserts nothing about time. The
@@ -159,19 +160,25 @@ class EstimateRecorder(Node):
         super().__init__('test_estimates', **kwargs)
         self.estimates: Dict[str, List[Tuple[int, Tuple[float, ...]]]] = {}
         self.final: Dict[str, Future] = {}
+        self.waiting: Dict[Tuple[str, int], Future] = {}
         for name in estimator_names:
             self.estimates[name] = []
-            self.final[name] = Future()
+            self.final[name] = self.expect(name, FINAL_SAMPLE * PERIOD_NS)
             self.create_subscription(
                 JointState, f'{name}/estimate',
                 lambda msg, name=name: self.on_estimate(name, msg), SAMPLE_QOS)
+
+    def expect(self, name: str, stamp: int) -> Future:
+        """Return a Future completed by the estimate of ``name`` stamped ``stamp`` [ns]."""
+        return self.waiting.setdefault((name, stamp), Future())
 
     def on_estimate(self, name: str, msg: JointState) -> None:
         assert tuple(msg.name) == ESTIMATE_CHANNELS
         stamp = stamp_ns(msg)
         self.estimates[name].append((stamp, tuple(msg.position)))
-        if stamp == FINAL_SAMPLE * PERIOD_NS and not self.final[name].done():
-            self.final[name].set_result(True)
+        future = self.waiting.pop((name, stamp), None)
+        if future is not None:
+            future.set_result(True)
 
 
 def ros2_control_graph(ros_context, add_node, wait_until, report_effort: bool,
@@ -305,3 +312,55 @@ def test_the_three_voltage_sources_give_the_same_estimates_on_motor_sim(
                                                             'missing_joint'))
     assert controller.controller_state.switched
     assert dict(zip(ESTIMATE_CHANNELS, effort[-1][1]))['ready'] == 1.0
+
+
+def test_a_stamped_command_is_waited_for_and_a_lost_one_discards_its_sample(
+        ros_context, add_node, wait_until, spin_until) -> None:
+    # voltage_source command with JointState commands: sample k takes the command stamped
+    # t_{k-1}, also when that command comes after sample k; a sample whose command never
+    # comes is discarded after pairing_horizon samples.
+    namespace = unique_namespace('command_pairing')
+    horizon, count, lost = 5, 60, 40  # the command answering sample 39 never comes
+    estimator = add_node(EstimatorNode(
+        context=ros_context, namespace=namespace, parameter_overrides=overrides({
+            'voltage_source': 'command', 'pairing_horizon': horizon})))
+    driver = add_node(Node('test_driver', context=ros_context, namespace=namespace))
+    encoder = driver.create_publisher(JointState, 'encoder', SAMPLE_QOS)
+    command = driver.create_publisher(JointState, 'voltage_command', SAMPLE_QOS)
+    recorder = add_node(EstimateRecorder(['estimator'], context=ros_context,
+                                         namespace=namespace))
+    wait_until(lambda: (encoder.get_subscription_count() >= 1
+                        and command.get_subscription_count() >= 1
+                        and estimator._estimate_publisher.get_subscription_count() >= 1),
+               'the driver, the estimator and the recorder to match')
+
+    motor = DCMotor(MOTOR)
+    samples: List[Sample] = []
+    answers: List[JointState] = []  # the command answering each sample
+    applied = 0.0
+    for k in range(count):
+        stamp = k * PERIOD_NS
+        samples.append((stamp, motor.position, applied))
+        sample = JointState(name=[JOINT], position=[motor.position])
+        sample.header.stamp = time_msg(stamp)
+        answer = JointState(name=[JOINT], effort=[5.0 + 2.0 * math.sin(20.0 * stamp / NS_PER_S)])
+        answer.header.stamp = time_msg(stamp)
+        answers.append(answer)
+        published = recorder.expect('estimator', stamp)
+        if k % 2:
+            # The sample first: it waits for the command of the sample before.
+            encoder.publish(sample)
+            wait_until(lambda: stamp in estimator._waiting, f'sample {k} to wait')
+            assert not published.done()
+        if k > 0 and k != lost:
+            command.publish(answers[k - 1])
+        if k % 2 == 0:
+            encoder.publish(sample)
+        if k != lost:
+            spin_until(published, f'the estimate of sample {k}')
+        applied = motor.step(answer.effort[0], PERIOD_NS / NS_PER_S)
+
+    assert recorder.estimates['estimator'] == core_run(
+        [sample for k, sample in enumerate(samples) if k != lost])  # bit for bit
+    counters = estimator.counters
+    assert counters['unpaired'] == 1 and counters['samples'] == count - 1
