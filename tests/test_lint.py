@@ -23,7 +23,7 @@ TYPED_CORES = [
         ('algebraic_estimator',
          ('estimator', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
           'output_error', 'settings', '__init__')),
-        ('adaptive_pd', ('control', 'reference', 'settings', '__init__')),
+        ('adaptive_pd', ('control', 'reference', 'safety', 'settings', '__init__')),
         ('dc_motor_sim', ('motor', 'settings', '__init__')),
         ('dc_motor_common', ('parameters',)),
     )

@@ -14,6 +14,7 @@ from .control import (
     ReferenceLike,
 )
 from .reference import BezierReference
+from .safety import Fault, SafetyMonitor, SafetySettings
 
 __all__ = [
     'AdaptivePD',
@@ -21,7 +22,10 @@ __all__ = [
     'BezierReference',
     'ControllerState',
     'EstimateLike',
+    'Fault',
     'ReferenceLike',
+    'SafetyMonitor',
+    'SafetySettings',
     'compensation_sign',
     'pole_placement_gains',
 ]

@@ -20,6 +20,7 @@ from typing import Callable, Optional, Protocol
 from dc_motor_common.parameters import parameter
 
 from .reference import BezierReference
+from .safety import Fault, SafetyMonitor, SafetySettings
 
 __all__ = [
     'AdaptivePD',
@@ -36,6 +37,8 @@ __all__ = [
 UNKNOWN_VELOCITY_STD = 1e6
 #: Values of ``position_source``.
 POSITION_SOURCES = ('estimate', 'measured')
+#: Values of ``sign_policy``.
+SIGN_POLICIES = ('stop', 'adapt')
 
 ReferenceLike = Callable[[float], tuple[float, float]]
 """A position reference: ``t`` in s -> ``(theta*, theta*')`` in rad and rad/s."""
@@ -243,6 +246,13 @@ class AdaptivePDParameters:
         Before the switch, after this many commands in a row swinging from rail to rail
         (alternate signs, each at least half the limit) the initial gains are cut: kv0
         halved, kp0 by sqrt(2). >= 0, 0 never cuts (the paper's). Default 3. See Notes.
+    sign_policy : str
+        What a motor that turns opposite to the command (A < 0: the motor or the encoder
+        wired the other way round) means: ``'stop'`` (default), a latched fault "the motor
+        turns opposite to the command: A < 0" and 0 V; ``'adapt'``, the controller negates
+        its gains (the initial ones at once, the identified ones are designed for \|A\|)
+        and goes on. The sign is learnt from the first motion, or from a ready estimate
+        whose A has the other sign. See Notes.
 
     Raises
     ------
@@ -329,6 +339,20 @@ class AdaptivePDParameters:
     time it is seen ends it, and the same motor switched at 0.062 s. The paper's scenarios
     never meet it (noise-free the command sits on +10 V, with noise the velocity budget
     limits kv first). The cut gains stay until :meth:`reset`, also after a fallback.
+
+    ``sign_policy`` goes beyond the paper, which assumes A > 0. With A < 0 the initial
+    loop is positive feedback: on the paper's motor it holds +10 V while the motor
+    accelerates backwards at about 576 rad/s^2 (12 turns in 2 s). The estimator cannot
+    give the sign in time: a constant voltage leaves A unidentifiable (only A V - mu is
+    seen), and on the reversed paper motor its running A still swung between -1e3 and
+    +1.7e3 at 60 ms with deviations of 1e6. The direction of the first motion can:
+    friction only opposes motion, so from rest under voltages of one sign the motor moves
+    in the direction of sign(A V) (:class:`~adaptive_pd.safety.SafetyMonitor`). It is
+    decided once the position has moved by ``first_motion_distance`` (5 mrad by default)
+    or eight noise deviations, whichever is larger: about 5 ms into the reversed paper
+    run. In the plant's mirrored voltage u = sign(A) V the model is the paper's with
+    \|A\|, so the law is computed for u with \|A\| and the command is sign(A) u: the
+    gains, the Coulomb compensation mu/\|A\| and the offset c/\|A\| follow the sign.
     """
 
     a: float = parameter(
@@ -374,6 +398,11 @@ class AdaptivePDParameters:
         3, 'Before the switch, after this many commands in a row on alternate rails (the '
         'sampled velocity loop of the initial gains is unstable) kv0 is halved and kp0 '
         'divided by sqrt(2); 0 never cuts', 'samples', lower=0, upper=1_000_000)
+    sign_policy: str = parameter(
+        'stop', 'A motor that turns opposite to the command (A < 0: the motor or the encoder '
+        "wired the other way round), seen in its first motion or in a ready estimate: 'stop', "
+        "a latched fault and 0 V; 'adapt', the gains are negated and the loop goes on",
+        constraints="'stop' or 'adapt'")
 
     def __post_init__(self) -> None:
         """Validate every parameter (see the class docstring)."""
@@ -404,6 +433,9 @@ class AdaptivePDParameters:
         if self.position_source not in POSITION_SOURCES:
             raise ValueError(f'position_source = {self.position_source!r} must be one of '
                              f'{", ".join(repr(x) for x in POSITION_SOURCES)}')
+        if self.sign_policy not in SIGN_POLICIES:
+            raise ValueError(f'sign_policy = {self.sign_policy!r} must be one of '
+                             f'{", ".join(repr(x) for x in SIGN_POLICIES)}')
 
     @property
     def initial_gains(self) -> tuple[float, float]:
@@ -428,18 +460,17 @@ class ControllerState:
     position : float
         Position theta used in the error, rad (the measurement, or the estimate's position,
         see ``position_source``).
-    measured_position : float
-        The measured position passed to the update, rad.
     velocity : float
         Velocity estimate used, rad/s (0 when none was usable, see :class:`AdaptivePD`).
     error : float
         theta* - theta, rad.
     kp : float
-        Active proportional gain, V/rad.
+        Active proportional gain, V/rad (negative for a plant with A < 0).
     kv : float
-        Active derivative gain, V s/rad.
+        Active derivative gain, V s/rad (negative for a plant with A < 0).
     model_A : float
-        A from which kp, kv were designed (A0, or the latched identified A), rad/(V s^2).
+        A from which kp, kv were designed (sign(A) A0, or the latched identified A),
+        rad/(V s^2).
     model_B : float
         B from which kp, kv were designed, 1/s.
     model_mu : float
@@ -466,6 +497,13 @@ class ControllerState:
         The last update held the previous voltage instead of computing the law.
     hold_reason : str
         Why it was held ('' when not held).
+    measured_position : float
+        The measured position passed to the update, rad.
+    plant_sign : float
+        Sign of A the law is designed for: +1, or -1 once a motor that turns opposite to
+        the command was seen under ``sign_policy`` 'adapt'.
+    fault : str
+        Reason of the latched safety fault ('' when none); the command is then 0 V.
     """
 
     t: float
@@ -491,6 +529,8 @@ class ControllerState:
     held: bool
     hold_reason: str
     measured_position: float = math.nan
+    plant_sign: float = 1.0
+    fault: str = ''
 
 
 class AdaptivePD:
@@ -514,6 +554,11 @@ class AdaptivePD:
         Least velocity band of the compensation sign, rad/s. Default 1e-3.
     command_band : float
         Least PD-command band of the compensation sign, V. Default 1e-5.
+    velocity_noise_budget, kp_budget_power, position_source, refine_tolerance, \
+chatter_samples, sign_policy
+        See :class:`AdaptivePDParameters`.
+    safety : SafetySettings, optional
+        The safety limits (:mod:`adaptive_pd.safety`); ``SafetySettings()`` by default, on.
 
     Raises
     ------
@@ -576,6 +621,14 @@ class AdaptivePD:
     the mode unchanged and set ``state.held`` and ``state.hold_reason``. Time may repeat or
     go back: the law is memoryless and ``t`` only selects the reference sample. It never
     reads a clock.
+
+    **Safety.** Every update first runs the :class:`~adaptive_pd.safety.SafetyMonitor`
+    (the position window and range, the velocity and tracking-error limits, the dead
+    encoder) with the command of the previous update as the voltage applied since. A
+    breach latches a :class:`~adaptive_pd.safety.Fault` (:attr:`fault`, and
+    ``state.fault``): from that sample on the command is 0 V, whatever the inputs, until
+    :meth:`clear_fault`. A motor that turns opposite to the command latches one too under
+    ``sign_policy`` 'stop'.
     """
 
     def __init__(
@@ -594,21 +647,25 @@ class AdaptivePD:
         position_source: str = 'estimate',
         refine_tolerance: float = 0.05,
         chatter_samples: int = 3,
+        sign_policy: str = 'stop',
+        safety: Optional[SafetySettings] = None,
     ) -> None:
         self._parameters = AdaptivePDParameters(
             a=a, A0=A0, B0=B0, voltage_limit=voltage_limit, compensation=compensation,
             velocity_band=velocity_band, command_band=command_band,
             velocity_noise_budget=velocity_noise_budget, kp_budget_power=kp_budget_power,
             position_source=position_source, refine_tolerance=refine_tolerance,
-            chatter_samples=chatter_samples)
+            chatter_samples=chatter_samples, sign_policy=sign_policy)
         self._reference: ReferenceLike = (
             reference if reference is not None else BezierReference())
+        self._monitor = SafetyMonitor(safety, self._parameters.voltage_limit)
         self._kp0, self._kv0 = self._parameters.initial_gains
         self.reset()
 
     @classmethod
     def from_parameters(
-        cls, parameters: AdaptivePDParameters, reference: Optional[ReferenceLike] = None
+        cls, parameters: AdaptivePDParameters, reference: Optional[ReferenceLike] = None,
+        safety: Optional[SafetySettings] = None,
     ) -> 'AdaptivePD':
         """Build a controller from a validated parameter set.
 
@@ -618,14 +675,17 @@ class AdaptivePD:
             The parameters.
         reference : callable, optional
             As in the constructor.
+        safety : SafetySettings, optional
+            As in the constructor.
 
         Returns
         -------
         AdaptivePD
             A controller in its initial state.
         """
-        return cls(reference=reference, **{field.name: getattr(parameters, field.name)
-                                           for field in fields(parameters)})
+        return cls(reference=reference, safety=safety,
+                   **{field.name: getattr(parameters, field.name)
+                      for field in fields(parameters)})
 
     @property
     def parameters(self) -> AdaptivePDParameters:
@@ -642,8 +702,32 @@ class AdaptivePD:
         """Snapshot after the last update (read-only)."""
         return self._state
 
+    @property
+    def safety(self) -> SafetySettings:
+        """The safety limits in use."""
+        return self._monitor.settings
+
+    @property
+    def fault(self) -> Optional[Fault]:
+        """The latched safety fault, or None (see :mod:`adaptive_pd.safety`)."""
+        return self._monitor.fault
+
+    def clear_fault(self) -> None:
+        """Clear the latched fault and start over as after construction (:meth:`reset`).
+
+        Everything learnt is forgotten with it, the sign of the plant included: a fault
+        means the loop's picture of the motor was wrong.
+        """
+        self.reset()
+
     def reset(self) -> None:
-        """Return to the state after construction: initial gains, no switch, 0 V held."""
+        """Return to the state after construction: initial gains, no switch, 0 V held.
+
+        The safety monitor starts over too, its fault cleared.
+        """
+        self._monitor.clear()
+        self._sign = 1.0
+        self._sign_source = 'A0'
         self._switched = False
         self._kp0, self._kv0 = self._parameters.initial_gains
         self._kp, self._kv = self._kp0, self._kv0
@@ -702,10 +786,13 @@ class AdaptivePD:
         Returns
         -------
         float
-            Voltage command, V, finite and within +-voltage_limit.
+            Voltage command, V, finite and within +-voltage_limit; 0 V while a safety fault
+            is latched.
         """
         t = float(t)
         position = float(position)
+        if self._monitor.fault is not None:
+            return self._stopped(t, position)
         if not math.isfinite(t):
             return self._hold(t, f't = {t!r} s is non-finite')
         if not math.isfinite(position):
@@ -715,6 +802,11 @@ class AdaptivePD:
             return self._hold(
                 t, f'reference ({reference_position!r} rad, {reference_velocity!r} rad/s) is '
                 'non-finite')
+        if self._monitor.check(t, position, reference_position, self._state.voltage,
+                               estimate) is None:
+            self._learn_sign(t, estimate)
+        if self._monitor.fault is not None:
+            return self._stopped(t, position)
 
         velocity = self._process_estimate(estimate)
         measured_position = position
@@ -738,6 +830,10 @@ class AdaptivePD:
             velocity_band, command_band = self._bands(estimate, kv, position_noise)
             compensation_voltage = self._compensation_scale * compensation_sign(
                 velocity, pd_voltage, velocity_band, command_band) + self._offset_voltage
+        # The law is the paper's for the mirrored voltage u = sign(A) V (see sign_policy).
+        sign = self._sign
+        pd_voltage *= sign
+        compensation_voltage *= sign
         unsaturated = pd_voltage + compensation_voltage
         if math.isnan(unsaturated):
             return self._hold(t, 'command is NaN (overflow of the PD terms)')
@@ -756,8 +852,56 @@ class AdaptivePD:
             saturated=abs(unsaturated) > limit, held=False, hold_reason='',
             measured_position=measured_position))
         # The gains actually used (the noise budget may lower them before the switch).
-        self._state = replace(self._state, kp=kp, kv=kv)
+        self._state = replace(self._state, kp=sign * kp, kv=sign * kv)
         return voltage
+
+    def _learn_sign(self, t: float, estimate: Optional[EstimateLike]) -> None:
+        """Learn the sign of A: from the first motion, then from any ready estimate."""
+        first = self._monitor.first_motion_sign
+        if first != 0 and self._sign_source == 'A0':
+            self._apply_sign(t, float(first), 'first motion',
+                             self._monitor.first_motion_reason)
+        if estimate is None or not bool(estimate.ready):
+            return
+        A = float(estimate.A)
+        if not (math.isfinite(A) and A != 0.0):
+            return
+        sign = math.copysign(1.0, A)
+        if sign != self._sign:
+            self._apply_sign(t, sign, 'estimate', f'the ready estimate has A = {A:g} '
+                             'rad/(V s^2)')
+        else:
+            self._sign_source = 'estimate'
+
+    def _apply_sign(self, t: float, sign: float, source: str, detail: str) -> None:
+        """Act on a learnt sign of A by ``sign_policy`` (the first source decides)."""
+        self._sign_source = source
+        if sign == self._sign:
+            return
+        if self._parameters.sign_policy == 'stop':
+            self._monitor.latch(Fault('sign', t, (
+                f'the motor turns opposite to the command: A < 0 ({detail}); swap the motor '
+                "leads or the encoder's direction, or set sign_policy 'adapt'"),
+                (('sign', sign),)))
+            return
+        self._fall_back()
+        self._sign = sign
+        self._model_A = sign * self._parameters.A0
+        self._reason = (
+            f'plant sign: A {"<" if sign < 0.0 else ">"} 0 ({detail}): gains '
+            f'{"negated" if sign < 0.0 else "positive"}')
+
+    def _stopped(self, t: float, position: float) -> float:
+        """0 V under a latched fault; the state says why."""
+        fault = self._monitor.fault
+        previous = self._state
+        self._state = replace(
+            previous, t=t if math.isfinite(t) else previous.t,
+            measured_position=position if math.isfinite(position) else
+            previous.measured_position, pd_voltage=0.0, compensation_voltage=0.0,
+            voltage_unsaturated=0.0, voltage=0.0, saturated=False, held=False, hold_reason='',
+            fault=fault.reason if fault is not None else '')
+        return 0.0
 
     def _watch_rails(self, voltage: float, limit: float) -> None:
         """Cut the initial gains after ``chatter_samples`` commands swinging rail to rail.
@@ -870,14 +1014,19 @@ class AdaptivePD:
         the latched values without counting a switch; one that gives no valid gains is
         ignored (the latched ones stay).
         """
+        if A * self._sign < 0.0:
+            if not refinement:
+                self._reason = (f'refused identified gains: A = {A!r} rad/(V s^2) has the '
+                                'other sign than the plant')
+            return
         try:
-            kp, kv = pole_placement_gains(self._parameters.a, A, B)
+            kp, kv = pole_placement_gains(self._parameters.a, abs(A), B)
         except ValueError as error:
             if not refinement:
                 self._reason = f'refused identified gains: {error}'
             return
         model_mu = max(mu, 0.0)
-        scale = model_mu / A
+        scale = model_mu / abs(A)
         if not math.isfinite(scale):
             if not refinement:
                 self._reason = (
@@ -889,7 +1038,7 @@ class AdaptivePD:
         self._model_A, self._model_B, self._model_mu = A, B, model_mu
         self._model_c = offset
         self._compensation_scale = scale
-        self._offset_voltage = offset / A
+        self._offset_voltage = offset / abs(A)
         clipped = ' (mu < 0 clipped to 0)' if mu < 0.0 else ''
         if not refinement:
             self._switch_count += 1
@@ -904,7 +1053,7 @@ class AdaptivePD:
         self._switched = False
         self._kp, self._kv = self._kp0, self._kv0
         self._model_A, self._model_B, self._model_mu = (
-            self._parameters.A0, self._parameters.B0, 0.0)
+            self._sign * self._parameters.A0, self._parameters.B0, 0.0)
         self._compensation_scale = 0.0
         self._offset_voltage = 0.0
         self._model_c = 0.0
@@ -913,10 +1062,10 @@ class AdaptivePD:
     def _with_mode(self, state: ControllerState) -> ControllerState:
         """Copy of state with the mode fields of the controller."""
         return replace(
-            state, kp=self._kp, kv=self._kv, model_A=self._model_A, model_B=self._model_B,
-            model_mu=self._model_mu, switched=self._switched,
+            state, kp=self._sign * self._kp, kv=self._sign * self._kv, model_A=self._model_A,
+            model_B=self._model_B, model_mu=self._model_mu, switched=self._switched,
             compensation_on=self._switched and self._parameters.compensation,
-            switch_count=self._switch_count, reason=self._reason)
+            switch_count=self._switch_count, reason=self._reason, plant_sign=self._sign)
 
     def _hold(self, t: float, why: str) -> float:
         """Hold the previous voltage, mode unchanged; return it."""

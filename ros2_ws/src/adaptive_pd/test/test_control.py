@@ -19,6 +19,7 @@ from adaptive_pd import (
     ControllerState,
     EstimateLike,
     pole_placement_gains,
+    SafetySettings,
 )
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -401,8 +402,8 @@ def test_refused_identified_gains_then_first_valid_estimate_switches() -> None:
     assert not state.switched and state.switch_count == 0
     assert (state.kp, state.kv) == (100.0, 19.0)
     assert state.reason.startswith('refused identified gains: kv <= 0 because a <= B/2')
-    controller.update(0.001, 0.0, FakeEstimate(A=-2.0))
-    assert controller.state.reason.startswith('refused identified gains: A = -2.0')
+    controller.update(0.001, 0.0, FakeEstimate(A=0.0))
+    assert controller.state.reason.startswith('refused identified gains: A = 0.0')
     controller.update(0.002, 0.0, FakeEstimate(mu=math.nan))
     assert controller.state.reason == 'refused identified gains: estimate non-finite (mu = nan)'
     controller.update(0.003, 0.0, FakeEstimate(A=1e-300, mu=1e300))
@@ -416,12 +417,15 @@ def test_refused_identified_gains_then_first_valid_estimate_switches() -> None:
 
 def test_no_bump_at_the_switch_instant() -> None:
     reference = BezierReference()
-    controller = AdaptivePD(reference=reference)
+    # The synthetic samples move forward under a negative command (the velocity term wins):
+    # the first-motion check would call that a reversed motor.
+    unchecked = SafetySettings(enabled=False)
+    controller = AdaptivePD(reference=reference, safety=unchecked)
     for k in range(24):
         controller.update(k * 1e-3, 0.001 * k, FakeEstimate(velocity=0.5 * k, ready=False))
     switch_inputs = (0.024, 0.03, FakeEstimate(velocity=0.9))
     voltage = controller.update(*switch_inputs)
-    fresh = AdaptivePD(reference=reference)
+    fresh = AdaptivePD(reference=reference, safety=unchecked)
     assert voltage == fresh.update(*switch_inputs)
     assert repr(controller.state) == repr(fresh.state)
     kp, kv = kp_kv()
@@ -475,7 +479,9 @@ def test_non_finite_reference_holds() -> None:
 
 
 def test_nan_command_from_overflow_holds() -> None:
-    controller = AdaptivePD(reference=constant_reference(0.0))
+    # The law alone: the safety limits would stop a position of 1e308 rad first.
+    controller = AdaptivePD(reference=constant_reference(0.0),
+                            safety=SafetySettings(enabled=False))
     controller.update(0.0, 0.01, NOT_READY)
     previous = controller.state.voltage
     # kp e = -inf and kv (0 - velocity) = +inf: inf - inf.
@@ -485,9 +491,14 @@ def test_nan_command_from_overflow_holds() -> None:
 
 
 def test_numpy_inputs_do_not_warn_on_overflow() -> None:
-    controller = AdaptivePD(reference=constant_reference(0.0))
+    controller = AdaptivePD(reference=constant_reference(0.0),
+                            safety=SafetySettings(enabled=False))
     voltage = controller.update(np.float64(0.0), np.float64(-1e308), None)
     assert voltage == 10.0
+    # With the limits on, that position is outside the window: 0 V and a fault.
+    checked = AdaptivePD(reference=constant_reference(0.0))
+    assert checked.update(np.float64(0.0), np.float64(-1e308), None) == 0.0
+    assert checked.fault is not None and checked.fault.check == 'tracking'
 
 
 arbitrary = st.floats(allow_nan=True, allow_infinity=True)

@@ -1,0 +1,538 @@
+r"""Safety limits of the closed loop: what stops the motor, and the fault that says why.
+
+Pure Python (``math`` only), no ROS imports. :class:`AdaptivePD` owns a
+:class:`SafetyMonitor` (on by default); on any breach it commands 0 V until the fault is
+cleared. The checks, each with a setting of :class:`SafetySettings`:
+
+- **position**: the measured position stays within ``position_margin`` of the range that the
+  reference has covered so far, and within the absolute range [``position_min``,
+  ``position_max``] (unbounded by default);
+- **velocity**: the estimated velocity, less three of its deviations, stays within
+  ``velocity_limit``;
+- **tracking**: the tracking error \|theta* - theta\| stays within ``tracking_error_limit``;
+- **motion**: the encoder moves when the model says the motor must (a dead encoder);
+- **first motion**: the direction of the motor's first motion from rest against the sign of
+  the voltage tells the sign of A (a motor wired the other way round); the controller's
+  ``sign_policy`` decides what follows.
+
+Model (paper eq. 4, with the estimator's constant offset c):
+:math:`\ddot\theta + B\dot\theta + \mu\,\mathrm{sign}(\dot\theta) + c = A V`.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Any, Optional
+
+__all__ = ['ENCODER_DEVIATIONS', 'Fault', 'MOTION_DEVIATIONS', 'SafetyMonitor',
+           'SafetySettings', 'VELOCITY_DEVIATIONS']
+
+#: The encoder has moved when the position differs from the anchor by more than this many
+#: deviations of the position noise (the estimate's ``noise_std``, which is at least
+#: q / sqrt(12) behind an encoder of step q). The difference of two samples has sqrt(2)
+#: deviations, so this is 5.7 of them: white noise crosses it about once in 1e8 samples,
+#: and behind an encoder it is 2.3 counts.
+ENCODER_DEVIATIONS = 8.0
+#: The model's drive is trusted to this many of A's relative deviations (the estimator
+#: identifies mu to about A's relative deviation, so the margin is applied to
+#: |A V - c| + mu): ten, as the estimator's own test of a creep from rest.
+MOTION_DEVIATIONS = 10.0
+#: The velocity check compares the estimate less this many of its deviations: the estimate
+#: is beyond the limit with a one-sided probability of about 1e-3 at most by its noise.
+VELOCITY_DEVIATIONS = 3.0
+#: Values of the ``check`` field of :class:`Fault`.
+CHECKS = ('position', 'velocity', 'tracking', 'motion', 'sign')
+
+
+def _check(name: str, value: object, unit: str, low: float, strict: bool,
+           infinite: bool = False) -> None:
+    """Raise ValueError naming the parameter unless value is a float in range."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f'{name} = {value!r} must be a number [{unit}]')
+    if math.isnan(value) or (math.isinf(value) and not infinite):
+        raise ValueError(f'{name} = {value!r} must be '
+                         f'{"a number, not NaN" if infinite else "finite"} [{unit}]')
+    ok = value > low if strict else value >= low
+    if not ok:
+        raise ValueError(f'{name} = {value!r} is out of range: must be '
+                         f'{">" if strict else ">="} {low:g} [{unit}]')
+
+
+@dataclass(frozen=True)
+class SafetySettings:
+    r"""Settings of :class:`SafetyMonitor`; every limit is on by default, with a wide value.
+
+    Parameters
+    ----------
+    enabled : bool
+        Run the checks at all. Default True.
+    position_margin : float
+        The measured position must stay within this distance of the range
+        [min theta*, max theta*] of the reference positions seen so far, rad; > 0, inf
+        disables. Default pi rad (half a turn beyond wherever the reference has been).
+    position_min, position_max : float
+        Absolute range of the measured position, rad; -inf and inf (the defaults) leave it
+        unbounded; ``position_min < position_max``.
+    velocity_limit : float
+        Largest speed, rad/s; > 0, inf disables. Breached when the estimate's \|theta'\|
+        less three of its deviations (``velocity_std``) exceeds it. Default 100 rad/s
+        (about 16 turns/s).
+    tracking_error_limit : float
+        Largest \|theta* - theta\| of the measured position, rad; > 0, inf disables.
+        Default 2 rad, ten times the paper's initial error of 0.2 rad.
+    motion_check : bool
+        Fault when the model says the motor must have moved and the encoder has not (see
+        :class:`SafetyMonitor`). Default True.
+    motion_margin : float
+        Least relative margin of the model's drive in the motion check,
+        dimensionless, in [0, 1): the drive \|A V - c\| is lowered and mu raised by this
+        fraction of \|A V - c\| + mu (or by ``MOTION_DEVIATIONS`` of A's relative
+        deviation, if larger). 0.1 by default: the check then trusts a drive only beyond
+        (1 + 0.1) / (1 - 0.1) = 1.22 mu, so a static friction up to 22 % above the
+        identified Coulomb level, or an identification 10 % off, cannot fake a dead encoder.
+        Below that drive the check is blind: there a motor moving at the freeze goes on at
+        no more than 0.22 mu / B (see :class:`SafetyMonitor`).
+    first_motion_distance : float
+        Least displacement from the first position that counts as the motor's first motion
+        for the sign of A, rad; > 0. The larger of this and ``ENCODER_DEVIATIONS`` noise
+        deviations of the estimate is used. Default 5e-3 rad: five deviations of the
+        difference of two samples of the paper's 1e-3 rad noise before the estimator knows
+        the noise, and 80 counts of the 2000-count encoder at the gear's output.
+    first_motion_timeout : float
+        Longest time in all that the command may be at or beyond half the voltage limit
+        before the first motion is seen, s; > 0, inf disables. Default 0.1 s: the weakest
+        motor of the sweep (A = 10 rad/(V s^2), mu = 40 rad/s^2) moves 8 mrad in 16 ms at
+        10 V. The paper's motor, driven at 10 V behind a dead encoder, travels about 2 rad
+        in that time and coasts about 1.5 rad more at 0 V.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter, its value and the allowed range.
+    """
+
+    enabled: bool = True
+    position_margin: float = math.pi
+    position_min: float = -math.inf
+    position_max: float = math.inf
+    velocity_limit: float = 100.0
+    tracking_error_limit: float = 2.0
+    motion_check: bool = True
+    motion_margin: float = 0.1
+    first_motion_distance: float = 5e-3
+    first_motion_timeout: float = 0.1
+
+    def __post_init__(self) -> None:
+        """Validate every field (see the class docstring)."""
+        for name in ('enabled', 'motion_check'):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f'{name} = {getattr(self, name)!r} must be a bool')
+        _check('position_margin', self.position_margin, 'rad', 0.0, True, infinite=True)
+        _check('position_min', self.position_min, 'rad', -math.inf, False, infinite=True)
+        _check('position_max', self.position_max, 'rad', -math.inf, False, infinite=True)
+        if not self.position_min < self.position_max:
+            raise ValueError(
+                f'position_min = {self.position_min!r} rad must be < position_max = '
+                f'{self.position_max!r} rad')
+        _check('velocity_limit', self.velocity_limit, 'rad/s', 0.0, True, infinite=True)
+        _check('tracking_error_limit', self.tracking_error_limit, 'rad', 0.0, True,
+               infinite=True)
+        _check('motion_margin', self.motion_margin, '-', 0.0, False)
+        if not self.motion_margin < 1.0:
+            raise ValueError(
+                f'motion_margin = {self.motion_margin!r} is out of range: must be < 1 [-]')
+        _check('first_motion_distance', self.first_motion_distance, 'rad', 0.0, True)
+        _check('first_motion_timeout', self.first_motion_timeout, 's', 0.0, True,
+               infinite=True)
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A latched breach of a safety limit.
+
+    Attributes
+    ----------
+    check : str
+        Which check: 'position', 'velocity', 'tracking', 'motion' or 'sign'.
+    t : float
+        Time of the sample that breached it, s.
+    reason : str
+        What happened, for a person, with the values and their units.
+    values : tuple of (str, float)
+        The values behind the reason, by name (units in the reason).
+    """
+
+    check: str
+    t: float
+    reason: str
+    values: tuple[tuple[str, float], ...] = ()
+
+
+def _number(estimate: Any, name: str, default: float) -> float:
+    """Attribute ``name`` of the estimate as a float (``default`` if missing or None)."""
+    value = getattr(estimate, name, default) if estimate is not None else default
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return default
+
+
+def _rest_step(velocity: float, drive: float, friction: float, viscous: float,
+               h: float) -> tuple[float, float]:
+    """One held interval of theta'' = drive - B theta' - mu sign(theta'), exactly.
+
+    Returns the velocity at the end and the displacement over the interval. At rest the
+    motor stays stuck while abs(drive) <= mu; a motor that decelerates to 0 within the
+    interval sticks there (a restart the other way is left to the next interval).
+    """
+    if velocity == 0.0:
+        if abs(drive) <= friction:
+            return 0.0, 0.0
+        direction = math.copysign(1.0, drive)
+    else:
+        direction = math.copysign(1.0, velocity)
+    net = drive - friction * direction
+    if viscous * h <= 1e-12:
+        end = velocity + net * h
+        if end * direction >= 0.0:
+            return end, (velocity + end) * h / 2.0
+        stop = -velocity / net
+        return 0.0, velocity * stop / 2.0
+    terminal = net / viscous
+    decay = math.exp(-viscous * h)
+    end = terminal + (velocity - terminal) * decay
+    if end * direction >= 0.0:
+        return end, terminal * h + (velocity - terminal) * (1.0 - decay) / viscous
+    # Sticks within the interval, at exp(-B t) = -terminal / (velocity - terminal).
+    stop = math.log((velocity - terminal) / -terminal) / viscous
+    return 0.0, terminal * stop + velocity / viscous
+
+
+class SafetyMonitor:
+    r"""The checks of :class:`SafetySettings`, sample by sample; a breach latches a fault.
+
+    Parameters
+    ----------
+    settings : SafetySettings, optional
+        The limits; ``SafetySettings()`` by default.
+    voltage_limit : float
+        The amplifier's range, V, > 0 (``first_motion_timeout`` counts the time at or
+        beyond half of it). Default 10 V.
+
+    Notes
+    -----
+    **Motion check** (a dead encoder). The measured position is compared with an anchor,
+    the position where the encoder last moved: it has moved when it differs from the anchor
+    by more than :math:`D` = ``ENCODER_DEVIATIONS`` deviations of the position noise
+    (the estimate's ``noise_std``), and then the anchor moves to it. From the anchor on, a
+    cautious model of the motor is run from rest under the applied voltages: the exact
+    response of :math:`\ddot\theta = A_c V - c - B_c\dot\theta - \mu_c\,
+    \mathrm{sign}(\dot\theta)` with stiction, where the drive is trusted only to a relative
+    margin :math:`m` = max(``motion_margin``, ``MOTION_DEVIATIONS`` :math:`\sigma_A/|A|`):
+    :math:`|A_c V - c| = (1 - m)|A V - c|`, :math:`\mu_c = (1 + m)\mu`,
+    :math:`B_c = (1 + m)\max(B, 0)`. A real motor was moving at the anchor, or at rest,
+    so it has moved at least as far as this model from rest. When the model's displacement
+    reaches :math:`2D` while the encoder is still within :math:`D` of the anchor, the
+    encoder is dead: the noise would have to hide :math:`D`, 5.7 deviations of the
+    difference of two samples, for a moving encoder to look like this. It is armed only
+    while the estimate has a finite deviation of A and a known noise (``A_std`` finite and
+    ``noise_std`` > 0), ready or not.
+
+    The time this takes follows from the model: under a constant net drive
+    :math:`n = (1 - m)|A V - c| - (1 + m)\mu > 0` from rest, the model's displacement is
+    :math:`x(t) = (n/B_c)(t - (1 - e^{-B_c t})/B_c) \approx n t^2/2` while
+    :math:`B_c t \ll 1`, so the fault comes after
+
+    .. math:: T = \sqrt{4 D / n}
+
+    plus at most one sample. For the paper's motor (A = 61.13, mu = 34.74, m = 0.1) under
+    the 1.6 V of the issue's dead-encoder run (\|A V\| = 98 rad/s^2, n = 50 rad/s^2):
+    T = 25 ms with 1e-3 rad of noise (D = 8 mrad), 3.4 ms behind 2000 counts at the output
+    (D = 1.45e-4 rad), one sample on exact data (D = 8e-9 rad). The true motor travels
+    during T at most its speed at the freeze times T plus :math:`|A V|_{max} T^2/2`;
+    :class:`Fault` reports the model's displacement and that bound.
+
+    Before the estimator has any A the model is unknown; then only the first motion is
+    watched: a command at or beyond half the voltage limit for ``first_motion_timeout`` in
+    all, with no first motion seen, is a fault too (a dead encoder from the start, or a
+    motor that cannot move).
+
+    **First motion** (the sign of A). From the first sample's position the monitor waits
+    until the position has moved by the larger of ``first_motion_distance`` and
+    ``ENCODER_DEVIATIONS`` noise deviations. Friction only opposes motion, so a motor
+    starting from rest under voltages of one sign s moves in the direction of s sign(A):
+    the sign of A is the direction of that first motion times s. While the position has
+    not moved that far a voltage of the other sign starts the count of s again (the motor
+    is still at rest, to within the distance). It assumes no external force stronger than
+    the drive (a hanging load that falls against a weak command). Exposed as
+    :attr:`first_motion_sign`; the controller's ``sign_policy`` acts on it.
+
+    **Inputs.** :meth:`check` takes the voltage applied over the interval that ends at the
+    sample (the previous command, held), and never raises: non-finite inputs skip the
+    checks that need them.
+    """
+
+    def __init__(self, settings: Optional[SafetySettings] = None,
+                 voltage_limit: float = 10.0) -> None:
+        self._settings = settings if settings is not None else SafetySettings()
+        if not isinstance(self._settings, SafetySettings):
+            raise ValueError(f'settings must be a SafetySettings, got {self._settings!r}')
+        _check('voltage_limit', voltage_limit, 'V', 0.0, True)
+        self._voltage_limit = float(voltage_limit)
+        self.clear()
+
+    @property
+    def settings(self) -> SafetySettings:
+        """The limits in use."""
+        return self._settings
+
+    @property
+    def fault(self) -> Optional[Fault]:
+        """The latched fault, or None."""
+        return self._fault
+
+    @property
+    def first_motion_sign(self) -> int:
+        """Sign of A from the first motion: +1, -1, or 0 while undecided."""
+        return self._first_sign
+
+    @property
+    def first_motion_reason(self) -> str:
+        """How the first motion went, for a person ('' while undecided)."""
+        return self._first_reason
+
+    def clear(self) -> None:
+        """Clear the fault and start every check over (anchors, reference range, sign)."""
+        self._fault: Optional[Fault] = None
+        self._last_t = math.nan
+        self._reference_low = math.inf
+        self._reference_high = -math.inf
+        # Motion check: anchor position, time, and the cautious model from rest there.
+        self._anchor = math.nan
+        self._anchor_t = math.nan
+        self._model_velocity = 0.0
+        self._model_travel = 0.0
+        self._anchor_speed = 0.0
+        self._largest_voltage = 0.0
+        # First motion: the first position, the sign of the voltage since, the decision.
+        self._origin = math.nan
+        self._run_sign = 0.0
+        self._first_sign = 0
+        self._first_reason = ''
+        self._driven_time = 0.0
+
+    def latch(self, fault: Fault) -> None:
+        """Latch ``fault`` unless one is latched already (the first one is kept)."""
+        if self._fault is None:
+            self._fault = fault
+
+    def check(self, t: float, position: float, reference_position: float,
+              applied_voltage: float, estimate: Any) -> Optional[Fault]:
+        """Run the checks on one sample; return the latched fault (None if there is none).
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample, s.
+        position : float
+            Measured position, rad.
+        reference_position : float
+            theta*(t), rad.
+        applied_voltage : float
+            Voltage applied over the interval that ends at ``t``, V.
+        estimate : EstimateLike or None
+            The estimator's latest output: ``A``, ``B``, ``mu``, ``velocity`` and, where it
+            has them, ``A_std``, ``velocity_std``, ``noise_std``, ``c``.
+
+        Returns
+        -------
+        Fault or None
+            The latched fault.
+        """
+        s = self._settings
+        if self._fault is not None or not s.enabled:
+            return self._fault
+        if not (math.isfinite(t) and math.isfinite(position)):
+            return None
+        step = t - self._last_t if math.isfinite(self._last_t) else math.nan
+        if math.isfinite(step) and step <= 0.0:
+            return None  # a repeated or older sample: nothing new to judge
+        self._last_t = t
+        noise = _number(estimate, 'noise_std', 0.0)
+        noise = noise if math.isfinite(noise) and noise > 0.0 else 0.0
+        fault = (self._position(t, position, reference_position)
+                 or self._velocity(t, estimate)
+                 or self._motion(t, step, position, applied_voltage, estimate, noise))
+        if fault is None:
+            fault = self._first_motion(t, step, position, applied_voltage, noise)
+        if fault is not None:
+            self.latch(fault)
+        return self._fault
+
+    def _position(self, t: float, position: float,
+                  reference: float) -> Optional[Fault]:
+        """Check the position window, the absolute range and the tracking error."""
+        s = self._settings
+        if math.isfinite(reference):
+            self._reference_low = min(self._reference_low, reference)
+            self._reference_high = max(self._reference_high, reference)
+            error = reference - position
+            if abs(error) > s.tracking_error_limit:
+                return Fault('tracking', t, (
+                    f'tracking error {error:.4g} rad (reference {reference:.6g} rad, '
+                    f'position {position:.6g} rad) beyond tracking_error_limit = '
+                    f'{s.tracking_error_limit:g} rad'), (
+                    ('error', error), ('reference_position', reference),
+                    ('position', position), ('tracking_error_limit', s.tracking_error_limit)))
+        low = self._reference_low - s.position_margin
+        high = self._reference_high + s.position_margin
+        if math.isfinite(self._reference_low) and not low <= position <= high:
+            return Fault('position', t, (
+                f'position {position:.6g} rad outside the window [{low:.6g}, {high:.6g}] rad: '
+                f'position_margin = {s.position_margin:g} rad around the reference range '
+                f'[{self._reference_low:.6g}, {self._reference_high:.6g}] rad'), (
+                ('position', position), ('window_low', low), ('window_high', high),
+                ('position_margin', s.position_margin)))
+        if not s.position_min <= position <= s.position_max:
+            return Fault('position', t, (
+                f'position {position:.6g} rad outside [position_min, position_max] = '
+                f'[{s.position_min:g}, {s.position_max:g}] rad'), (
+                ('position', position), ('position_min', s.position_min),
+                ('position_max', s.position_max)))
+        return None
+
+    def _velocity(self, t: float, estimate: Any) -> Optional[Fault]:
+        """Check the velocity limit on the estimate less three of its deviations."""
+        s = self._settings
+        velocity = _number(estimate, 'velocity', math.nan)
+        std = _number(estimate, 'velocity_std', 0.0)
+        if not (math.isfinite(velocity) and math.isfinite(std) and std >= 0.0):
+            return None
+        if abs(velocity) - VELOCITY_DEVIATIONS * std > s.velocity_limit:
+            return Fault('velocity', t, (
+                f'velocity {velocity:.4g} rad/s (deviation {std:.2g} rad/s) beyond '
+                f'velocity_limit = {s.velocity_limit:g} rad/s'), (
+                ('velocity', velocity), ('velocity_std', std),
+                ('velocity_limit', s.velocity_limit)))
+        return None
+
+    def _motion(self, t: float, step: float, position: float, voltage: float,
+                estimate: Any, noise: float) -> Optional[Fault]:
+        """Check that the encoder moves where the model says it must (see the class notes)."""
+        s = self._settings
+        distance = ENCODER_DEVIATIONS * noise
+        if (not math.isfinite(self._anchor) or abs(position - self._anchor) > distance
+                or not math.isfinite(step) or not s.motion_check):
+            self._reanchor(t, position, estimate)
+            return None
+        A = _number(estimate, 'A', math.nan)
+        a_std = _number(estimate, 'A_std', math.inf)
+        B = _number(estimate, 'B', math.nan)
+        mu = _number(estimate, 'mu', math.nan)
+        offset = _number(estimate, 'c', 0.0)
+        if math.isfinite(voltage):
+            self._largest_voltage = max(self._largest_voltage, abs(voltage))
+        known = (noise > 0.0 and A != 0.0 and all(
+            math.isfinite(x) for x in (A, a_std, B, mu, offset, voltage)) and a_std >= 0.0)
+        margin = max(s.motion_margin, MOTION_DEVIATIONS * a_std / abs(A)) if known else 1.0
+        if margin >= 1.0:
+            # No model to trust: the motor may have slowed meanwhile, so the model goes on
+            # from rest, from the same anchor.
+            self._model_velocity = 0.0
+            return None
+        drive = (1.0 - margin) * (A * voltage - offset)
+        friction = (1.0 + margin) * max(mu, 0.0)
+        viscous = (1.0 + margin) * max(B, 0.0)
+        self._model_velocity, travel = _rest_step(
+            self._model_velocity, drive, friction, viscous, step)
+        self._model_travel += travel
+        if abs(self._model_travel) < 2.0 * distance:
+            return None
+        elapsed = t - self._anchor_t
+        bound = self._travel_bound(elapsed, abs(A) * self._largest_voltage + abs(offset),
+                                   mu, offset, max(B, 0.0))
+        return Fault('motion', t, (
+            f'the encoder does not move: the model has the motor move '
+            f'{self._model_travel:.3g} rad in {elapsed:.4g} s since it last moved (at least, '
+            f'with the drive trusted to {100.0 * margin:.3g} %: |A V - c| = '
+            f'{abs(A * voltage - offset):.4g} rad/s^2 against mu = {mu:.4g} rad/s^2 at '
+            f'V = {voltage:.4g} V), the encoder {position - self._anchor:.3g} rad, within '
+            f'its noise band of {distance:.3g} rad; by the model the motor travels at most '
+            f'{bound:.3g} rad beyond the last position the encoder showed, until it rests at '
+            f'0 V'), (
+            ('model_travel', self._model_travel), ('encoder_travel', position - self._anchor),
+            ('elapsed', elapsed), ('voltage', voltage), ('A', A), ('mu', mu),
+            ('noise_band', distance), ('margin', margin), ('travel_bound', bound)))
+
+    def _travel_bound(self, elapsed: float, drive: float, mu: float, offset: float,
+                      viscous: float) -> float:
+        """Most the motor can have travelled since the anchor, and coast at 0 V, rad.
+
+        From the estimate's speed at the anchor (plus three deviations) v_a and the largest
+        drive since, n = |A| max |V| + |c| (friction and damping only slow it):
+        v_a T + n T^2 / 2 to now; then at 0 V from v = v_a + n T the coast, against the
+        friction mu - |c| (v^2 / (2 (mu - |c|))) or the damping B alone (v / B), whichever
+        is shorter.
+        """
+        speed = self._anchor_speed + drive * elapsed
+        travel = self._anchor_speed * elapsed + 0.5 * drive * elapsed ** 2
+        braking = max(mu, 0.0) - abs(offset)
+        coast = speed * speed / (2.0 * braking) if braking > 0.0 else math.inf
+        if viscous > 0.0:
+            coast = min(coast, speed / viscous)
+        return travel + coast
+
+    def _reanchor(self, t: float, position: float, estimate: Any) -> None:
+        """Start the model from rest here: the encoder moved, or the model is unknown."""
+        self._anchor = position
+        self._anchor_t = t
+        velocity = _number(estimate, 'velocity', 0.0)
+        spread = VELOCITY_DEVIATIONS * _number(estimate, 'velocity_std', 0.0)
+        known = math.isfinite(velocity) and math.isfinite(spread) and spread >= 0.0
+        self._anchor_speed = abs(velocity) + spread if known else math.inf
+        self._largest_voltage = 0.0
+        # The motor moves at least as fast as the estimate less three of its deviations.
+        self._model_velocity = math.copysign(max(abs(velocity) - spread, 0.0), velocity) \
+            if known else 0.0
+        self._model_travel = 0.0
+
+    def _first_motion(self, t: float, step: float, position: float, voltage: float,
+                      noise: float) -> Optional[Fault]:
+        """Decide the sign of A from the first motion (see the class notes)."""
+        if self._first_sign != 0:
+            return None
+        if not math.isfinite(self._origin):
+            self._origin = position
+            return None
+        if not math.isfinite(voltage):
+            return None
+        moved = position - self._origin
+        distance = max(self._settings.first_motion_distance, ENCODER_DEVIATIONS * noise)
+        sign = math.copysign(1.0, voltage) if voltage != 0.0 else 0.0
+        if abs(moved) <= distance:
+            if sign != 0.0:
+                self._run_sign = sign
+            if math.isfinite(step) and abs(voltage) >= 0.5 * self._voltage_limit:
+                self._driven_time += step
+            timeout = self._settings.first_motion_timeout
+            if self._driven_time >= timeout:
+                return Fault('motion', t, (
+                    f'no first motion: the command was at or beyond half the voltage limit '
+                    f'({0.5 * self._voltage_limit:g} V) for {self._driven_time:.4g} s '
+                    f'(first_motion_timeout = {timeout:g} s) and the encoder moved '
+                    f'{moved:+.3g} rad, within {distance:.3g} rad: a dead encoder, or a '
+                    'motor that cannot move'), (
+                    ('driven_time', self._driven_time), ('encoder_travel', moved),
+                    ('first_motion_distance', distance),
+                    ('first_motion_timeout', timeout)))
+            return None
+        if self._run_sign == 0.0 or sign == -self._run_sign:
+            # Moved with no voltage yet (pushed, or a motion from before), or under voltages
+            # of both signs: nothing to tell the sign from; count from here.
+            self._origin = position
+            self._run_sign = sign
+            return None
+        self._first_sign = 1 if moved * self._run_sign > 0.0 else -1
+        self._first_reason = (
+            f'the position moved {moved:+.3g} rad from {self._origin:.6g} rad under a '
+            f'{"positive" if self._run_sign > 0.0 else "negative"} command')
+        return None
