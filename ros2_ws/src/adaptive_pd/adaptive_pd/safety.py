@@ -86,20 +86,27 @@ class SafetySettings:
         Least relative margin of the model's drive in the motion check,
         dimensionless, in [0, 1): the drive \|A V - c\| is lowered and mu raised by this
         fraction of \|A V - c\| + mu (or by ``MOTION_DEVIATIONS`` of A's relative
-        deviation, if larger). 0.1 by default: the check then trusts a drive only beyond
-        (1 + 0.1) / (1 - 0.1) = 1.22 mu, so a static friction up to 22 % above the
-        identified Coulomb level, or an identification 10 % off, cannot fake a dead encoder.
-        Below that drive the check is blind: there a motor moving at the freeze goes on at
-        no more than 0.22 mu / B (see :class:`SafetyMonitor`).
+        deviation, if larger). 0.02 by default: ten times the estimator's consistency
+        tolerance of 0.2 %, the bias its identification can keep on exact data, where the
+        deviations are about 0.
+    motion_breakaway_ratio : float
+        The motion check's model breaks away from rest only where the drive exceeds this
+        many times its mu (a static friction that the identification of the Coulomb
+        level does not see), dimensionless, >= 1. Default 1.5. A motor the model knows to
+        be moving (the estimate's speed less three deviations, at the anchor) is slowed by
+        the Coulomb level alone, so a dead encoder while moving is caught down to a drive
+        (1 + m) / (1 - m) = 1.04 times mu.
     first_motion_distance : float
         Least displacement from the first position that counts as the motor's first motion
         for the sign of A, rad; > 0. The larger of this and ``ENCODER_DEVIATIONS`` noise
         deviations of the estimate is used. Default 5e-3 rad: five deviations of the
         difference of two samples of the paper's 1e-3 rad noise before the estimator knows
         the noise, and 80 counts of the 2000-count encoder at the gear's output.
-    first_motion_timeout : float
+    stall_timeout : float
         Longest time in all that the command may be at or beyond half the voltage limit
-        before the first motion is seen, s; > 0, inf disables. Default 0.1 s: the weakest
+        while the encoder stays within ``first_motion_distance`` (or eight noise
+        deviations) of where it last moved, s; > 0, inf disables. It needs no model, so it
+        covers a dead encoder before the estimator is ready. Default 0.1 s: the weakest
         motor of the sweep (A = 10 rad/(V s^2), mu = 40 rad/s^2) moves 8 mrad in 16 ms at
         10 V. The paper's motor, driven at 10 V behind a dead encoder, travels about 2 rad
         in that time and coasts about 1.5 rad more at 0 V.
@@ -117,9 +124,10 @@ class SafetySettings:
     velocity_limit: float = 100.0
     tracking_error_limit: float = 2.0
     motion_check: bool = True
-    motion_margin: float = 0.1
+    motion_margin: float = 0.02
+    motion_breakaway_ratio: float = 1.5
     first_motion_distance: float = 5e-3
-    first_motion_timeout: float = 0.1
+    stall_timeout: float = 0.1
 
     def __post_init__(self) -> None:
         """Validate every field (see the class docstring)."""
@@ -140,8 +148,9 @@ class SafetySettings:
         if not self.motion_margin < 1.0:
             raise ValueError(
                 f'motion_margin = {self.motion_margin!r} is out of range: must be < 1 [-]')
+        _check('motion_breakaway_ratio', self.motion_breakaway_ratio, '-', 1.0, False)
         _check('first_motion_distance', self.first_motion_distance, 'rad', 0.0, True)
-        _check('first_motion_timeout', self.first_motion_timeout, 's', 0.0, True,
+        _check('stall_timeout', self.stall_timeout, 's', 0.0, True,
                infinite=True)
 
 
@@ -177,15 +186,15 @@ def _number(estimate: Any, name: str, default: float) -> float:
 
 
 def _rest_step(velocity: float, drive: float, friction: float, viscous: float,
-               h: float) -> tuple[float, float]:
+               h: float, breakaway: float = 1.0) -> tuple[float, float]:
     """One held interval of theta'' = drive - B theta' - mu sign(theta'), exactly.
 
     Returns the velocity at the end and the displacement over the interval. At rest the
-    motor stays stuck while abs(drive) <= mu; a motor that decelerates to 0 within the
-    interval sticks there (a restart the other way is left to the next interval).
+    motor stays stuck while abs(drive) <= breakaway mu; a motor that decelerates to 0
+    within the interval sticks there (a restart is left to the next interval).
     """
     if velocity == 0.0:
-        if abs(drive) <= friction:
+        if abs(drive) <= breakaway * friction:
             return 0.0, 0.0
         direction = math.copysign(1.0, drive)
     else:
@@ -215,7 +224,7 @@ class SafetyMonitor:
     settings : SafetySettings, optional
         The limits; ``SafetySettings()`` by default.
     voltage_limit : float
-        The amplifier's range, V, > 0 (``first_motion_timeout`` counts the time at or
+        The amplifier's range, V, > 0 (``stall_timeout`` counts the time at or
         beyond half of it). Default 10 V.
 
     Notes
@@ -229,32 +238,43 @@ class SafetyMonitor:
     \mathrm{sign}(\dot\theta)` with stiction, where the drive is trusted only to a relative
     margin :math:`m` = max(``motion_margin``, ``MOTION_DEVIATIONS`` :math:`\sigma_A/|A|`):
     :math:`|A_c V - c| = (1 - m)|A V - c|`, :math:`\mu_c = (1 + m)\mu`,
-    :math:`B_c = (1 + m)\max(B, 0)`. A real motor was moving at the anchor, or at rest,
-    so it has moved at least as far as this model from rest. When the model's displacement
+    :math:`B_c = (1 + m)\max(B, 0)`, starting at the anchor with the estimate's velocity
+    less three of its deviations (0 if that is not more), and breaking away from rest only
+    beyond ``motion_breakaway_ratio`` :math:`\mu_c`. The real motor moves at least as far
+    as this model. When the model's displacement
     reaches :math:`2D` while the encoder is still within :math:`D` of the anchor, the
     encoder is dead: the noise would have to hide :math:`D`, 5.7 deviations of the
-    difference of two samples, for a moving encoder to look like this. It is armed only
-    while the estimate has a finite deviation of A and a known noise (``A_std`` finite and
-    ``noise_std`` > 0), ready or not.
+    difference of two samples, for a moving encoder to look like this. Behind a dead encoder
+    the estimator's noise falls to its floor, and :math:`D` with it: a reading that leaves
+    the shrunken band but not the anchor's own moves the anchor, keeps its time and speed,
+    and takes the shift off the model's displacement (the motion not yet shown). It is armed only
+    while the estimate is ready, with a finite deviation of A and a known noise
+    (``A_std`` finite and ``noise_std`` > 0).
 
     The time this takes follows from the model: under a constant net drive
-    :math:`n = (1 - m)|A V - c| - (1 + m)\mu > 0` from rest, the model's displacement is
+    :math:`n = (1 - m)|A V - c| - (1 + m)\mu > 0` from rest (where the drive also exceeds
+    the breakaway level) or from a slow start, the model's displacement is
     :math:`x(t) = (n/B_c)(t - (1 - e^{-B_c t})/B_c) \approx n t^2/2` while
     :math:`B_c t \ll 1`, so the fault comes after
 
     .. math:: T = \sqrt{4 D / n}
 
-    plus at most one sample. For the paper's motor (A = 61.13, mu = 34.74, m = 0.1) under
-    the 1.6 V of the issue's dead-encoder run (\|A V\| = 98 rad/s^2, n = 50 rad/s^2):
-    T = 25 ms with 1e-3 rad of noise (D = 8 mrad), 3.4 ms behind 2000 counts at the output
-    (D = 1.45e-4 rad), one sample on exact data (D = 8e-9 rad). The true motor travels
+    plus at most one sample; a motor moving at :math:`v_0` (the estimate's speed less three
+    deviations) gets there sooner, after at most :math:`2D/v_0`. For the paper's motor
+    (A = 61.13, mu = 34.74, m = 0.02) under the 1.6 V of the issue's dead-encoder run
+    (\|A V\| = 98 rad/s^2, n = 60.6 rad/s^2): T = 23 ms with 1e-3 rad of noise
+    (D = 8 mrad), 3.1 ms behind 2000 counts at the output (D = 1.45e-4 rad), one sample on
+    exact data (D = 8e-9 rad). The true motor travels
     during T at most its speed at the freeze times T plus :math:`|A V|_{max} T^2/2`;
     :class:`Fault` reports the model's displacement and that bound.
 
-    Before the estimator has any A the model is unknown; then only the first motion is
-    watched: a command at or beyond half the voltage limit for ``first_motion_timeout`` in
-    all, with no first motion seen, is a fault too (a dead encoder from the start, or a
-    motor that cannot move).
+    The model is trusted only once the estimator is ready (A, B, mu certified): before,
+    its running mu can be far off (0 for a motor with mu = 547 rad/s^2 in the sweep, whose
+    running A was half the truth), and so can its velocity. Before that, and at any time, a
+    model-free check watches the encoder: a command at or beyond half the voltage limit
+    for ``stall_timeout`` in all while the encoder stays within the larger of
+    ``first_motion_distance`` and D of where it last moved is a fault too (a dead encoder
+    before the switch or from the start, or a motor that cannot move).
 
     **First motion** (the sign of A). From the first sample's position the monitor waits
     until the position has moved by the larger of ``first_motion_distance`` and
@@ -312,12 +332,15 @@ class SafetyMonitor:
         self._model_velocity = 0.0
         self._model_travel = 0.0
         self._anchor_speed = 0.0
+        self._anchor_band = 0.0
         self._largest_voltage = 0.0
         # First motion: the first position, the sign of the voltage since, the decision.
         self._origin = math.nan
         self._run_sign = 0.0
         self._first_sign = 0
         self._first_reason = ''
+        # Stall check: where the encoder last moved, and the time under a strong command.
+        self._stall_anchor = math.nan
         self._driven_time = 0.0
 
     def latch(self, fault: Fault) -> None:
@@ -362,6 +385,8 @@ class SafetyMonitor:
         fault = (self._position(t, position, reference_position)
                  or self._velocity(t, estimate)
                  or self._motion(t, step, position, applied_voltage, estimate, noise))
+        if fault is None:
+            fault = self._stall(t, step, position, applied_voltage, noise)
         if fault is None:
             fault = self._first_motion(t, step, position, applied_voltage, noise)
         if fault is not None:
@@ -420,10 +445,19 @@ class SafetyMonitor:
         """Check that the encoder moves where the model says it must (see the class notes)."""
         s = self._settings
         distance = ENCODER_DEVIATIONS * noise
-        if (not math.isfinite(self._anchor) or abs(position - self._anchor) > distance
+        moved = position - self._anchor
+        if (not math.isfinite(self._anchor) or abs(moved) > max(distance, self._anchor_band)
                 or not math.isfinite(step) or not s.motion_check):
             self._reanchor(t, position, estimate)
+            self._anchor_band = distance
             return None
+        if abs(moved) > distance:
+            # Only the band shrank (behind a dead encoder the estimator's noise falls to its
+            # floor): the anchor moves to the reading, the motion the model has and the
+            # encoder has not shown yet is kept, and so are the anchor's time and speed.
+            self._model_travel -= moved
+            self._anchor = position
+            self._anchor_band = distance
         A = _number(estimate, 'A', math.nan)
         a_std = _number(estimate, 'A_std', math.inf)
         B = _number(estimate, 'B', math.nan)
@@ -431,7 +465,8 @@ class SafetyMonitor:
         offset = _number(estimate, 'c', 0.0)
         if math.isfinite(voltage):
             self._largest_voltage = max(self._largest_voltage, abs(voltage))
-        known = (noise > 0.0 and A != 0.0 and all(
+        ready = bool(getattr(estimate, 'ready', False))
+        known = (ready and noise > 0.0 and A != 0.0 and all(
             math.isfinite(x) for x in (A, a_std, B, mu, offset, voltage)) and a_std >= 0.0)
         margin = max(s.motion_margin, MOTION_DEVIATIONS * a_std / abs(A)) if known else 1.0
         if margin >= 1.0:
@@ -443,7 +478,7 @@ class SafetyMonitor:
         friction = (1.0 + margin) * max(mu, 0.0)
         viscous = (1.0 + margin) * max(B, 0.0)
         self._model_velocity, travel = _rest_step(
-            self._model_velocity, drive, friction, viscous, step)
+            self._model_velocity, drive, friction, viscous, step, s.motion_breakaway_ratio)
         self._model_travel += travel
         if abs(self._model_travel) < 2.0 * distance:
             return None
@@ -491,9 +526,32 @@ class SafetyMonitor:
         self._anchor_speed = abs(velocity) + spread if known else math.inf
         self._largest_voltage = 0.0
         # The motor moves at least as fast as the estimate less three of its deviations.
+        ready = bool(getattr(estimate, 'ready', False))
         self._model_velocity = math.copysign(max(abs(velocity) - spread, 0.0), velocity) \
-            if known else 0.0
+            if known and ready else 0.0
         self._model_travel = 0.0
+
+    def _stall(self, t: float, step: float, position: float, voltage: float,
+               noise: float) -> Optional[Fault]:
+        """Check that a strong command moves the encoder within ``stall_timeout``."""
+        distance = max(self._settings.first_motion_distance, ENCODER_DEVIATIONS * noise)
+        moved = position - self._stall_anchor
+        if not abs(moved) <= distance:  # also the first sample, anchored at nan
+            self._stall_anchor = position
+            self._driven_time = 0.0
+            return None
+        if math.isfinite(step) and abs(voltage) >= 0.5 * self._voltage_limit:
+            self._driven_time += step
+        timeout = self._settings.stall_timeout
+        if self._driven_time < timeout:
+            return None
+        return Fault('motion', t, (
+            f'the encoder does not move under a strong command: at or beyond half the '
+            f'voltage limit ({0.5 * self._voltage_limit:g} V) for {self._driven_time:.4g} s '
+            f'in all (stall_timeout = {timeout:g} s) the encoder moved {moved:+.3g} rad, '
+            f'within {distance:.3g} rad: a dead encoder, or a motor that cannot move'), (
+            ('driven_time', self._driven_time), ('encoder_travel', moved),
+            ('distance', distance), ('stall_timeout', timeout)))
 
     def _first_motion(self, t: float, step: float, position: float, voltage: float,
                       noise: float) -> Optional[Fault]:
@@ -511,19 +569,6 @@ class SafetyMonitor:
         if abs(moved) <= distance:
             if sign != 0.0:
                 self._run_sign = sign
-            if math.isfinite(step) and abs(voltage) >= 0.5 * self._voltage_limit:
-                self._driven_time += step
-            timeout = self._settings.first_motion_timeout
-            if self._driven_time >= timeout:
-                return Fault('motion', t, (
-                    f'no first motion: the command was at or beyond half the voltage limit '
-                    f'({0.5 * self._voltage_limit:g} V) for {self._driven_time:.4g} s '
-                    f'(first_motion_timeout = {timeout:g} s) and the encoder moved '
-                    f'{moved:+.3g} rad, within {distance:.3g} rad: a dead encoder, or a '
-                    'motor that cannot move'), (
-                    ('driven_time', self._driven_time), ('encoder_travel', moved),
-                    ('first_motion_distance', distance),
-                    ('first_motion_timeout', timeout)))
             return None
         if self._run_sign == 0.0 or sign == -self._run_sign:
             # Moved with no voltage yet (pushed, or a motion from before), or under voltages

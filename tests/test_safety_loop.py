@@ -1,0 +1,117 @@
+"""The safety limits in the closed loop of the pure cores: reversed wiring, a dead encoder.
+
+The loop is ``scripts/motor_sweep.py``'s (motor, estimator, controller in lock step), with the
+simulator's fault injection: a motor with A < 0 (wired the other way round) and an encoder
+frozen from a given time. On a fault the estimator is reset, as the node does: ``ready``
+falls.
+"""
+
+import math
+from typing import Dict, List, Optional
+
+from adaptive_pd import AdaptivePD, SafetySettings
+from algebraic_estimator import AlgebraicEstimator
+from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
+import numpy as np
+import pytest
+
+H = 1e-3
+PAPER = MotorParameters()
+#: name -> (noise rad, counts per revolution, tracking tolerance rad), as motor_sweep.py.
+ENCODERS = {'exact': (0.0, 0, 1e-4), 'noise': (1e-3, 0, 1e-3), 'counts': (0.0, 2000, 1e-4)}
+
+
+def run(duration: float, encoder: str, params: MotorParameters = PAPER,
+        freeze: float = math.inf, sign_policy: str = 'stop', seed: int = 1,
+        safety: Optional[SafetySettings] = None) -> Dict[str, object]:
+    """Run the loop; return the log, the controller, the estimator and the fault's sample."""
+    noise, counts, _ = ENCODERS[encoder]
+    motor = DCMotor(params)
+    sensor = Encoder(EncoderParameters(noise_std=noise, seed=seed,
+                                       counts_per_revolution=counts, frozen_from=freeze))
+    estimator = AlgebraicEstimator(sample_time=H)
+    controller = AdaptivePD(sign_policy=sign_policy, safety=safety)
+    log: Dict[str, List[float]] = {key: [] for key in (
+        't', 'voltage', 'theta', 'velocity', 'error', 'ready')}
+    applied = 0.0
+    fault_index = None
+    for k in range(int(round(duration / H)) + 1):
+        t = k * H
+        measured = sensor.measure(motor.position, t)
+        estimate = estimator.update(t, measured, applied)
+        voltage = controller.update(t, measured, estimate)
+        assert math.isfinite(voltage) and abs(voltage) <= 10.0
+        if controller.fault is not None and fault_index is None:
+            fault_index = k
+            estimator.reset()
+        log['t'].append(t)
+        log['voltage'].append(voltage)
+        log['theta'].append(motor.position)
+        log['velocity'].append(motor.velocity)
+        log['error'].append(controller.state.reference_position - motor.position)
+        log['ready'].append(float(estimate.ready))
+        applied = motor.step(voltage, H)
+    return {'log': {key: np.array(value) for key, value in log.items()},
+            'controller': controller, 'estimator': estimator, 'fault_index': fault_index}
+
+
+def tracking_rms(result: Dict[str, object]) -> float:
+    log = result['log']
+    last = log['t'] > log['t'][-1] - 0.5
+    return math.sqrt(float(np.mean(np.square(log['error'][last]))))
+
+
+@pytest.mark.parametrize('encoder', list(ENCODERS))
+def test_no_check_fires_on_the_paper_scenarios(encoder: str) -> None:
+    checked = run(3.0, encoder)
+    assert checked['controller'].fault is None
+    assert tracking_rms(checked) < ENCODERS[encoder][2]
+    unchecked = run(3.0, encoder, safety=SafetySettings(enabled=False))
+    # Nothing fired, so nothing changed, to the last bit.
+    assert np.array_equal(checked['log']['voltage'], unchecked['log']['voltage'])
+
+
+@pytest.mark.parametrize('encoder', list(ENCODERS))
+def test_reversed_wiring_stops_at_once(encoder: str) -> None:
+    reversed_motor = MotorParameters(A=-PAPER.A)
+    result = run(0.3, encoder, params=reversed_motor)
+    fault = result['controller'].fault
+    assert fault is not None and fault.check == 'sign'
+    assert fault.reason.startswith('the motor turns opposite to the command: A < 0')
+    log, k = result['log'], result['fault_index']
+    assert log['t'][k] <= 0.05 and abs(log['theta'][k]) < 0.05
+    assert np.all(log['voltage'][k:] == 0.0)
+    # At 0 V the motor coasts against its friction at least: v^2 / (2 mu) further.
+    coast = log['velocity'][k] ** 2 / (2.0 * PAPER.mu)
+    assert np.all(np.abs(log['theta'][k:]) <= abs(log['theta'][k]) + coast)
+    assert log['velocity'][-1] == 0.0 and not log['ready'][-1]
+
+
+@pytest.mark.parametrize('encoder', list(ENCODERS))
+def test_reversed_wiring_adapts_and_tracks_as_well(encoder: str) -> None:
+    result = run(3.0, encoder, params=MotorParameters(A=-PAPER.A), sign_policy='adapt')
+    controller = result['controller']
+    assert controller.fault is None and controller.state.plant_sign == -1.0
+    assert controller.state.switched and controller.state.model_A < 0.0
+    assert tracking_rms(result) < ENCODERS[encoder][2]
+
+
+@pytest.mark.parametrize('freeze', [0.05, 0.5, 0.9, 1.1])
+@pytest.mark.parametrize('encoder', list(ENCODERS))
+def test_a_dead_encoder_while_moving_stops_the_motor(encoder: str, freeze: float) -> None:
+    result = run(freeze + 0.6, encoder, freeze=freeze)
+    fault = result['controller'].fault
+    log, k = result['log'], result['fault_index']
+    assert fault is not None and fault.check == 'motion', 'a dead encoder went unnoticed'
+    assert np.all(log['voltage'][k:] == 0.0) and not log['ready'][-1]
+    assert log['velocity'][-1] == 0.0
+    frozen = np.searchsorted(log['t'], freeze)
+    extra = float(np.max(np.abs(log['theta'][frozen:] - log['theta'][frozen])))
+    values = dict(fault.values)
+    if 'travel_bound' in values:
+        # The model's check (estimator ready): the reported bound holds.
+        assert extra <= values['travel_bound']
+    else:
+        # Before the switch: the command was strong for stall_timeout while nothing moved.
+        assert values['driven_time'] == pytest.approx(SafetySettings().stall_timeout,
+                                                      abs=1.5 * H)
