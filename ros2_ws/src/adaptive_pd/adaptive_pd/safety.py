@@ -232,7 +232,8 @@ class SafetyMonitor:
     **Motion check** (a dead encoder). The measured position is compared with an anchor,
     the position where the encoder last moved: it has moved when it differs from the anchor
     by more than :math:`D` = ``ENCODER_DEVIATIONS`` deviations of the position noise
-    (the estimate's ``noise_std``), and then the anchor moves to it. From the anchor on, a
+    (the estimate's ``noise_std``; the larger of that now and at the anchor), and then
+    the anchor moves to it. From the anchor on, a
     cautious model of the motor is run from rest under the applied voltages: the exact
     response of :math:`\ddot\theta = A_c V - c - B_c\dot\theta - \mu_c\,
     \mathrm{sign}(\dot\theta)` with stiction, where the drive is trusted only to a relative
@@ -241,13 +242,12 @@ class SafetyMonitor:
     :math:`B_c = (1 + m)\max(B, 0)`, starting at the anchor with the estimate's velocity
     less three of its deviations (0 if that is not more), and breaking away from rest only
     beyond ``motion_breakaway_ratio`` :math:`\mu_c`. The real motor moves at least as far
-    as this model. When the model's displacement
-    reaches :math:`2D` while the encoder is still within :math:`D` of the anchor, the
-    encoder is dead: the noise would have to hide :math:`D`, 5.7 deviations of the
-    difference of two samples, for a moving encoder to look like this. Behind a dead encoder
-    the estimator's noise falls to its floor, and :math:`D` with it: a reading that leaves
-    the shrunken band but not the anchor's own moves the anchor, keeps its time and speed,
-    and takes the shift off the model's displacement (the motion not yet shown). It is armed only
+    as this model. When the model's displacement exceeds the encoder's (from the anchor)
+    by more than :math:`D` in the model's direction, the encoder is dead: the noise would
+    have to hide :math:`D`, 5.7 deviations of the difference of two samples, for a moving
+    encoder to look like this. Behind a dead encoder the estimator's noise falls to its
+    floor, and :math:`D` with it (faster), while the band that moves the anchor does not
+    shrink (a frozen reading stays within it). It is armed only
     while the estimate is ready, with a finite deviation of A and a known noise
     (``A_std`` finite and ``noise_std`` > 0).
 
@@ -257,16 +257,23 @@ class SafetyMonitor:
     :math:`x(t) = (n/B_c)(t - (1 - e^{-B_c t})/B_c) \approx n t^2/2` while
     :math:`B_c t \ll 1`, so the fault comes after
 
-    .. math:: T = \sqrt{4 D / n}
+    .. math:: T = \sqrt{2 (D + d) / n}
 
-    plus at most one sample; a motor moving at :math:`v_0` (the estimate's speed less three
-    deviations) gets there sooner, after at most :math:`2D/v_0`. For the paper's motor
-    (A = 61.13, mu = 34.74, m = 0.02) under the 1.6 V of the issue's dead-encoder run
-    (\|A V\| = 98 rad/s^2, n = 60.6 rad/s^2): T = 23 ms with 1e-3 rad of noise
-    (D = 8 mrad), 3.1 ms behind 2000 counts at the output (D = 1.45e-4 rad), one sample on
-    exact data (D = 8e-9 rad). The true motor travels
-    during T at most its speed at the freeze times T plus :math:`|A V|_{max} T^2/2`;
+    plus at most one sample, where :math:`d \le D` is the frozen reading's offset from the
+    anchor in the model's direction (its noise at the freeze); a motor moving at
+    :math:`v_0` (the estimate's speed less three deviations) gets there sooner, after at
+    most :math:`(D + d)/v_0`. For the paper's motor (A = 61.13, mu = 34.74, m = 0.02)
+    under the 1.6 V of the issue's dead-encoder run (\|A V\| = 98 rad/s^2,
+    n = 60.6 rad/s^2) from rest, at most :math:`\sqrt{4D/n}`: 23 ms with 1e-3 rad of
+    noise (D = 8 mrad), 3.1 ms behind 2000 counts at the output (D = 1.45e-4 rad), one
+    sample on exact data (D = 8e-9 rad). The true motor travels during T at most its
+    speed at the freeze times T plus :math:`|A V|_{max} T^2/2`, and then coasts;
     :class:`Fault` reports the model's displacement and that bound.
+
+    Its blind spot: a drive between (1 + m)/(1 - m) mu and the breakaway level on a motor
+    whose estimated speed is within three deviations of 0, where a motor with stiction can
+    be stuck. Behind a dead encoder at the end of the paper's noisy move (1.1 s) the motor
+    crept on at 0.1 rad/s under 1.05 mu and no check fired.
 
     The model is trusted only once the estimator is ready (A, B, mu certified): before,
     its running mu can be far off (0 for a motor with mu = 547 rad/s^2 in the sweep, whose
@@ -451,13 +458,6 @@ class SafetyMonitor:
             self._reanchor(t, position, estimate)
             self._anchor_band = distance
             return None
-        if abs(moved) > distance:
-            # Only the band shrank (behind a dead encoder the estimator's noise falls to its
-            # floor): the anchor moves to the reading, the motion the model has and the
-            # encoder has not shown yet is kept, and so are the anchor's time and speed.
-            self._model_travel -= moved
-            self._anchor = position
-            self._anchor_band = distance
         A = _number(estimate, 'A', math.nan)
         a_std = _number(estimate, 'A_std', math.inf)
         B = _number(estimate, 'B', math.nan)
@@ -480,7 +480,9 @@ class SafetyMonitor:
         self._model_velocity, travel = _rest_step(
             self._model_velocity, drive, friction, viscous, step, s.motion_breakaway_ratio)
         self._model_travel += travel
-        if abs(self._model_travel) < 2.0 * distance:
+        # The motion of the model that the encoder has not shown, in the model's direction.
+        unseen = math.copysign(1.0, self._model_travel) * (self._model_travel - moved)
+        if self._model_travel == 0.0 or unseen <= distance:
             return None
         elapsed = t - self._anchor_t
         bound = self._travel_bound(elapsed, abs(A) * self._largest_voltage + abs(offset),

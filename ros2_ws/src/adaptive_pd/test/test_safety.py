@@ -111,15 +111,15 @@ def motion_fault_time(estimate: Estimate, voltage: float, settings: SafetySettin
 def test_a_dead_encoder_faults_after_the_derived_time(noise: float) -> None:
     """Without damping the cautious model from rest travels n t^2 / 2 exactly.
 
-    So the fault comes at the first sample where that reaches 2 D, D = 8 noise deviations:
-    after T = sqrt(4 D / n), n = (1 - m) |A V| - (1 + m) mu.
+    The encoder frozen at the anchor, the fault comes at the first sample where that exceeds
+    D, 8 noise deviations: after T = sqrt(2 D / n), n = (1 - m) |A V| - (1 + m) mu.
     """
     settings = SafetySettings(stall_timeout=math.inf)
     estimate = Estimate(B=0.0, noise_std=noise, A_std=0.0)
     voltage = 1.6
     margin = settings.motion_margin
     net = (1.0 - margin) * 61.13 * voltage - (1.0 + margin) * 34.74
-    derived = math.sqrt(4.0 * ENCODER_DEVIATIONS * noise / net)
+    derived = math.sqrt(2.0 * ENCODER_DEVIATIONS * noise / net)
     # The first sample whose time since the anchor (the first sample) reaches T.
     expected = math.ceil(derived / H - 1e-9) * H
     assert motion_fault_time(estimate, voltage, settings) == pytest.approx(expected)
@@ -151,10 +151,10 @@ def test_a_moving_motor_is_caught_below_the_breakaway_level() -> None:
         if fault is not None:
             break
     # Without damping the model keeps at least 0.2 - 0.03 rad/s (its net drive
-    # 0.98 * 1.1 mu - 1.02 mu is positive): 2 D = 16 mrad within 16 / 0.17 = 95 ms.
-    assert fault is not None and fault.t <= 0.095
+    # 0.98 * 1.1 mu - 1.02 mu is positive): D = 8 mrad within 8 / 0.17 = 48 ms.
+    assert fault is not None and fault.t <= 0.048
     values = dict(fault.values)
-    assert values['model_travel'] >= 2.0 * values['noise_band']
+    assert values['model_travel'] > values['noise_band']
     assert values['travel_bound'] >= values['model_travel']
 
 
