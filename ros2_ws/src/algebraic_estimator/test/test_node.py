@@ -201,6 +201,10 @@ def injected(ros_context, add_node, wait_until, spin_until):
         estimator = add_node(EstimatorNode(
             context=ros_context, namespace=namespace,
             parameter_overrides=overrides(values or {})))
+        # The test asks for every /diagnostics report itself (diagnostics() below): the node's
+        # 1 Hz wall timer would otherwise report the new problems first whenever the test takes
+        # longer than a second of wall time, as it does on a loaded machine.
+        estimator._diagnostics_timer.cancel()
         injector = add_node(Injector(context=ros_context, namespace=namespace))
         recorder = add_node(Recorder(estimator.get_fully_qualified_name(),
                                      context=ros_context, namespace=namespace))
