@@ -20,7 +20,7 @@ Usage (from ``source scripts/_env.sh``)::
     python scripts/closed_loop_bound.py --times 0.2 0.3 0.4 --seeds 4
     python scripts/closed_loop_bound.py --unknown-velocity   # theta'(0) unknown too
 
-Checked against ESTIMATOR-NOTES section 4 (``tests/test_closed_loop_bound.py``): with
+Checked against docs/background.md section 4 (``tests/test_closed_loop_bound.py``): with
 theta'(0) unknown and the open-loop input 5 + 2 sin(20 t) V it gives the bound on A of 17 %
 at 0.1 s, 0.42 % at 0.2 s and 0.045 % at 0.4 s printed there.
 """

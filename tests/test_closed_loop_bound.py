@@ -1,4 +1,4 @@
-"""scripts/closed_loop_bound.py: its Cramer-Rao bound against the figures of ESTIMATOR-NOTES."""
+"""scripts/closed_loop_bound.py: its Cramer-Rao bound against docs/background.md section 4."""
 
 import importlib
 import math
@@ -23,7 +23,7 @@ def open_loop_volts(duration: float) -> np.ndarray:
 @pytest.mark.parametrize(('duration', 'expected'), [(0.1, 0.17), (0.2, 0.0042), (0.4, 0.00045)])
 def test_open_loop_bound_on_a_matches_the_estimator_notes(
         duration: float, expected: float) -> None:
-    """ESTIMATOR-NOTES section 4, theta'(0) unknown: std(A) 17 %, 0.42 %, 0.045 %."""
+    """docs/background.md section 4, theta'(0) unknown: std(A) 17 %, 0.42 %, 0.045 %."""
     a_bound, b_bound, mu_bound = bound.relative_bounds(open_loop_volts(duration),
                                                        unknown_velocity=True)
     assert a_bound == pytest.approx(expected, rel=0.03)

@@ -276,7 +276,7 @@ class AdaptivePDParameters:
     from 1e-3 rad noisy positions: the noise of the best model-free estimate (0.2-0.6 rad/s)
     times kv0 = 19 V s/rad chattered the voltage between the rails and reversed the motor
     100 times in a second, which breaks the identification's constant-friction assumption
-    (ESTIMATOR-NOTES, section 6). Limiting kv to the budget over the estimate's own predicted
+    (docs/background.md, section 6). Limiting kv to the budget over the estimate's own predicted
     deviation keeps the paper's kv0 where the velocity is known well (noise-free data) and
     damps the loop enough where it is not (kv = 0.5 / 0.5 = 1 V s/rad gives the true loop a
     damping of about 0.5), until the identified gains take over.

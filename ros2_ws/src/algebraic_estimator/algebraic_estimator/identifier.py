@@ -23,7 +23,7 @@ from .kernels import (
 
 #: Orders N of the weights w_N = tau^3 (t - tau)^(N - 1) used as rows (all free of point
 #: evaluations of theta); more than two rows in generalized least squares avoid the isolated
-#: instants at which any 2x2 choice is singular (ESTIMATOR-NOTES, section 3).
+#: instants at which any 2x2 choice is singular (docs/background.md, section 3).
 DEFAULT_ROWS: Tuple[int, ...] = (4, 5, 6, 7)
 #: Order of the weight used for the friction Gamma (its integral does not vanish).
 GAMMA_ROW = 5

@@ -26,7 +26,7 @@ FAST = MotorParameters(A=250.0, B=40.0, mu=80.0)
 
 
 def exciting(t: float) -> float:
-    """Return the open-loop input of ESTIMATOR-NOTES: 5 + 2 sin(20 t) V."""
+    """Return the open-loop input of docs/background.md: 5 + 2 sin(20 t) V."""
     return 5.0 + 2.0 * math.sin(20.0 * t)
 
 
@@ -134,7 +134,7 @@ def test_identifier_state_does_not_grow() -> None:
 
 
 def test_constant_voltage_does_not_identify_a() -> None:
-    """With V constant the A column of every row vanishes (ESTIMATOR-NOTES section 5)."""
+    """With V constant the A column of every row vanishes (docs/background.md section 5)."""
     est = AlgebraicEstimator(sample_time=H)
     results = run_estimator(est, simulate(PAPER, lambda t: 6.0, 1000))
     assert not any(e.ready for e in results)
