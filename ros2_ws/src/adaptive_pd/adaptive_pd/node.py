@@ -38,13 +38,13 @@ import time
 from typing import Any, Dict, List, Optional, OrderedDict, Tuple
 
 from dc_motor_common.joint_io import command_message, command_type, joint_index, joint_value
+from dc_motor_common.node_parts import Diagnostics, publisher, wall_timer, WarnOnce
 from dc_motor_common.ros_common import (
-    DIAGNOSTICS_QOS, EVENTS_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher,
-    SAMPLE_QOS, SAMPLE_QOS_OVERRIDES, stamp_text, stamp_to_ns, time_msg, with_new_problems)
+    EVENTS_QOS, NS_PER_S, SAMPLE_QOS, SAMPLE_QOS_OVERRIDES, stamp_text, stamp_to_ns, time_msg,
+    with_new_problems)
 from dc_motor_common.ros_main import run_node
 from dc_motor_common.ros_parameters import DeclaredSettings
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.clock import Clock, ClockType
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -66,9 +66,8 @@ STATE_CHANNELS = (
     'compensation_on', 'switched', 'switch_count', 'pd_voltage', 'voltage_unsaturated',
     'voltage', 'saturated', 'velocity_used', 'held', 'estimate_used', 'position_used')
 
-# Wall-clock periods [s] of the housekeeping timers.
+# Wall-clock period [s] of the check for samples whose estimate timed out.
 _TIMEOUT_CHECK_PERIOD = 0.005
-_DIAGNOSTICS_PERIOD = 1.0
 # Bounds [entries] of the pairing buffers: estimates that came before their encoder sample,
 # samples waiting for their estimate, and answers kept to repeat them for a resent sample.
 # 100, the depth of SAMPLE_QOS: more cannot be in flight.
@@ -225,8 +224,7 @@ class ControllerNode(Node):
         self._declared = DeclaredSettings(self, PARAMETERS)
         self._controller = self._settings.make_controller()
         self._counters = _Counters()
-        self._reported_problems = self._counters.problems()
-        self._logged: set[str] = set()
+        self._log_once = WarnOnce(self)
 
         # Pairing state; every key is a stamp [ns].
         self._newest_encoder_ns: Optional[int] = None
@@ -239,26 +237,19 @@ class ControllerNode(Node):
         self._answered: OrderedDict[int, float] = collections.OrderedDict()
         self._last_answer_timed_out = False
 
-        self._command_publisher = self.create_publisher(
-            command_type(self._settings.command_type), 'voltage_command', SAMPLE_QOS,
-            event_callbacks=quiet_publisher())
-        self._state_publisher = self.create_publisher(
-            JointState, '~/state', SAMPLE_QOS, event_callbacks=quiet_publisher())
-        self._events_publisher = self.create_publisher(
-            String, '~/events', EVENTS_QOS, event_callbacks=quiet_publisher())
-        self._diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
+        self._command_publisher = publisher(
+            self, command_type(self._settings.command_type), 'voltage_command', SAMPLE_QOS)
+        self._state_publisher = publisher(self, JointState, '~/state', SAMPLE_QOS)
+        self._events_publisher = publisher(self, String, '~/events', EVENTS_QOS)
+        self._diagnostics = Diagnostics(self, 'adaptive_pd', self._counters.problems,
+                                        self.publish_diagnostics)
         self._encoder_subscription = self.create_subscription(
             JointState, 'encoder', self._on_encoder, SAMPLE_QOS,
             qos_overriding_options=SAMPLE_QOS_OVERRIDES)
         self._estimate_subscription = self.create_subscription(
             JointState, 'estimator/estimate', self._on_estimate, SAMPLE_QOS)
 
-        wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._timeout_timer = self.create_timer(
-            _TIMEOUT_CHECK_PERIOD, self._on_timeout_timer, clock=wall)
-        self._diagnostics_timer = self.create_timer(
-            _DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=wall)
+        self._timeout_timer = wall_timer(self, _TIMEOUT_CHECK_PERIOD, self._on_timeout_timer)
 
         self._publish_event(None, 'start')
         law = self._settings.law
@@ -291,12 +282,6 @@ class ControllerNode(Node):
         return self._counters.as_dict()
 
     # Input ------------------------------------------------------------------------------
-
-    def _log_once(self, kind: str, text: str) -> None:
-        """Warn about the first occurrence of a kind of problem; count the others only."""
-        if kind not in self._logged:
-            self._logged.add(kind)
-            self.get_logger().warning(f'{text} (later ones are only counted on /diagnostics)')
 
     def take_sample(self, msg: JointState) -> None:
         """Take an encoder sample as the ``encoder`` subscription would.
@@ -529,15 +514,10 @@ class ControllerNode(Node):
         self._events_publisher.publish(String(data=text))
         self.get_logger().info(text)
 
-    def _on_diagnostics_timer(self) -> None:
-        self.publish_diagnostics()
-
     def publish_diagnostics(self) -> None:
         """Publish one DiagnosticStatus with the counters and the mode of the law."""
         counters = self._counters
-        problems = counters.problems()
-        new = new_problems(problems, self._reported_problems)
-        self._reported_problems = problems
+        new = self._diagnostics.new_problems()
         state = self._controller.state
         level = DiagnosticStatus.OK
         if counters.samples == 0:
@@ -559,7 +539,7 @@ class ControllerNode(Node):
             'estimate_timeout': repr(self._settings.estimate_timeout),
             'waiting_samples': str(len(self._pending)),
         })
-        publish_status(self, self._diagnostics_publisher, level, message, 'adaptive_pd', values)
+        self._diagnostics.publish(level, message, values)
 
 
 def main(args: Optional[List[str]] = None) -> int:

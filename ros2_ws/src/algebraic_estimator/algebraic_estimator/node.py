@@ -38,13 +38,13 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from dc_motor_common.joint_io import (
     command_type, joint_index, JOINT_STATE, joint_value, read_command)
+from dc_motor_common.node_parts import Diagnostics, publisher, WarnOnce
 from dc_motor_common.ros_common import (
-    DIAGNOSTICS_QOS, LATCHED_QOS, new_problems, NS_PER_S, publish_status, quiet_publisher,
-    SAMPLE_QOS, SAMPLE_QOS_OVERRIDES, stamp_text, stamp_to_ns, time_msg, with_new_problems)
+    DIAGNOSTICS_QOS, LATCHED_QOS, NS_PER_S, SAMPLE_QOS, SAMPLE_QOS_OVERRIDES, stamp_text,
+    stamp_to_ns, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
 from dc_motor_common.ros_parameters import DeclaredSettings
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.clock import Clock, ClockType
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -66,7 +66,6 @@ __all__ = [
 ESTIMATE_CHANNELS = (
     'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'A_std', 'B_std', 'noise_std',
     'velocity_std', 'c', 'position', 'position_std')
-_DIAGNOSTICS_PERIOD = 1.0  # s, wall
 # Bound [entries] of the stamped commands kept for the samples that follow them (command
 # source): more than the depth of SAMPLE_QOS cannot be in flight.
 _MAX_COMMANDS = 100
@@ -156,8 +155,7 @@ class EstimatorNode(Node):
             'rejected_malformed': 0, 'unpaired': 0, 'duplicate_halves': 0,
             'position_out_of_range': 0, 'suppressed_non_finite': 0, 'core_errors': 0,
             'restarts': 0, 'republished': 0, 'missing_joint': 0, 'commands_missing': 0}
-        self._reported_problems = self._problems()
-        self._logged: set[str] = set()
+        self._log_once = WarnOnce(self)
         self._ready = False
         self._last_estimate: Optional[Estimate] = None
         # The newest published estimate and its stamp [ns], to answer a re-sent sample again.
@@ -167,12 +165,10 @@ class EstimatorNode(Node):
         self._not_ready_since: Optional[float] = None  # s, sample time
 
         self._estimate_listeners: List[Callable[[JointState], None]] = []
-        self._estimate_publisher = self.create_publisher(
-            JointState, '~/estimate', SAMPLE_QOS, event_callbacks=quiet_publisher())
-        self._ready_publisher = self.create_publisher(
-            Bool, '~/ready', LATCHED_QOS, event_callbacks=quiet_publisher())
-        self._diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
+        self._estimate_publisher = publisher(self, JointState, '~/estimate', SAMPLE_QOS)
+        self._ready_publisher = publisher(self, Bool, '~/ready', LATCHED_QOS)
+        self._diagnostics = Diagnostics(self, 'algebraic_estimator', self._problems,
+                                        self.publish_diagnostics)
         self._encoder_subscription = self.create_subscription(
             JointState, 'encoder', self._on_encoder, SAMPLE_QOS,
             qos_overriding_options=SAMPLE_QOS_OVERRIDES)
@@ -187,10 +183,6 @@ class EstimatorNode(Node):
                 command_type(self._node_settings.command_type), 'voltage_command',
                 self._on_command, SAMPLE_QOS)
         self._restart_service = self.create_service(Trigger, '~/restart', self._on_restart)
-
-        wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._diagnostics_timer = self.create_timer(
-            _DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=wall)
 
         self._publish_ready(False)
         settings = self._core_settings
@@ -225,12 +217,6 @@ class EstimatorNode(Node):
         return {**self._estimator.counters, **self._node_counters}
 
     # Input ------------------------------------------------------------------------------
-
-    def _log_once(self, kind: str, text: str) -> None:
-        """Warn about the first occurrence of a kind of problem; count the others only."""
-        if kind not in self._logged:
-            self._logged.add(kind)
-            self.get_logger().warning(f'{text} (later ones are only counted on /diagnostics)')
 
     def _joint_in(self, topic: str, msg: JointState) -> Optional[int]:
         """Index of the joint in a JointState, or None (counted and logged once) if absent."""
@@ -549,14 +535,9 @@ class EstimatorNode(Node):
                            'suppressed_non_finite', 'core_errors', 'time_reversals',
                            'bridged', 'missing_joint', 'commands_missing')}
 
-    def _on_diagnostics_timer(self) -> None:
-        self.publish_diagnostics()
-
     def publish_diagnostics(self) -> None:
         """Publish one DiagnosticStatus with every counter and the latest estimate."""
-        problems = self._problems()
-        new = new_problems(problems, self._reported_problems)
-        self._reported_problems = problems
+        new = self._diagnostics.new_problems()
         estimate = self._last_estimate
         level = DiagnosticStatus.OK
         if estimate is None:
@@ -588,8 +569,7 @@ class EstimatorNode(Node):
             'last_rejection': self._estimator.last_rejection,
             'last_sample_time': 'nan' if self._last_t is None else repr(self._last_t),
         })
-        publish_status(self, self._diagnostics_publisher, level, message, 'algebraic_estimator',
-                       values)
+        self._diagnostics.publish(level, message, values)
 
 
 def main(args: Optional[List[str]] = None) -> int:

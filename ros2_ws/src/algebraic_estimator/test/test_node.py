@@ -204,7 +204,7 @@ def injected(ros_context, add_node, wait_until, spin_until):
         # The test asks for every /diagnostics report itself (diagnostics() below): the node's
         # 1 Hz wall timer would otherwise report the new problems first whenever the test takes
         # longer than a second of wall time, as it does on a loaded machine.
-        estimator._diagnostics_timer.cancel()
+        estimator._diagnostics.timer.cancel()
         injector = add_node(Injector(context=ros_context, namespace=namespace))
         recorder = add_node(Recorder(estimator.get_fully_qualified_name(),
                                      context=ros_context, namespace=namespace))
@@ -212,7 +212,7 @@ def injected(ros_context, add_node, wait_until, spin_until):
                             and injector.applied.get_subscription_count() > 0
                             and estimator._estimate_publisher.get_subscription_count() > 0
                             and estimator._ready_publisher.get_subscription_count() > 0
-                            and estimator._diagnostics_publisher.get_subscription_count() > 0),
+                            and estimator._diagnostics.publisher.get_subscription_count() > 0),
                    'the estimator, injector and recorder to match')
         # ~/ready keeps one message: the latched False must be in before a True replaces it.
         wait_until(lambda: recorder.ready == [False], 'the latched ready False')

@@ -42,10 +42,10 @@ import time
 from typing import Any, IO, List, Optional, Sequence
 
 from dc_motor_bringup.recording import add_source_arguments, load_from_options, Record
-from dc_motor_common.ros_common import NS_PER_S, quiet_publisher, time_msg
+from dc_motor_common.node_parts import publisher, wall_timer
+from dc_motor_common.ros_common import NS_PER_S, time_msg
 from dc_motor_common.ros_main import EXIT_INVALID_PARAMETER, EXIT_OK, run_node
 from dc_motor_sim.node import CLOCK_QOS, SAMPLE_QOS
-from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
@@ -200,31 +200,23 @@ class PlayerNode(Node):
         self._last_progress_ns = 0
         self._started = False
 
-        self._applied_publisher = self.create_publisher(
-            JointState, 'applied_voltage', SAMPLE_QOS, event_callbacks=quiet_publisher())
+        self._applied_publisher = publisher(self, JointState, 'applied_voltage', SAMPLE_QOS)
         self._clock_publisher = (
-            self.create_publisher(ClockMsg, '/clock', CLOCK_QOS,
-                                  event_callbacks=quiet_publisher())
-            if settings.publish_clock else None)
-        self._encoder_publisher = self.create_publisher(
-            JointState, 'encoder', SAMPLE_QOS, event_callbacks=quiet_publisher())
+            publisher(self, ClockMsg, '/clock', CLOCK_QOS) if settings.publish_clock else None)
+        self._encoder_publisher = publisher(self, JointState, 'encoder', SAMPLE_QOS)
         self._estimate_subscription = (
             self.create_subscription(JointState, 'estimator/estimate', self._on_estimate,
                                      SAMPLE_QOS)
             if settings.lockstep else None)
-        wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._wall = wall
-        self._startup_timer = self.create_timer(
-            _STARTUP_CHECK_PERIOD, self._on_startup_timer, clock=wall)
+        self._startup_timer = wall_timer(self, _STARTUP_CHECK_PERIOD, self._on_startup_timer)
         if settings.lockstep:
-            self._loop_timer = self.create_timer(
-                settings.resend_period / _RESEND_CHECKS_PER_PERIOD, self._on_resend_timer,
-                clock=wall, autostart=False)
+            self._loop_timer = wall_timer(
+                self, settings.resend_period / _RESEND_CHECKS_PER_PERIOD, self._on_resend_timer,
+                autostart=False)
         else:
             assert settings.rate is not None
             period = max(_MIN_TICK_PERIOD, record.sample_time / settings.rate)
-            self._loop_timer = self.create_timer(period, self._on_rate_timer, clock=wall,
-                                                 autostart=False)
+            self._loop_timer = wall_timer(self, period, self._on_rate_timer, autostart=False)
         self._say(f'{len(record)} samples of {record.source}, step {record.sample_time:g} s, '
                   f't = {self._stamps[0] / NS_PER_S:g} to {self._stamps[-1] / NS_PER_S:g} s; '
                   + ('lock-step on estimator/estimate' if settings.lockstep

@@ -3,6 +3,8 @@
 - :mod:`dc_motor_common.ros_common`: the QoS profiles every node agrees on, stamp
   conversions, quiet publishers, parameter descriptors and the ``/diagnostics`` status;
 - :mod:`dc_motor_common.ros_main`: ``run_node``, the ``main()`` of every node executable;
+- :mod:`dc_motor_common.node_parts`: what every node builds itself from: publishers without
+  the default QoS-event handler, wall timers, the ``/diagnostics`` status, warn-once logging;
 - :mod:`dc_motor_common.joint_io`: one joint out of a multi-joint JointState, and the command
   as a stamped JointState or as the Float64MultiArray of a forward_command_controller;
 - :mod:`dc_motor_common.parameter_files`: ROS parameter files read as rcl reads them;

@@ -26,16 +26,15 @@ import time
 from typing import Any, Counter, Deque, List, Optional, Sequence, Tuple
 
 from dc_motor_common.joint_io import joint_index, joint_value
+from dc_motor_common.node_parts import Diagnostics, publisher, wall_timer
 from dc_motor_common.ros_common import (
-    CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, LATEST_QOS, new_problems, NS_PER_S,
-    publish_status, quiet_publisher, SAMPLE_QOS, time_msg, with_new_problems)
+    CLOCK_QOS, LATCHED_QOS, LATEST_QOS, NS_PER_S, SAMPLE_QOS, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
 from dc_motor_common.ros_parameters import DeclaredSettings
 from dc_motor_sim.motor import DCMotor, Encoder
 from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, SimSettings
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -45,7 +44,6 @@ __all__ = ['MotorSimNode', 'main']
 
 # Wall-clock periods [s] of the housekeeping timers (never in the lock-step hot path).
 _STARTUP_CHECK_PERIOD = 0.01
-_DIAGNOSTICS_PERIOD = 1.0
 # The resend check runs this many times per resend_period, so a resend comes between 1 and
 # 1.2 resend periods after the last publish.
 _RESEND_CHECKS_PER_PERIOD = 5
@@ -191,46 +189,35 @@ class MotorSimNode(Node):
         self._sample_messages: Tuple[JointState, JointState, Optional[JointState],
                                      Optional[ClockMsg]] = (JointState(), JointState(), None, None)
         self._counters = _Counters()
-        self._reported_problems = self._counters.problems()
         self._logged_rejection = False
         self._logged_clamp = False
         self._logged_timeout = False
 
         self._applied_publisher = (
-            self.create_publisher(
-                JointState, 'applied_voltage', SAMPLE_QOS, event_callbacks=quiet_publisher())
+            publisher(self, JointState, 'applied_voltage', SAMPLE_QOS)
             if settings.publish_applied_voltage else None)
-        self._truth_publisher = self.create_publisher(
-            JointState, 'ground_truth', SAMPLE_QOS, event_callbacks=quiet_publisher())
+        self._truth_publisher = publisher(self, JointState, 'ground_truth', SAMPLE_QOS)
         self._clock_publisher = (
-            self.create_publisher(
-                ClockMsg, '/clock', CLOCK_QOS, event_callbacks=quiet_publisher())
-            if settings.publish_clock else None)
-        self._encoder_publisher = self.create_publisher(
-            JointState, 'encoder', SAMPLE_QOS, event_callbacks=quiet_publisher())
-        self._parameters_publisher = self.create_publisher(
-            JointState, 'ground_truth/parameters', LATCHED_QOS, event_callbacks=quiet_publisher())
-        self._diagnostics_publisher = self.create_publisher(
-            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, event_callbacks=quiet_publisher())
+            publisher(self, ClockMsg, '/clock', CLOCK_QOS) if settings.publish_clock else None)
+        self._encoder_publisher = publisher(self, JointState, 'encoder', SAMPLE_QOS)
+        self._parameters_publisher = publisher(
+            self, JointState, 'ground_truth/parameters', LATCHED_QOS)
+        self._diagnostics = Diagnostics(self, 'dc_motor_sim', self._counters.problems,
+                                        self._publish_diagnostics)
         # Real time: only the latest command may wait (latest wins), so that no backlog of
         # stale commands can form; lock-step needs every answer.
         self._command_subscription = self.create_subscription(
             JointState, 'voltage_command', self._on_voltage_command,
             SAMPLE_QOS if self._lockstep else LATEST_QOS)
 
-        wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._diagnostics_timer = self.create_timer(
-            _DIAGNOSTICS_PERIOD, self._on_diagnostics_timer, clock=wall)
         self._resend_timer = None
         if self._lockstep:
-            self._loop_timer = self.create_timer(
-                _STARTUP_CHECK_PERIOD, self._on_startup_timer, clock=wall)
-            self._resend_timer = self.create_timer(
-                settings.resend_period / _RESEND_CHECKS_PER_PERIOD, self._on_resend_timer,
-                clock=wall, autostart=False)
+            self._loop_timer = wall_timer(self, _STARTUP_CHECK_PERIOD, self._on_startup_timer)
+            self._resend_timer = wall_timer(
+                self, settings.resend_period / _RESEND_CHECKS_PER_PERIOD, self._on_resend_timer,
+                autostart=False)
         else:
-            self._loop_timer = self.create_timer(
-                settings.sample_time, self._on_realtime_timer, clock=wall)
+            self._loop_timer = wall_timer(self, settings.sample_time, self._on_realtime_timer)
 
         self._publish_parameters()
         self.get_logger().info(
@@ -535,9 +522,6 @@ class MotorSimNode(Node):
         msg.header.stamp = time_msg(self._sample * self._period_ns)
         self._parameters_publisher.publish(msg)
 
-    def _on_diagnostics_timer(self) -> None:
-        self._publish_diagnostics()
-
     def _publish_diagnostics(self) -> None:
         """Publish one DiagnosticStatus with the counters and the latency.
 
@@ -553,9 +537,7 @@ class MotorSimNode(Node):
         """
         counters = self._counters
         settings = self._settings
-        problems = counters.problems()
-        new = new_problems(problems, self._reported_problems)
-        self._reported_problems = problems
+        new = self._diagnostics.new_problems()
         sim_time = self._sample * self._period_ns / NS_PER_S
         level = DiagnosticStatus.OK
         if self._finished:
@@ -624,7 +606,7 @@ class MotorSimNode(Node):
             'mu': repr(settings.motor.mu),
             'voltage_limit': repr(settings.motor.voltage_limit),
         }
-        publish_status(self, self._diagnostics_publisher, level, message, 'dc_motor_sim', values)
+        self._diagnostics.publish(level, message, values)
 
 
 def main(args: Optional[List[str]] = None) -> int:
