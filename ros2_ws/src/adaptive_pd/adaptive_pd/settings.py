@@ -12,9 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Dict, Mapping, Optional
 
-from dc_motor_common.parameters import group, parameter, ParameterSet, ParameterValue
+from dc_motor_common.parameters import group, parameter, ParameterSet, ParameterSettings
 
 from .control import AdaptivePD, AdaptivePDParameters
 from .reference import BezierReference
@@ -36,7 +35,7 @@ def _positive(name: str, value: object, unit: str) -> None:
 
 
 @dataclass(frozen=True)
-class ControllerSettings:
+class ControllerSettings(ParameterSettings):
     """Everything the controller node is configured with.
 
     Parameters
@@ -122,42 +121,6 @@ class ControllerSettings:
         """Build a controller core in its initial state from these settings."""
         return AdaptivePD.from_parameters(self.law, reference=self.reference)
 
-    def parameter_values(self) -> Dict[str, ParameterValue]:
-        """Values of the settings keyed by ROS parameter name (the inverse of from_parameters).
-
-        Returns
-        -------
-        dict
-            One entry per parameter of ``PARAMETERS``, in that order.
-        """
-        return PARAMETERS.values(self)
-
-    @classmethod
-    def from_parameters(cls, values: Mapping[str, Any],
-                        base: Optional[ControllerSettings] = None) -> ControllerSettings:
-        """Build settings from ROS parameter values.
-
-        Parameters
-        ----------
-        values : Mapping[str, Any]
-            Values keyed by ROS parameter name; names that are not settings are ignored.
-        base : ControllerSettings, optional
-            Settings that the missing names are taken from; ``ControllerSettings()`` by
-            default.
-
-        Returns
-        -------
-        ControllerSettings
-            The validated settings.
-
-        Raises
-        ------
-        ValueError
-            If a value has the wrong ROS type, is invalid, or is outside the range of its
-            descriptor; the message starts with the ROS name of the parameter.
-        """
-        return PARAMETERS.build(values, base)
-
 
 #: The ROS parameters of the controller node, in the order of the fields.
-PARAMETERS: ParameterSet[ControllerSettings] = ParameterSet(ControllerSettings)
+PARAMETERS: ParameterSet[ControllerSettings] = ControllerSettings.parameter_set()

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from dc_motor_common.parameters import group, parameter, ParameterSet
+from dc_motor_common.parameters import group, parameter, ParameterSet, ParameterSettings
 
 from .estimator import EstimatorSettings
 
@@ -29,7 +29,7 @@ _MAX_POSITION_LIMIT = 1e100
 
 
 @dataclass(frozen=True)
-class NodeSettings:
+class NodeSettings(ParameterSettings):
     """Everything the estimator node is configured with: the core's settings and its own.
 
     Parameters
@@ -126,6 +126,6 @@ class NodeSettings:
 
 
 #: The ROS parameters of the estimator node: the core's, then the node's own.
-PARAMETERS: ParameterSet[NodeSettings] = ParameterSet(NodeSettings)
+PARAMETERS: ParameterSet[NodeSettings] = NodeSettings.parameter_set()
 #: The core's alone (``EstimatorSettings``).
 CORE_PARAMETERS: ParameterSet[EstimatorSettings] = ParameterSet(EstimatorSettings)

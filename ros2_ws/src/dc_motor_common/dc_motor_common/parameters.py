@@ -29,12 +29,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 import math
 from typing import (
-    Any, Callable, Dict, Generic, Iterator, List, Mapping, Optional, Sequence, Tuple, Type,
-    TypeVar, Union)
+    Any, Callable, Dict, Generic, Iterator, List, Mapping, Optional, Self, Sequence, Tuple,
+    Type, TypeVar, Union)
 
 __all__ = [
-    'Parameter', 'ParameterSet', 'ParameterSpec', 'ParameterValue', 'group', 'parameter',
-    'ros_type']
+    'Parameter', 'ParameterSet', 'ParameterSettings', 'ParameterSpec', 'ParameterValue',
+    'group', 'parameter', 'ros_type']
 
 ParameterValue = Union[bool, int, float, str]
 Bound = Union[int, float]
@@ -393,3 +393,50 @@ def _names(node: _Node) -> Sequence[str]:
     for _, child in node.groups:
         found.extend(_names(child))
     return found
+
+
+_SETS: Dict[type, ParameterSet[Any]] = {}
+
+
+class ParameterSettings:
+    """Base of a settings dataclass whose fields are all ROS parameters.
+
+    Gives the dataclass its :class:`ParameterSet` and the two conversions every node and
+    tool needs, so that no settings class writes them again.
+    """
+
+    @classmethod
+    def parameter_set(cls) -> ParameterSet[Self]:
+        """Return the parameters of the class (walked once)."""
+        if cls not in _SETS:
+            _SETS[cls] = ParameterSet(cls)
+        found: ParameterSet[Self] = _SETS[cls]
+        return found
+
+    def parameter_values(self) -> Dict[str, ParameterValue]:
+        """Return the values keyed by ROS parameter name, in order (see from_parameters)."""
+        return self.parameter_set().values(self)
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, object], base: Optional[Self] = None) -> Self:
+        """Build settings from ROS parameter values (see :meth:`ParameterSet.build`).
+
+        Parameters
+        ----------
+        values : mapping
+            Values keyed by ROS parameter name; names that are not parameters are ignored.
+        base : settings, optional
+            Settings that the missing names are taken from; the defaults by default.
+
+        Returns
+        -------
+        settings
+            The validated settings.
+
+        Raises
+        ------
+        ValueError
+            If a value has the wrong ROS type, is invalid, or is outside the range of its
+            descriptor; the message starts with the ROS name of the parameter.
+        """
+        return cls.parameter_set().build(values, base)

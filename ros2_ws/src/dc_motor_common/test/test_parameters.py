@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
-from dc_motor_common.parameters import group, parameter, ParameterSet
+from dc_motor_common.parameters import group, parameter, ParameterSet, ParameterSettings
 import pytest
 
 
@@ -28,7 +28,7 @@ class Sensor:
 
 
 @dataclass(frozen=True)
-class Settings:
+class Settings(ParameterSettings):
     """A settings class: a group, scalars, a renamed field."""
 
     sensor: Sensor = group(Sensor, 'sensor.', names={'frozen_from': 'fault.frozen_from'})
@@ -85,6 +85,15 @@ def test_values_and_build_are_inverse() -> None:
     # Missing names come from the base.
     assert PARAMETERS.build({'sensor.noise_std': 1e-3}, base=settings).sensor.counts == 4096
     assert PARAMETERS.build({}) == Settings()
+
+
+def test_a_settings_class_converts_itself() -> None:
+    assert Settings.parameter_set() is Settings.parameter_set()  # walked once
+    assert Settings.parameter_set().names == PARAMETERS.names
+    settings = Settings.from_parameters({'sensor.counts': 7})
+    assert settings == PARAMETERS.build({'sensor.counts': 7})
+    assert settings.parameter_values() == PARAMETERS.values(settings)
+    assert Settings.from_parameters({'mode': 'y'}, base=settings).sensor.counts == 7
 
 
 @pytest.mark.parametrize(('values', 'match'), [

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
-from typing import Dict, Mapping, Optional
+from typing import Optional
 
-from dc_motor_common.parameters import group, parameter, ParameterSet, ParameterValue
+from dc_motor_common.parameters import group, parameter, ParameterSet, ParameterSettings
 from dc_motor_sim.motor import EncoderParameters, MotorParameters, PlantOptions
 
 __all__ = ['LOCKSTEP', 'MODES', 'PARAMETERS', 'REALTIME', 'SimSettings']
@@ -57,7 +57,7 @@ def _finite(name: str, value: object, lower: Optional[float], strict: bool, unit
 
 
 @dataclass(frozen=True)
-class SimSettings:
+class SimSettings(ParameterSettings):
     """Everything the motor_sim node is configured with.
 
     Parameters
@@ -243,41 +243,6 @@ class SimSettings:
         """Stamp of sample k, t_k = k * sample_period_ns [ns]."""
         return sample * self.sample_period_ns
 
-    def parameter_values(self) -> Dict[str, ParameterValue]:
-        """Values of the settings keyed by ROS parameter name (the inverse of from_parameters).
-
-        Returns
-        -------
-        dict
-            One entry per parameter of ``PARAMETERS``, in that order.
-        """
-        return PARAMETERS.values(self)
-
-    @classmethod
-    def from_parameters(cls, values: Mapping[str, object],
-                        base: Optional[SimSettings] = None) -> SimSettings:
-        """Build settings from ROS parameter values.
-
-        Parameters
-        ----------
-        values : Mapping[str, object]
-            Values keyed by ROS parameter name; names that are not settings are ignored.
-        base : SimSettings, optional
-            Settings that the missing names are taken from; ``SimSettings()`` by default.
-
-        Returns
-        -------
-        SimSettings
-            The validated settings.
-
-        Raises
-        ------
-        ValueError
-            If a value has the wrong ROS type, is invalid, or is outside the range of its
-            descriptor; the message starts with the ROS name of the parameter.
-        """
-        return PARAMETERS.build(values, base)
-
 
 #: The ROS parameters of the motor_sim node, in the order of the fields.
-PARAMETERS: ParameterSet[SimSettings] = ParameterSet(SimSettings)
+PARAMETERS: ParameterSet[SimSettings] = SimSettings.parameter_set()
