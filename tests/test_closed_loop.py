@@ -254,6 +254,54 @@ def test_multi_process_lockstep_records_the_same_samples_as_in_process(
         assert multi_process[name] == in_process[name], name
 
 
+def test_two_process_lockstep_records_the_same_samples_as_in_process(
+        multi_process_run, tmp_path) -> None:
+    """motor_sim + adaptive_loop (estimator and controller in one process): the same run."""
+    namespace = '/' + unique('pair')
+    result = run_bringup(tmp_path, namespace, '--layout', 'two-process')
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / 'logs' / 'adaptive_loop.log').is_file()
+    run = json.loads((tmp_path / 'run.json').read_text())
+    assert run['layout'] == 'two-process'
+    assert run['result']['node_exit_codes'] == {'adaptive_loop': 0, 'motor_sim': 0}
+    multi_bag, multi_namespace = multi_process_run
+    two = bag_samples(tmp_path / 'bag', namespace)
+    three = bag_samples(multi_bag, multi_namespace)
+    for name in COMPARED_TOPICS:
+        assert len(two[name]) == SAMPLES, name
+        assert two[name] == three[name], name
+
+
+def test_realtime_run_reports_the_loop_on_the_wall_clock(tmp_path) -> None:
+    """The recommended deployment in real time: run.json's realtime figures, consistent.
+
+    How many commands come in time depends on the machine and its load; the test checks
+    what is reported and that the counts add up, not their values.
+    """
+    namespace = '/' + unique('rt')
+    result = run_bringup(tmp_path, namespace, '--realtime', '--rate', '500', duration=0.5)
+    assert result.returncode == 0, result.stderr
+    assert 'real time at 500 Hz' in result.stderr
+    run = json.loads((tmp_path / 'run.json').read_text())
+    assert run['layout'] == 'two-process' and run['mode'] == 'realtime'
+    assert run['result']['node_exit_codes'] == {'adaptive_loop': 0, 'motor_sim': 0}
+    figures = run['result']['realtime']
+    assert figures['rate_hz'] == 500.0
+    assert figures['samples'] == 251  # 0.5 s at 500 Hz, samples 0..250
+    for key in ('commands_in_time', 'deadlines', 'deadline_misses', 'stale_commands',
+                'late_commands', 'missed_ticks'):
+        assert isinstance(figures[key], int) and figures[key] >= 0, key
+    assert figures['commands_in_time'] + figures['deadline_misses'] in (
+        figures['deadlines'], figures['deadlines'] + 1)  # + the last sample's, in time
+    assert figures['deadlines'] <= 250
+    latency = figures['latency_ms']
+    assert set(latency) == {'p50', 'p99', 'max'}
+    if figures['commands_in_time'] + figures['late_commands'] + figures['stale_commands']:
+        assert 0.0 < latency['p50'] <= latency['p99'] <= latency['max'] + 0.01
+    assert figures['cpu_ms_per_sample'] > 0.0
+    assert figures['executor'] == 'events'
+
+
 # (3) ---------------------------------------------------------------------------------------
 
 

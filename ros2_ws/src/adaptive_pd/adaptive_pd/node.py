@@ -236,6 +236,8 @@ class ControllerNode(Node):
         # Answers [V] already sent, to repeat for a resent sample.
         self._answered: OrderedDict[int, float] = collections.OrderedDict()
         self._last_answer_timed_out = False
+        # Answers since the last ~/state (state_decimation); the first answer publishes one.
+        self._answers_since_state = self._settings.state_decimation - 1
 
         self._command_publisher = publisher(
             self, command_type(self._settings.command_type), 'voltage_command', SAMPLE_QOS)
@@ -472,7 +474,12 @@ class ControllerNode(Node):
         self._last_answer_timed_out = bool(stale_reason)
         self._answer(stamp, voltage)
         state = self._controller.state
-        self._publish_state(stamp, state, used_estimate)
+        decimation = self._settings.state_decimation
+        if decimation:
+            self._answers_since_state += 1
+            if self._answers_since_state >= decimation:
+                self._answers_since_state = 0
+                self._publish_state(stamp, state, used_estimate)
         if (state.switched != before.switched or state.switch_count != before.switch_count):
             self._publish_event(stamp, 'change')
 

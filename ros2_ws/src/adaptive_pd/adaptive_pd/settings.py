@@ -64,6 +64,10 @@ class ControllerSettings(ParameterSettings):
     joint_name : str
         The joint whose position is read from the encoder's JointState (selected by name
         among several joints) and named in every JointState voltage_command; not empty.
+    state_decimation : int
+        ``~/state`` carries every this many-th answered sample [samples], >= 0; 0 publishes
+        none. 1 (every sample) by default; a real-time deployment sets 10 or 0: the state is
+        for review, off the path of the loop.
     command_type : str
         Message type of voltage_command, one of ``COMMAND_TYPES``: ``'JointState'``
         (``effort = [V]``, stamped with the sample it answers) or ``'Float64MultiArray'``
@@ -93,6 +97,10 @@ class ControllerSettings(ParameterSettings):
     joint_name: str = parameter(
         'motor', 'The joint read from the encoder JointState (by name, among several) and '
         'named in every JointState voltage_command', constraints='not empty')
+    state_decimation: int = parameter(
+        1, '~/state carries every this many-th answered sample (0: none); for review, off the '
+        'path of the loop in real time', 'samples', lower=0, upper=1_000_000,
+        constraints='>= 0')
     command_type: str = parameter(
         'JointState', "Message type of voltage_command: 'JointState' (effort, stamped with "
         "the sample) or 'Float64MultiArray' (data, for a forward_command_controller)",
@@ -107,6 +115,10 @@ class ControllerSettings(ParameterSettings):
         _positive('estimate_timeout', self.estimate_timeout, 's')
         _positive('time_restart_threshold', self.time_restart_threshold, 's')
         _positive('max_abs_position', self.max_abs_position, 'rad')
+        if (isinstance(self.state_decimation, bool) or not isinstance(self.state_decimation, int)
+                or self.state_decimation < 0):
+            raise ValueError(f'state_decimation = {self.state_decimation!r} is out of range: '
+                             'must be an integer >= 0 [samples]')
         if self.max_abs_position > _MAX_POSITION_LIMIT:
             raise ValueError(
                 f'max_abs_position = {self.max_abs_position!r} is out of range: must be <= '

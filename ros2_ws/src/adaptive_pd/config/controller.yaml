@@ -23,3 +23,4 @@
     time_restart_threshold: 0.01  # s; an encoder stamp this much older restarts the controller
     joint_name: motor
     command_type: JointState      # or Float64MultiArray for a forward_command_controller
+    state_decimation: 1           # samples between ~/state messages; 0 = none (real time: 10)

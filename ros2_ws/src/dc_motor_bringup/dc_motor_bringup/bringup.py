@@ -30,13 +30,14 @@ arguments or parameters, 128 + n after signal n (SIGINT 130, SIGTERM 143), the b
 from __future__ import annotations
 
 import argparse
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import functools
 import gc
 import json
 import math
 import os
 from pathlib import Path
+import resource
 import shutil
 import signal
 import subprocess
@@ -48,7 +49,10 @@ from typing import Any, Callable, Dict, IO, List, Optional, Sequence, Tuple, TYP
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from dc_motor_bringup.open_loop import executable
 from dc_motor_common.parameter_files import node_parameters
+from dc_motor_common.ros_common import DIAGNOSTICS_QOS
+from dc_motor_common.ros_main import EXECUTORS, ProcessOptions
 from dc_motor_sim.settings import SimSettings
+from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
@@ -88,8 +92,15 @@ SAMPLE_TOPICS = ('applied_voltage', 'ground_truth', 'encoder', 'estimator/estima
                  'voltage_command', 'controller/state')
 #: Storage plugins of the recorder (dc_motor_bringup.recorder.STORAGES).
 STORAGES = ('mcap', 'sqlite3')
-# Encoder subscribers the simulator waits for in lock-step: estimator, controller, recorder.
-_LOCKSTEP_SUBSCRIBERS = 3
+#: Process layouts of the graph (``--layout``): the three executables; ``motor_sim`` and
+#: ``adaptive_loop`` (the estimator and the controller in one process, the deployment a real
+#: motor needs and the recommended one); all three nodes in the bring-up's process.
+THREE_PROCESS, TWO_PROCESS, SINGLE_PROCESS = 'three-process', 'two-process', 'single-process'
+LAYOUTS = (THREE_PROCESS, TWO_PROCESS, SINGLE_PROCESS)
+#: The executable of the estimator and the controller in one process (package adaptive_pd).
+LOOP_EXECUTABLE = 'adaptive_loop'
+#: Real time: the controller's ~/state carries every this many-th sample (100 Hz at 1 kHz).
+REALTIME_STATE_DECIMATION = 10
 # Wall periods [s].
 _PROGRESS_PERIOD = 0.5
 _CHECK_PERIOD = 0.02
@@ -123,7 +134,8 @@ def resolve_scenario(scenario: str) -> Path:
 
 
 def node_overrides(node_name: str, duration_s: float, realtime: bool,
-                   recorder: bool = True) -> Dict[str, Any]:
+                   recorder: bool = True, layout: str = THREE_PROCESS,
+                   namespace: str = '/') -> Dict[str, Any]:
     """Parameters the bring-up sets on top of the parameter files, per node.
 
     Parameters
@@ -136,18 +148,35 @@ def node_overrides(node_name: str, duration_s: float, realtime: bool,
         Real time instead of lock-step.
     recorder : bool
         A recorder subscribes to the encoder too (the simulator waits for it).
+    layout : str
+        One of ``LAYOUTS``: in ``two-process`` only the estimator of the loop's process
+        subscribes to the encoder (``adaptive_pd.adaptive_loop``).
+    namespace : str
+        Namespace of the nodes (the QoS overrides name the fully qualified topic).
 
     Returns
     -------
     dict
         Parameter name to value (typed as the node declares it).
+
+    Notes
+    -----
+    Real time: the estimator's and the controller's encoder subscriptions keep only the
+    newest sample (``qos_overrides.<ns>/encoder.subscription.depth`` 1, latest wins): a
+    process that fell behind answers the newest sample instead of a queue of old ones, whose
+    commands the simulator would drop as stale. The controller's ``~/state`` carries every
+    ``REALTIME_STATE_DECIMATION``-th sample (the simulator decimates ground_truth and /clock
+    by its own defaults).
     """
     if node_name == 'motor_sim':
         values: Dict[str, Any] = {'mode': 'realtime' if realtime else 'lockstep',
                                   'duration': float(duration_s)}
-        if not realtime:
-            values['lockstep.wait_for_subscribers'] = (
-                _LOCKSTEP_SUBSCRIBERS if recorder else _LOCKSTEP_SUBSCRIBERS - 1)
+        # Encoder subscribers: the estimator, the controller unless it takes its samples from
+        # the estimator in one process, and the recorder; in real time too, so that the first
+        # samples are not lost before the graph is connected.
+        subscribers = 1 + (layout != TWO_PROCESS) + int(recorder)
+        values['lockstep.wait_for_subscribers' if not realtime
+               else 'realtime.wait_for_subscribers'] = subscribers
         return values
     # No use_sim_time for the estimator and the controller: their laws use the stamps, and
     # a node on sim time takes every sample's /clock message too, one more executor wake-up
@@ -161,6 +190,11 @@ def node_overrides(node_name: str, duration_s: float, realtime: bool,
         values['voltage_source'] = 'effort'
     if node_name == 'controller' and not realtime:
         values['estimate_timeout'] = LOCKSTEP_ESTIMATE_TIMEOUT
+    if realtime:
+        encoder = f'{namespace.rstrip("/")}/encoder'
+        values[f'qos_overrides.{encoder}.subscription.depth'] = 1
+        if node_name == 'controller':
+            values['state_decimation'] = REALTIME_STATE_DECIMATION
     return values
 
 
@@ -221,6 +255,7 @@ class GraphPlan:
     final_sample: int
     publish_clock: bool
     nodes: Tuple[NodePlan, ...]
+    layout: str = THREE_PROCESS
 
     @property
     def final_stamp_ns(self) -> int:
@@ -237,7 +272,8 @@ def _fqn(namespace: str, name: str) -> str:
 
 
 def plan_graph(scenario: Path, duration_s: Optional[float] = None, realtime: bool = False,
-               namespace: str = '/', recorder: bool = True) -> GraphPlan:
+               namespace: str = '/', recorder: bool = True,
+               layout: str = THREE_PROCESS, rate_hz: Optional[float] = None) -> GraphPlan:
     """Resolve the parameter files and overrides of the three nodes.
 
     Parameters
@@ -254,6 +290,11 @@ def plan_graph(scenario: Path, duration_s: Optional[float] = None, realtime: boo
         Namespace of the nodes and the recorder.
     recorder : bool
         A recorder takes part (the simulator waits for its encoder subscription).
+    layout : str
+        One of ``LAYOUTS``.
+    rate_hz : float, optional
+        Sample rate [Hz], > 0: ``sample_time`` 1 / rate_hz for the simulator and the
+        estimator instead of the files'.
 
     Returns
     -------
@@ -266,6 +307,8 @@ def plan_graph(scenario: Path, duration_s: Optional[float] = None, realtime: boo
         sample time.
     """
     namespace = '/' + namespace.strip('/')
+    if layout not in LAYOUTS:
+        raise ValueError(f'layout = {layout!r} is invalid: must be one of {", ".join(LAYOUTS)}')
     configs = {
         node_name: Path(get_package_share_directory(package)) / 'config' / config
         for package, _, node_name, config in GRAPH_NODES}
@@ -277,10 +320,15 @@ def plan_graph(scenario: Path, duration_s: Optional[float] = None, realtime: boo
                       else DEFAULT_DURATION)
     if not (math.isfinite(duration_s) and duration_s > 0.0):
         raise ValueError(f'duration = {duration_s!r} is out of range: must be > 0 [s]')
+    if rate_hz is not None and not (math.isfinite(rate_hz) and rate_hz > 0.0):
+        raise ValueError(f'rate = {rate_hz!r} is out of range: must be > 0 [Hz]')
     nodes = []
     for package, exe, node_name, _ in GRAPH_NODES:
         files = (configs[node_name], scenario)
-        overrides = node_overrides(node_name, duration_s, realtime, recorder)
+        overrides = node_overrides(node_name, duration_s, realtime, recorder, layout,
+                                   namespace)
+        if rate_hz is not None and node_name in ('motor_sim', 'estimator'):
+            overrides['sample_time'] = 1.0 / rate_hz
         parameters = {**node_parameters(files, _fqn(namespace, node_name)), **overrides}
         nodes.append(NodePlan(package, exe, node_name, files, overrides, parameters))
     sim = nodes[0].parameters
@@ -295,7 +343,7 @@ def plan_graph(scenario: Path, duration_s: Optional[float] = None, realtime: boo
     return GraphPlan(
         scenario=scenario, namespace=namespace, realtime=realtime, duration_s=duration_s,
         sample_time_s=sample_time, final_sample=final_sample,
-        publish_clock=bool(sim.get('publish_clock', True)), nodes=tuple(nodes))
+        publish_clock=bool(sim.get('publish_clock', True)), nodes=tuple(nodes), layout=layout)
 
 
 def _run_info(plan: GraphPlan, storage: str, single_process: bool) -> Dict[str, Any]:
@@ -305,6 +353,7 @@ def _run_info(plan: GraphPlan, storage: str, single_process: bool) -> Dict[str, 
         'scenario_file': str(plan.scenario),
         'mode': 'realtime' if plan.realtime else 'lockstep',
         'single_process': single_process,
+        'layout': SINGLE_PROCESS if single_process else plan.layout,
         'namespace': plan.namespace,
         'duration': plan.duration_s,
         'sample_time': plan.sample_time_s,
@@ -401,19 +450,37 @@ def _has_endpoints(node: Node, namespace: str, topic: str, publishers: bool,
     return all((namespace, name) in present for name in names)
 
 
-def _peers_ready(node: Node, namespace: str) -> bool:
-    """Tell whether the estimator's and the controller's endpoints are in the graph."""
+def _peers_ready(node: Node, namespace: str, layout: str = THREE_PROCESS) -> bool:
+    """Tell whether the estimator's and the controller's endpoints are in the graph.
+
+    In the two-process layout the controller takes the estimator's samples and estimates by
+    direct calls: only the estimator subscribes to the encoder, nobody to the estimate.
+    """
+    if layout == TWO_PROCESS:
+        return (_has_endpoints(node, namespace, 'encoder', False, 'estimator')
+                and _has_endpoints(node, namespace, 'estimator/estimate', True, 'estimator')
+                and _has_endpoints(node, namespace, 'voltage_command', True, 'controller'))
     return (_has_endpoints(node, namespace, 'encoder', False, 'estimator', 'controller')
             and _has_endpoints(node, namespace, 'estimator/estimate', False, 'controller')
             and _has_endpoints(node, namespace, 'estimator/estimate', True, 'estimator')
             and _has_endpoints(node, namespace, 'voltage_command', True, 'controller'))
 
 
-def _graph_ready(node: Node, namespace: str) -> bool:
+def _graph_ready(node: Node, namespace: str, layout: str = THREE_PROCESS) -> bool:
     """Tell whether every node's endpoints of the loop are in ``node``'s graph."""
-    return (_peers_ready(node, namespace)
+    return (_peers_ready(node, namespace, layout)
             and _has_endpoints(node, namespace, 'voltage_command', False, 'motor_sim')
             and _has_endpoints(node, namespace, 'encoder', True, 'motor_sim'))
+
+
+def _process_cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process [s] from /proc (0 once it has gone)."""
+    try:
+        stat = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return 0.0
+    fields = stat[stat.rfind(')') + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def _estimate_text(data: Optional[bytes]) -> str:
@@ -447,6 +514,8 @@ class RunResult:
         Messages recorded per topic.
     node_exit_codes : dict
         Exit code of each node process (multi-process runs).
+    realtime : dict, optional
+        Real time: the simulator's figures of the loop (``_Monitor.realtime_figures``).
     """
 
     status: str
@@ -457,6 +526,7 @@ class RunResult:
     loop_wall_time_s: float
     counts: Dict[str, int] = field(default_factory=dict)
     node_exit_codes: Dict[str, Optional[int]] = field(default_factory=dict)
+    realtime: Optional[Dict[str, Any]] = None
 
 
 class _Monitor:
@@ -473,10 +543,87 @@ class _Monitor:
         self.last_sample_wall: Optional[float] = None
         self.finished_wall: Optional[float] = None
         self._sample_topics = list(SAMPLE_TOPICS)
+        # Real time: the simulator's latest /diagnostics values and its report of the end.
+        self.sim_status: Dict[str, str] = {}
+        self.sim_finished = False
+        # CPU seconds of the graph's processes at the first sample seen and at the end, with
+        # the sample index (cpu_ms_per_sample).
+        self.cpu_marks: List[Tuple[float, int]] = []
+        self._sim_name = _fqn(plan.namespace, 'motor_sim')
         wall = Clock(clock_type=ClockType.STEADY_TIME)
+        if plan.realtime:
+            recorder.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                         DIAGNOSTICS_QOS)
         recorder.create_timer(_CHECK_PERIOD, self.check, clock=wall)
         if progress is not None:
             recorder.create_timer(_PROGRESS_PERIOD, self.report, clock=wall)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == self._sim_name and status.hardware_id == 'dc_motor_sim':
+                self.sim_status = {kv.key: kv.value for kv in status.values}
+                if status.message.startswith('finished') and not self.sim_finished:
+                    self.sim_finished = True
+                    self.cpu_marks.append((self._cpu_seconds(), self.plan.final_sample))
+
+    def _cpu_seconds(self) -> float:
+        """User + system CPU of the graph's processes [s] (this one if the nodes are here)."""
+        if not self.children:
+            usage = resource.getrusage(resource.RUSAGE_SELF)
+            return usage.ru_utime + usage.ru_stime
+        return sum(_process_cpu_seconds(process.pid) for process in self.children.values())
+
+    def realtime_figures(self, layout: str, options: ProcessOptions) -> Dict[str, Any]:
+        """Return the loop's figures in real time from the simulator's last report.
+
+        The ``realtime`` block of the demo's metrics.json.
+
+        ``samples``: the samples the simulator stepped; ``commands_in_time``: samples whose
+        command came before their deadline; ``deadline_misses``: samples whose deadline
+        passed without one, from the first answered sample on; ``stale_commands``: commands
+        of an older sample, dropped; ``latency_ms``: sample-to-command latency of the first
+        command of each sample (10 us bins); ``cpu_ms_per_sample``: CPU of the graph's
+        processes from the first sample the recorder saw to the simulator's end (the
+        bring-up's own, with the recorder, in the single-process layout).
+        """
+        values = self.sim_status
+
+        def number(key: str) -> Optional[float]:
+            try:
+                value = float(values[key])
+            except (KeyError, ValueError):
+                return None
+            return value if math.isfinite(value) else None
+
+        def count(key: str) -> Optional[int]:
+            value = number(key)
+            return None if value is None else int(value)
+
+        cpu = None
+        if len(self.cpu_marks) == 2 and self.cpu_marks[1][1] > self.cpu_marks[0][1]:
+            (begin, first), (end, last) = self.cpu_marks
+            cpu = (end - begin) / (last - first) * 1e3
+        sample = count('sample')
+        return {
+            'rate_hz': 1.0 / self.plan.sample_time_s,
+            'samples': None if sample is None else sample + 1,
+            'commands_in_time': count('commands_in_time'),
+            'deadlines': count('deadlines'),
+            'deadline_misses': count('deadline_misses'),
+            'stale_commands': count('commands_stale'),
+            'late_commands': count('late_commands'),
+            'missed_ticks': count('missed_ticks'),
+            'first_answered_sample': count('first_answered_sample'),
+            'latency_ms': {'p50': number('run_latency_median_ms'),
+                           'p99': number('run_latency_p99_ms'),
+                           'max': number('run_latency_max_ms')},
+            'cpu_ms_per_sample': cpu,
+            'layout': layout,
+            'executor': options.executor,
+            'sched_fifo': options.sched_fifo,
+            'nice': options.nice,
+            'load_average': os.getloadavg()[0],
+        }
 
     def sim_time_s(self) -> float:
         stamp = self.recorder.latest_stamp_ns('encoder')
@@ -496,9 +643,12 @@ class _Monitor:
         if self.result is not None:
             return
         now = time.monotonic()
-        if self.recorder.latest_stamp_ns('encoder') is not None:
+        latest = self.recorder.latest_stamp_ns('encoder')
+        if latest is not None:
             if self.first_sample_wall is None:
                 self.first_sample_wall = now
+                self.cpu_marks.insert(0, (self._cpu_seconds(),
+                                          round(latest / self.plan.sample_time_s / _NS_PER_S)))
             self.last_sample_wall = now
         for name, process in self.children.items():
             code = process.poll()
@@ -506,6 +656,12 @@ class _Monitor:
                 self.result = ('failed', f'{name} exited with code {code}')
                 return
         missing = self.missing()
+        if self.plan.realtime and self.sim_finished and 'encoder' not in missing:
+            # Real time: a command may come too late for the last sample, and decimated topics
+            # skip it; the simulator's final report ends the run.
+            self.result = ('done', f'sample {self.plan.final_sample} stepped in real time'
+                           + (f'; not recorded on {", ".join(missing)}' if missing else ''))
+            return
         if not missing:
             expected = self.plan.final_sample + 1
             counts = self.recorder.counts()
@@ -534,6 +690,23 @@ class _Monitor:
                     f'estimator {_estimate_text(self.recorder.latest_data("estimator/estimate"))}')
         self.progress.write(f'[bringup] {line}\n')
         self.progress.flush()
+
+
+def loop_ros_args(plan: GraphPlan, params_path: Path) -> List[str]:
+    """``--ros-args`` of the ``adaptive_loop`` process of the two-process layout.
+
+    Both nodes of the process read the process's arguments, and the packages' parameter
+    files address every node (``/**``): the parameters of each (``NodePlan.parameters``, what
+    the files and the overrides give it) are written to ``params_path`` under its fully
+    qualified name, so that each gets exactly what it gets in its own process.
+    """
+    document = {_fqn(plan.namespace, name): {'ros__parameters': plan.node(name).parameters}
+                for name in ('estimator', 'controller')}
+    params_path.write_text(json.dumps(document, indent=1) + '\n')  # JSON is YAML
+    args = ['--ros-args']
+    if plan.namespace != '/':
+        args += ['-r', f'__ns:={plan.namespace}']
+    return args + ['--params-file', str(params_path)]
 
 
 def build_in_process_nodes(plan: GraphPlan, context: Context) -> List[Node]:
@@ -580,7 +753,7 @@ def make_recorder(plan: GraphPlan, bag: Path, storage: str, context: Context,
             gate_topics += ('/clock',)
         last_topics = ('encoder',)
 
-        gate = functools.partial(_graph_ready, namespace=plan.namespace)
+        gate = functools.partial(_graph_ready, namespace=plan.namespace, layout=plan.layout)
 
     return Recorder(bag, storage, gate_topics=gate_topics, last_topics=last_topics, gate=gate,
                     custom_data={'dc_motor_sim.run': info}, context=context,
@@ -589,7 +762,8 @@ def make_recorder(plan: GraphPlan, bag: Path, storage: str, context: Context,
 
 def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool = False,
         timeout_s: float = 300.0, progress: Optional[IO[str]] = sys.stderr,
-        stop: Optional[StopRequest] = None) -> RunResult:
+        stop: Optional[StopRequest] = None,
+        process_options: Optional[ProcessOptions] = None) -> RunResult:
     """Run the graph of ``plan`` once and record it into ``out/bag``.
 
     Parameters
@@ -608,6 +782,9 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
         Where progress lines go (None: silent).
     stop : StopRequest, optional
         Checked at every turn of the loop (signal handlers set it).
+    process_options : ProcessOptions, optional
+        Executor and scheduling of the node processes (``dc_motor_common.ros_main``); the
+        priority only in real time. The default: the executables' defaults.
 
     Returns
     -------
@@ -615,6 +792,10 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
         Also written to ``out/run.json``.
     """
     stop = stop if stop is not None else StopRequest()
+    single_process = single_process or plan.layout == SINGLE_PROCESS
+    options = process_options if process_options is not None else ProcessOptions()
+    if not plan.realtime:
+        options = replace(options, sched_fifo=0, nice=0)
     out.mkdir(parents=True, exist_ok=True)
     logs = out / 'logs'
     logs.mkdir(exist_ok=True)
@@ -632,13 +813,16 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
         executor.add_node(recorder)
         preexec = _parent_death_signal()
 
-        def start(node_plan: NodePlan) -> None:
-            command = [executable(node_plan.package, node_plan.executable),
-                       *node_plan.ros_args(plan.namespace)]
-            with open(logs / f'{node_plan.node_name}.log', 'wb') as log:
-                children[node_plan.node_name] = subprocess.Popen(
+        def launch(name: str, command: List[str]) -> None:
+            with open(logs / f'{name}.log', 'wb') as log:
+                children[name] = subprocess.Popen(
                     command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                     start_new_session=True, preexec_fn=preexec)
+
+        def start(node_plan: NodePlan) -> None:
+            launch(node_plan.node_name, [executable(node_plan.package, node_plan.executable),
+                                         *options.arguments(),
+                                         *node_plan.ros_args(plan.namespace)])
 
         # The simulator comes last: the estimator and the controller must have matched each
         # other before sample 0 (nothing outside their processes can see that match, and the
@@ -649,6 +833,10 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
             nodes = build_in_process_nodes(plan, context)
             for node in nodes:
                 executor.add_node(node)
+        elif plan.layout == TWO_PROCESS:
+            launch(LOOP_EXECUTABLE, [
+                executable('adaptive_pd', LOOP_EXECUTABLE), *options.arguments(),
+                *loop_ros_args(plan, logs / f'{LOOP_EXECUTABLE}.params.yaml')])
         else:
             for node_plan in plan.nodes:
                 if node_plan is not simulator:
@@ -665,7 +853,7 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
                 monitor.result = ('failed', f'not done within {timeout_s:g} s of wall time')
                 break
             if (not single_process and 'motor_sim' not in children
-                    and _peers_ready(recorder, plan.namespace)):
+                    and _peers_ready(recorder, plan.namespace, plan.layout)):
                 start(simulator)
             executor.spin_once(timeout_sec=_SPIN_TIMEOUT)
         if stop.requested:
@@ -703,11 +891,15 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
     if monitor is not None and monitor.first_sample_wall is not None:
         assert monitor.last_sample_wall is not None
         loop_wall = monitor.last_sample_wall - monitor.first_sample_wall
+    realtime_figures = None
+    if plan.realtime and monitor is not None:
+        realtime_figures = monitor.realtime_figures(
+            'single-process' if single_process else plan.layout, options)
     result = RunResult(
         status=status, exit_code=code, reason=reason,
         sim_time_s=sim_time,
         wall_time_s=time.monotonic() - started, loop_wall_time_s=loop_wall, counts=counts,
-        node_exit_codes=exit_codes)
+        node_exit_codes=exit_codes, realtime=realtime_figures)
     info = _run_info(plan, storage, single_process)
     (out / 'run.json').write_text(json.dumps({**info, 'result': asdict(result)}, indent=1,
                                              default=str) + '\n')
@@ -765,8 +957,22 @@ def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
     parser.add_argument('--storage', choices=STORAGES, default='mcap')
     parser.add_argument('--realtime', action='store_true',
                         help='run the simulator on the wall clock instead of in lock-step')
+    parser.add_argument('--rate', type=float, default=None, metavar='HZ',
+                        help="sample rate [Hz] (default: the scenario's, 1 kHz)")
+    parser.add_argument('--layout', choices=LAYOUTS, default=None,
+                        help='processes of the graph: the three executables, motor_sim + '
+                        'adaptive_loop (the estimator and the controller in one process: '
+                        'the recommended deployment), or the three nodes in this process '
+                        f'(default: {TWO_PROCESS} in real time, {THREE_PROCESS} in lock-step)')
     parser.add_argument('--single-process', action='store_true',
-                        help='run the three nodes in this process on one executor')
+                        help=f'the same as --layout {SINGLE_PROCESS}')
+    parser.add_argument('--executor', choices=EXECUTORS, default=EXECUTORS[0],
+                        help='executor of the node processes (default %(default)s)')
+    parser.add_argument('--sched-fifo', type=int, default=0, metavar='PRIORITY',
+                        help='real time: run the node processes under SCHED_FIFO with this '
+                        'priority (1-99) where the OS permits it (default: off)')
+    parser.add_argument('--nice', type=int, default=0,
+                        help='real time: nice increment of the node processes (default 0)')
     parser.add_argument('--namespace', default='/', help='namespace of the nodes')
     parser.add_argument('--timeout', type=float, default=300.0,
                         help='wall-time bound of the run [s]')
@@ -775,9 +981,14 @@ def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
     options = parser.parse_args(argv)
 
+    layout = options.layout or (TWO_PROCESS if options.realtime else THREE_PROCESS)
+    if options.single_process:
+        layout = SINGLE_PROCESS
     try:
         scenario = resolve_scenario(options.scenario)
-        plan = plan_graph(scenario, options.duration, options.realtime, options.namespace)
+        plan = plan_graph(scenario, options.duration, options.realtime, options.namespace,
+                          layout=layout, rate_hz=options.rate)
+        process_options = ProcessOptions(options.executor, options.sched_fifo, options.nice)
     except (FileNotFoundError, ValueError, PackageNotFoundError) as error:
         print(f'bringup: {error}', file=sys.stderr)
         return 2
@@ -794,10 +1005,10 @@ def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
             f'[bringup] {plan.scenario.stem}: {plan.duration_s:g} s at '
             f'{1.0 / plan.sample_time_s:g} Hz ({plan.final_sample + 1} samples), '
             f'{"real time" if plan.realtime else "lock-step"}, '
-            f'{"one process" if options.single_process else "three processes"}, '
+            f'{layout}, '
             f'{options.storage} bag in {bag}\n')
-    result = run(plan, options.out, options.storage, options.single_process, options.timeout,
-                 progress, stop)
+    result = run(plan, options.out, options.storage, layout == SINGLE_PROCESS, options.timeout,
+                 progress, stop, process_options)
     if progress is not None or result.exit_code:
         wall = result.wall_time_s
         rate = (f', loop x{result.sim_time_s / result.loop_wall_time_s:.2f} real time'
@@ -805,6 +1016,15 @@ def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
         print(f'[bringup] {result.status}: {result.reason}; t={result.sim_time_s:.3f} s in '
               f'{wall:.2f} s wall{rate}; bag {bag} '
               f'({sum(result.counts.values())} messages)', file=sys.stderr)
+        figures = result.realtime
+        if figures is not None:
+            latency = figures['latency_ms']
+            print(f'[bringup] real time at {figures["rate_hz"]:g} Hz: '
+                  f'{figures["commands_in_time"]} of {figures["deadlines"]} commands in time, '
+                  f'{figures["deadline_misses"]} deadlines missed, {figures["stale_commands"]} '
+                  f'stale commands dropped; latency p50 {latency["p50"]} ms, p99 '
+                  f'{latency["p99"]} ms, max {latency["max"]} ms; '
+                  f'{figures["cpu_ms_per_sample"]} ms CPU per sample', file=sys.stderr)
     return result.exit_code
 
 

@@ -27,6 +27,7 @@
       wait_for_subscribers: 1
       resend_period: 0.5  # s
     realtime:                  # off the path of the loop in real time (lock-step: every sample)
+      wait_for_subscribers: 0      # encoder subscriptions before sample 0; 0 = at once
       ground_truth_decimation: 10  # samples between ground_truth messages; 0 = none
       clock_decimation: 10         # samples between /clock messages; 0 = none
     plant:                     # departures from the paper's model; these values turn them off

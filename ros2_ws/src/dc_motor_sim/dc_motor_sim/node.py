@@ -427,9 +427,7 @@ class MotorSimNode(Node):
 
     def _on_startup_timer(self) -> None:
         """Lock-step: start once the encoder has its subscribers and commands a publisher."""
-        if (self._encoder_publisher.get_subscription_count()
-                >= self._settings.wait_for_subscribers
-                and self._command_subscription.get_publisher_count() >= 1):
+        if self._subscribers_ready(self._settings.wait_for_subscribers):
             self._loop_timer.cancel()
             self._start(time.monotonic_ns())
             if not self._finished and self._resend_timer is not None:
@@ -443,7 +441,16 @@ class MotorSimNode(Node):
             self._publish_cached_sample(now_ns)
 
     def _on_realtime_timer(self) -> None:
+        if not self._started and not self._subscribers_ready(
+                self._settings.realtime_wait_for_subscribers):
+            return
         self.realtime_tick(time.monotonic_ns())
+
+    def _subscribers_ready(self, encoder_subscribers: int) -> bool:
+        """Tell whether the encoder has its subscribers (and commands a publisher, if any)."""
+        return encoder_subscribers == 0 or (
+            self._encoder_publisher.get_subscription_count() >= encoder_subscribers
+            and self._command_subscription.get_publisher_count() >= 1)
 
     def realtime_tick(self, now_ns: int) -> None:
         """Real-time mode: step every sample that is due at ``now_ns`` [ns, monotonic].

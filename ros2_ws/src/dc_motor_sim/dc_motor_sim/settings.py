@@ -101,6 +101,10 @@ class SimSettings(ParameterSettings):
     resend_period : float
         Lock-step: wall time without the answering command after which the current sample is
         published again [s], > 0 (ROS parameter ``lockstep.resend_period``).
+    realtime_wait_for_subscribers : int
+        Real time: matched subscriptions of ``encoder`` (and a ``voltage_command``
+        publisher) needed before sample 0, >= 0; 0 starts at once (ROS parameter
+        ``realtime.wait_for_subscribers``).
     ground_truth_decimation : int
         Real time: ``ground_truth`` carries every this many-th sample and the last one
         [samples], >= 0; 0 publishes none (ROS parameter
@@ -160,6 +164,10 @@ class SimSettings(ParameterSettings):
         0.5, 'Lock-step: wall time without the answering command after which the current '
         'sample is published again', 's', lower=0.0, constraints='> 0',
         name='lockstep.resend_period')
+    realtime_wait_for_subscribers: int = parameter(
+        0, 'Real time: matched subscriptions of encoder (and a voltage_command publisher) '
+        'needed before sample 0; 0 = start at once, as a drive does', 'subscriptions',
+        lower=0, upper=1000, name='realtime.wait_for_subscribers')
     ground_truth_decimation: int = parameter(
         10, 'Real time: ground_truth carries every this many-th sample and the last one; '
         '0 = none; lock-step publishes every sample', 'samples', lower=0, upper=1_000_000,
@@ -207,7 +215,8 @@ class SimSettings(ParameterSettings):
                 f'lockstep.wait_for_subscribers = {self.wait_for_subscribers!r} is out of '
                 'range: must be an integer >= 0 [subscriptions]')
         _finite('lockstep.resend_period', self.resend_period, 0.0, True, 's')
-        for name, value in (('realtime.ground_truth_decimation', self.ground_truth_decimation),
+        for name, value in (('realtime.wait_for_subscribers', self.realtime_wait_for_subscribers),
+                            ('realtime.ground_truth_decimation', self.ground_truth_decimation),
                             ('realtime.clock_decimation', self.clock_decimation)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f'{name} = {value!r} is out of range: must be an integer '
