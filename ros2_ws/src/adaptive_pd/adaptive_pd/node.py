@@ -15,7 +15,15 @@ Topics (relative names; units rad, rad/s, V, s; every stamp is the sample time t
   JointState name=[joint_name], effort=[V], stamped with the sample it answers, or a
   Float64MultiArray data=[V] for a ros2_control forward_command_controller), ``~/state``
   (JointState named channels, see ``STATE_CHANNELS``), ``~/events`` (std_msgs/String,
-  latched history of the mode changes) and ``/diagnostics`` (1 Hz wall time).
+  latched history of the mode changes and safety faults) and ``/diagnostics`` (1 Hz wall
+  time; ERROR with the reason and the values while a safety fault is latched);
+- serves ``~/clear_fault`` (std_srvs/Trigger): clears a latched safety fault, the law
+  starts over from its initial gains;
+- calls ``estimator/restart`` (std_srvs/Trigger, the estimator's ``~/restart`` in the same
+  namespace) when a safety fault latches, so that the estimator leaves ``ready``.
+
+Safety (``adaptive_pd.safety``, parameters ``safety.*`` and ``sign_policy``): on a breach the
+law commands 0 V until ``~/clear_fault``.
 
 Pairing. Encoder sample k is answered with the estimate stamped t_k: at once if it is already
 here, else when it arrives. If it has not come within ``estimate_timeout`` wall seconds the
@@ -48,6 +56,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 from .control import ControllerState
 from .settings import ControllerSettings, PARAMETERS
@@ -59,7 +68,7 @@ __all__ = [
 #: Channels of the estimate the law reads (the estimator publishes more).
 ESTIMATE_CHANNELS = (
     'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'noise_std', 'velocity_std',
-    'position', 'position_std')
+    'position', 'position_std', 'A_std')
 #: Channels of ~/state, in order; booleans as 1.0 / 0.0.
 STATE_CHANNELS = (
     'reference_position', 'reference_velocity', 'error', 'kp', 'kv', 'compensation_voltage',
@@ -103,6 +112,9 @@ class EstimateSample:
         Estimated position [rad]; NaN when missing (the law then uses the measured one).
     position_std : float
         Predicted deviation of ``position`` [rad]; NaN when missing.
+    A_std : float
+        Predicted deviation of ``A`` [rad/(V s^2)]; NaN when missing (the safety's
+        dead-encoder check is then not armed).
 
     Notes
     -----
@@ -124,6 +136,7 @@ class EstimateSample:
     c: float = 0.0
     position: float = math.nan
     position_std: float = math.nan
+    A_std: float = math.nan
 
 
 def estimate_from_message(msg: JointState) -> EstimateSample:
@@ -153,7 +166,8 @@ def estimate_from_message(msg: JointState) -> EstimateSample:
         noise_std=values.get('noise_std', math.nan),
         velocity_std=values.get('velocity_std', math.nan), c=values.get('c', 0.0),
         position=values.get('position', math.nan),
-        position_std=values.get('position_std', math.nan))
+        position_std=values.get('position_std', math.nan),
+        A_std=values.get('A_std', math.nan))
 
 
 def _mode(switched: bool) -> str:
@@ -250,6 +264,9 @@ class ControllerNode(Node):
             qos_overriding_options=SAMPLE_QOS_OVERRIDES)
         self._estimate_subscription = self.create_subscription(
             JointState, 'estimator/estimate', self._on_estimate, SAMPLE_QOS)
+        self._clear_fault_service = self.create_service(
+            Trigger, '~/clear_fault', self._on_clear_fault)
+        self._estimator_restart = self.create_client(Trigger, 'estimator/restart')
 
         self._timeout_timer = wall_timer(self, _TIMEOUT_CHECK_PERIOD, self._on_timeout_timer)
 
@@ -482,6 +499,38 @@ class ControllerNode(Node):
                 self._publish_state(stamp, state, used_estimate)
         if (state.switched != before.switched or state.switch_count != before.switch_count):
             self._publish_event(stamp, 'change')
+        if state.fault and not before.fault:
+            self._on_fault(stamp)
+
+    # Safety -----------------------------------------------------------------------------
+
+    def _on_fault(self, stamp: int) -> None:
+        """Report a newly latched fault and have the estimator leave ``ready``."""
+        fault = self._controller.fault
+        if fault is None:
+            return
+        values = ', '.join(f'{name}={value:.6g}' for name, value in fault.values)
+        text = (f'stamp={stamp_text(stamp)} fault={fault.check} cause=fault: {fault.reason}'
+                f' [{values}]')
+        self._events_publisher.publish(String(data=text))
+        self.get_logger().error(text)
+        if self._estimator_restart.service_is_ready():
+            self._estimator_restart.call_async(Trigger.Request())
+        else:
+            self.get_logger().warning(
+                'estimator/restart is not available: the estimator stays ready')
+        self.publish_diagnostics()
+
+    def _on_clear_fault(self, request: Trigger.Request,
+                        response: Trigger.Response) -> Trigger.Response:
+        """~/clear_fault: clear the latched fault; the law starts over."""
+        fault = self._controller.fault
+        self._controller.clear_fault()
+        response.success = True
+        response.message = (f'cleared: {fault.reason}' if fault is not None
+                            else 'no fault was latched')
+        self._publish_event(None, 'clear_fault')
+        return response
 
     def _answer(self, stamp: int, voltage: float) -> None:
         """Publish the one command of sample ``stamp`` and remember it for a resend."""
@@ -515,7 +564,8 @@ class ControllerNode(Node):
     def _publish_event(self, stamp: Optional[int], cause: str) -> None:
         """Publish the mode after a change (or at start) with the law's reason."""
         state = self._controller.state
-        when = 'start' if stamp is None else stamp_text(stamp)
+        when = 'now' if stamp is None and self._counters.samples else (
+            'start' if stamp is None else stamp_text(stamp))
         text = (f'stamp={when} mode={_mode(state.switched)} switch_count={state.switch_count}'
                 f' cause={cause}: {state.reason}')
         self._events_publisher.publish(String(data=text))
@@ -527,7 +577,11 @@ class ControllerNode(Node):
         new = self._diagnostics.new_problems()
         state = self._controller.state
         level = DiagnosticStatus.OK
-        if counters.samples == 0:
+        fault = self._controller.fault
+        if fault is not None:
+            level = DiagnosticStatus.ERROR
+            message = f'safety fault ({fault.check}), 0 V until ~/clear_fault: {fault.reason}'
+        elif counters.samples == 0:
             message = 'waiting for encoder samples'
         elif self._last_answer_timed_out:
             level = DiagnosticStatus.ERROR
@@ -545,7 +599,11 @@ class ControllerNode(Node):
             'voltage': repr(state.voltage),
             'estimate_timeout': repr(self._settings.estimate_timeout),
             'waiting_samples': str(len(self._pending)),
+            'plant_sign': repr(state.plant_sign),
+            'fault': state.fault,
         })
+        if fault is not None:
+            values.update({f'fault.{name}': repr(value) for name, value in fault.values})
         self._diagnostics.publish(level, message, values)
 
 

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import math
 from typing import Any, Optional
 
+from dc_motor_common.parameters import parameter
+
 __all__ = ['ENCODER_DEVIATIONS', 'Fault', 'MOTION_DEVIATIONS', 'SafetyMonitor',
            'SafetySettings', 'VELOCITY_DEVIATIONS']
 
@@ -117,17 +119,44 @@ class SafetySettings:
         Naming the parameter, its value and the allowed range.
     """
 
-    enabled: bool = True
-    position_margin: float = math.pi
-    position_min: float = -math.inf
-    position_max: float = math.inf
-    velocity_limit: float = 100.0
-    tracking_error_limit: float = 2.0
-    motion_check: bool = True
-    motion_margin: float = 0.02
-    motion_breakaway_ratio: float = 1.5
-    first_motion_distance: float = 5e-3
-    stall_timeout: float = 0.1
+    enabled: bool = parameter(
+        True, 'Run the safety checks (a breach commands 0 V and latches a fault until '
+        '~/clear_fault)')
+    position_margin: float = parameter(
+        math.pi, 'The measured position must stay within this distance of the range the '
+        'reference has covered; inf disables', 'rad', lower=0.0, upper=math.inf,
+        constraints='> 0')
+    position_min: float = parameter(
+        -math.inf, 'Lower end of the absolute range of the measured position; -inf: none',
+        'rad', lower=-math.inf, upper=math.inf, constraints='< position_max')
+    position_max: float = parameter(
+        math.inf, 'Upper end of the absolute range of the measured position; inf: none',
+        'rad', lower=-math.inf, upper=math.inf, constraints='> position_min')
+    velocity_limit: float = parameter(
+        100.0, 'Largest speed: the estimate less three of its deviations beyond it is a '
+        'fault; inf disables', 'rad/s', lower=0.0, upper=math.inf, constraints='> 0')
+    tracking_error_limit: float = parameter(
+        2.0, 'Largest |reference - measured position|; inf disables', 'rad', lower=0.0,
+        upper=math.inf, constraints='> 0')
+    motion_check: bool = parameter(
+        True, 'Fault when the identified model says the motor must have moved and the '
+        'encoder has not (a dead encoder)')
+    motion_margin: float = parameter(
+        0.02, 'Least relative margin of the drive in the motion check (the drive is trusted '
+        "to this fraction, or to ten of A's relative deviations)", 'dimensionless',
+        lower=0.0, upper=1.0, constraints='< 1')
+    motion_breakaway_ratio: float = parameter(
+        1.5, "The motion check's model breaks away from rest only beyond this many times mu "
+        '(static friction the identification does not see)', 'dimensionless', lower=1.0,
+        upper=math.inf)
+    first_motion_distance: float = parameter(
+        5e-3, 'Least displacement that counts as the first motion (the sign of A), or as a '
+        'motion in the stall check; eight noise deviations if larger', 'rad', lower=0.0,
+        upper=math.inf, constraints='> 0')
+    stall_timeout: float = parameter(
+        0.1, 'Longest time in all at or beyond half the voltage limit while the encoder does '
+        'not move by first_motion_distance; inf disables', 's', lower=0.0, upper=math.inf,
+        constraints='> 0')
 
     def __post_init__(self) -> None:
         """Validate every field (see the class docstring)."""

@@ -17,6 +17,7 @@ from dc_motor_common.parameters import group, parameter, ParameterSet, Parameter
 
 from .control import AdaptivePD, AdaptivePDParameters
 from .reference import BezierReference
+from .safety import SafetySettings
 
 __all__ = ['COMMAND_TYPES', 'PARAMETERS', 'ControllerSettings']
 
@@ -50,6 +51,9 @@ class ControllerSettings(ParameterSettings):
         ROS parameters ``reference.start`` [rad], ``reference.end`` [rad],
         ``reference.start_time`` [s], ``reference.duration`` [s]. The paper's move from
         0.2 rad to 1.2 rad in 1 s by default.
+    safety : SafetySettings
+        ROS parameters ``safety.<field>``: the limits of :mod:`adaptive_pd.safety`, on by
+        default with wide values.
     estimate_timeout : float
         Wall time an encoder sample waits for the estimate with the same stamp before it is
         answered without one [s], > 0. The only parameter that may change at run time.
@@ -82,6 +86,7 @@ class ControllerSettings(ParameterSettings):
 
     law: AdaptivePDParameters = group(AdaptivePDParameters)
     reference: BezierReference = group(BezierReference, 'reference.')
+    safety: SafetySettings = group(SafetySettings, 'safety.')
     estimate_timeout: float = parameter(
         0.05, 'Wall time an encoder sample waits for the estimate with its stamp before it is '
         'answered without one (initial gains, no compensation); may change at run time',
@@ -112,6 +117,8 @@ class ControllerSettings(ParameterSettings):
             raise ValueError(f'law must be an AdaptivePDParameters, got {self.law!r}')
         if not isinstance(self.reference, BezierReference):
             raise ValueError(f'reference must be a BezierReference, got {self.reference!r}')
+        if not isinstance(self.safety, SafetySettings):
+            raise ValueError(f'safety must be a SafetySettings, got {self.safety!r}')
         _positive('estimate_timeout', self.estimate_timeout, 's')
         _positive('time_restart_threshold', self.time_restart_threshold, 's')
         _positive('max_abs_position', self.max_abs_position, 'rad')
@@ -131,7 +138,8 @@ class ControllerSettings(ParameterSettings):
 
     def make_controller(self) -> AdaptivePD:
         """Build a controller core in its initial state from these settings."""
-        return AdaptivePD.from_parameters(self.law, reference=self.reference)
+        return AdaptivePD.from_parameters(self.law, reference=self.reference,
+                                          safety=self.safety)
 
 
 #: The ROS parameters of the controller node, in the order of the fields.

@@ -40,6 +40,7 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'controller.yaml'
 NS_PER_S = 1_000_000_000
@@ -633,3 +634,59 @@ def test_time_reversal_restarts_the_controller(injected, spin_until, wait_until)
     assert probe.voltages()[PERIOD_NS] == held
     assert controller.counters['out_of_order'] == 1
     assert_commands_valid(probe)
+
+
+# Safety -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize(('fault', 'check', 'reason'), [
+    (Parameter('fault.reversed_wiring', value=True), 'sign',
+     'the motor turns opposite to the command: A < 0'),
+    (Parameter('fault.encoder_frozen_from', value=0.05), 'motion',
+     'the encoder does not move'),
+], ids=['reversed_wiring', 'dead_encoder'])
+def test_a_safety_fault_stops_reports_restarts_the_estimator_and_clears(
+        ros_context, add_node, wait_until, spin_until, fault: Parameter, check: str,
+        reason: str) -> None:
+    namespace = unique_namespace('safety')
+    final_stamp = 200 * PERIOD_NS
+    sim = add_node(MotorSimNode(context=ros_context, namespace=namespace, parameter_overrides=[
+        Parameter('duration', value=final_stamp / NS_PER_S), fault,
+        Parameter('lockstep.wait_for_subscribers', value=3),
+        Parameter('lockstep.resend_period', value=60.0)]))
+    estimator = add_node(EstimatorNode(context=ros_context, namespace=namespace))
+    controller = add_node(ControllerNode(
+        context=ros_context, namespace=namespace,
+        parameter_overrides=[Parameter('estimate_timeout', value=60.0)]))
+    probe = add_node(Probe(controller.get_fully_qualified_name(), context=ros_context,
+                           namespace=namespace))
+    client = probe.create_client(Trigger, 'controller/clear_fault')
+    last = probe.expect_command(final_stamp)
+    wait_until(lambda: (publisher_of(controller, 'voltage_command').get_subscription_count() >= 2
+                        and publisher_of(controller, '~/events').get_subscription_count() >= 1
+                        and publisher_of(estimator, '~/estimate').get_subscription_count() >= 1
+                        and publisher_of(sim, 'encoder').get_subscription_count() >= 2
+                        and client.service_is_ready()
+                        and controller._estimator_restart.service_is_ready()),
+               'the loop to match')
+    probe.record_loop()
+    spin_until(last, 'the command answering the final sample')
+    wait_until(lambda: final_stamp in probe.estimates, "the probe's final estimate")
+
+    faults = [event for event in probe.events if f'fault={check}' in event]
+    assert len(faults) == 1, probe.events
+    assert reason in faults[0]
+    fault_stamp = int(round(float(faults[0].split()[0].split('=')[1]) * NS_PER_S))
+    voltages = probe.voltages()
+    assert all(voltages[stamp] == 0.0 for stamp in voltages if stamp >= fault_stamp)
+    # The estimator was restarted: it is not ready at the end.
+    assert estimate_from_message(probe.estimates[final_stamp]).ready is False
+    level, message, values = diagnostics_of(controller, probe, spin_until)
+    assert level == 2 and message.startswith(f'safety fault ({check})')
+    assert reason in values['fault']
+    # ~/clear_fault clears it: the law starts over.
+    response = client.call_async(Trigger.Request())
+    spin_until(response, 'the answer of ~/clear_fault')
+    assert response.result().success and response.result().message.startswith('cleared: ')
+    assert controller._controller.fault is None
+    level, message, _ = diagnostics_of(controller, probe, spin_until)
+    assert level != 2 or not message.startswith('safety fault')
