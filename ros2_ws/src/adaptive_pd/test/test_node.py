@@ -249,11 +249,11 @@ def test_estimate_message_conversion() -> None:
         noise_std=1e-3, velocity_std=0.2, position=0.7, position_std=1e-4))
     assert full == EstimateSample(A=61.0, B=15.0, mu=34.0, velocity=1.5, acceleration=-2.0,
                                   ready=True, noise_std=1e-3, velocity_std=0.2, position=0.7,
-                                  position_std=1e-4)
+                                  position_std=1e-4, A_std=0.1)
     partial = estimate_from_message(estimate_message(0, A=61.0, ready=math.nan))
     assert partial.A == 61.0 and not partial.ready
     missing = (partial.B, partial.mu, partial.velocity, partial.noise_std, partial.velocity_std,
-               partial.position, partial.position_std)
+               partial.position, partial.position_std, partial.A_std)
     assert all(math.isnan(value) for value in missing)
     # A name without a value counts as missing.
     short = estimate_from_message(stamped(JointState(name=['A', 'ready'], position=[3.0]), 0))
