@@ -430,8 +430,8 @@ def peano_voltage_weights(accuracy: int = 5) -> Tuple[FloatArray, FloatArray]:
     Together: ``D2 theta_j = A (Vbar_j + B Ve_j) - B D1 theta_j - Gamma``, exact for the
     held input up to the truncation error on the smooth part of the motion. Pairing
     ``D2 theta_j`` with ``V_j`` instead is off by a fraction of a sample, and dropping
-    ``Ve`` leaves a bias where the voltage jumps (on the noise-free closed loop, whose
-    voltage steps by 20 V between the rails, A was 0.14 % off without it, 4e-5 with it).
+    ``Ve`` leaves a bias where the voltage jumps, largest on the noise-free closed loop, whose
+    voltage steps by 20 V between the rails (``./scripts/bench`` runs the method there).
 
     """
     w1 = backward_difference_weights(1, accuracy)
@@ -662,14 +662,13 @@ def svf_rls(position: FloatArray, voltage: FloatArray, sample_time: float, cutof
     The benchmark's choice, the same on every motor and in both loops: ``lambda = 50 rad/s``
     (:data:`SVF_CUTOFF`: 2.5 times the 20 rad/s of the open-loop input, 3.3 times the paper
     motor's pole B = 15 1/s, 17 times the slow motor's, 1.25 times the fast one's) and no
-    forgetting (:data:`SVF_FORGETTING` = 1: the parameters are constant). A scan on the
-    open-loop runs with 1e-3 rad noise (4 seeds per motor, lambda in {20, 50, 100, 200,
-    400} rad/s, forgetting in {1, 0.9995, 0.999}) gave the earliest 1 % times at lambda =
-    50 on the paper and fast motors and within the spread of lambda = 20 on the slow one;
-    at 100 and above the noise of ``p^2 F theta`` (which grows like lambda^2.5) dominates,
-    and forgetting changed the 1 % times by less than 0.03 s (the memory, 1 to 2 s, is
-    longer than the runs). In closed loop lambda = 50 was again the best of {20, 50, 100}
-    with noise; noise-free and with the quantized encoder 20 was better.
+    forgetting (:data:`SVF_FORGETTING` = 1: the parameters are constant, and a memory of
+    1 to 2 s is longer than the runs anyway). A higher cutoff lets the noise of
+    ``p^2 F theta``, which grows like lambda^2.5, dominate. With 1e-3 rad of noise, 50 rad/s
+    gives the earliest 1 % times of {20, 50, 100, 200, 400} rad/s in open loop on the paper and
+    fast motors (within the spread of 20 rad/s on the slow one) and of {20, 50, 100} rad/s in
+    the paper's closed loop; noise-free and behind the quantized encoder 20 rad/s is better.
+    ``./scripts/bench`` prints the method's 1 % times with this choice.
 
     """
     h = float(sample_time)
@@ -1165,35 +1164,29 @@ def extended_kalman_filter(position: FloatArray, voltage: FloatArray, sample_tim
     variance 0 (a stuck motor's velocity is known), or breakaway; at rest the stiction rule
     with the current estimates decides when it breaks away. Without the rule a stuck motor
     is a velocity that chatters around zero in the filter, and on the fast motor's closed
-    loop the filter never got within 1 % (1.3 % at 1 s noise-free, 8.8 % and 7.7 % with
-    noise on seeds 0 and 1; with it the 1 % times were 0.014 s, 0.48 s and 0.71 s). Without
-    the condition on sigma the noisy start can stop the filter on a wild first estimate and
-    hold it there (the paper's noisy open loop, seed 3: 16 % at 1.2 s instead of within 1 %
-    from 0.34 s).
+    loop the filter does not get within 1 %, noise-free or not. Without the condition on
+    sigma the noisy start can stop the filter on a wild first estimate and hold it there.
     The sign of the mean everywhere instead (with that rule) lets the update flip the sign
-    on noise at the start and locks the filter on a wrong branch: on the paper's noisy open
-    loop (4 seeds) errors of 0.9 % to 42 % at 1.2 s, where its deviations of A and B at
-    0.4 s were already 0.03 % to 0.4 %.
+    on noise at the start and locks the filter on a wrong branch, tens of percent off while
+    its own deviations of A and B say a fraction of a percent.
 
     Viscous term: ``B theta'`` is a product of two uncertain states; over one interval it
     moves ``(theta, theta')`` by ``-(h^2 / 2, h) B theta'``. For Gaussian B, theta' the exact
     mean of the product is ``m_B m_v + P_Bv`` and its variance beyond the linear terms
     ``P_BB P_vv + P_Bv^2``; both are added (the second-order filter's correction, to first
     order in h). Without it the first, wild estimates of B under the diffuse prior set the
-    linearization, and the deviations fall below the errors: on the paper's noisy runs (4
-    seeds) the 1 % time on A, B, mu was 0.37 s to never in open loop, against 0.34-0.46 s
-    with it.
+    linearization, the deviations fall below the errors, and on some of the paper's noisy
+    open-loop runs A, B and mu never stay within 1 %.
 
     Process noise: none other than those two terms. The discretization is exact and the
-    parameters are constant, so a random walk on them models nothing in the data; one of
-    0.3 %, 1 % or 3 % of the estimates per sqrt(s) only delayed the 1 % times on the paper's
-    noisy runs (4 seeds, both loops), and on the sign of the mean (above) neither 1 % nor
-    10 % of the estimates over the run removed the lock.
+    parameters are constant, so a random walk on them models nothing in the data: at 0.3 %
+    to 3 % of the estimates per sqrt(s) it delays the 1 % times on the paper's noisy runs,
+    and it does not undo the lock of the sign of the mean (above).
 
     What is left is the weakness of any EKF here: the information of the first samples is
-    taken at the linearization of the diffuse prior's first estimates and never revised. On
-    the paper's noisy closed loop (seed 0) the errors at 0.5 s were 3.6 % to 5 % where the
-    deviations said 0.8 % to 1 %.
+    taken at the linearization of the diffuse prior's first estimates and never revised, so
+    on the paper's noisy closed loop its errors exceed its own deviations severalfold
+    (``./scripts/bench`` prints its errors beside the algebraic estimator's).
 
     Initial state: the motor starts at rest, ``theta'(0) = 0`` known (variance 0), and
     ``theta(0)`` is the first measurement (variance R). While the velocity is known to be 0

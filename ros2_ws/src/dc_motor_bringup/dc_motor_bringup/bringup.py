@@ -18,8 +18,8 @@ lock-step the simulator waits for every answer anyway, and a timeout that depend
 machine's load would make the run depend on it too. ``--realtime`` runs the simulator on the
 wall clock with the configured timeouts; early samples may then be lost. The nodes start
 before the simulator (see ``run``), and without a Fast DDS profile of the user's the run
-uses ``config/fastdds_discovery.xml``, which makes discovery reliable within 0.1 s instead of
-now and then 3 s (the file says why).
+uses ``config/fastdds_discovery.xml``, which makes discovery reliable within 0.1 s, where the
+default profile now and then takes 3 s (the file says why).
 
 Output in ``--out DIR``: ``bag/`` (rosbag2, MCAP or sqlite3), ``logs/<node>.log`` (the nodes'
 stdout and stderr) and ``run.json`` (what ran, the message counts, the wall time, how it

@@ -10,7 +10,7 @@ Why not ``rclpy.spin(node)`` with rclpy's own signal handler: that handler shuts
 down at once, in the middle of whatever callback is running. A publisher then raises
 ``RCLError: publisher's context is invalid``, or the executor raises a ``RuntimeError`` while
 taking a message, and the process exits with a traceback and status 1 instead of 0 (both
-were seen in CI when SIGINT hit a node in the middle of a lock-step run). Here the signal only
+happen when SIGINT hits a node in the middle of a lock-step run). Here the signal only
 sets a flag; the executor finishes the callback it is in, and the nodes are destroyed and the
 context shut down after spinning has stopped.
 
@@ -18,11 +18,10 @@ Process options, on the command line before ``--ros-args`` (``ros2 run <pkg> <ex
 --executor single --sched-fifo 10 --ros-args ...``):
 
 - ``--executor events|single``: rclpy's ``EventsExecutor`` (the default; spun with
-  ``spin_once``, as its ``spin()`` was seen to hang holding the GIL) or the
-  ``SingleThreadedExecutor``. Both are single-threaded. Passing an estimate message from one
-  node to another through DDS in one process cost 124 us of CPU with the events executor and
-  455 us with the single-threaded one, here (``scripts/graph_bench.py`` measures the whole
-  loop).
+  ``spin_once``, as its ``spin()`` can hang holding the GIL) or the
+  ``SingleThreadedExecutor``. Both are single-threaded. The events executor spends several
+  times less CPU passing a message from one node to another through DDS in one process
+  (``scripts/graph_bench.py`` measures the whole loop).
 - ``--sched-fifo N``: run the process (and the DDS threads it starts) under ``SCHED_FIFO``
   priority N in 1..99, where the OS permits it (root, ``CAP_SYS_NICE`` or an ``rtprio``
   limit in ``/etc/security/limits.conf``). Never required: where it is not permitted, the
@@ -31,13 +30,13 @@ Process options, on the command line before ``--ros-args`` (``ros2 run <pkg> <ex
   root or under a ``nice`` limit); refused the same way.
 
 Garbage collection. After start-up the objects alive are frozen out of the collector
-(``gc.freeze``): a full collection of a node process (rclpy, numpy, the message types, about
-40 000 objects) took 7-10 ms, longer inside a running loop. The automatic collector is then
-turned off, and the collections it would have run (by the same thresholds) run between
-callbacks, at the process's safe point when it names one (``safe_point``: the adaptive loop's
-is right after a command went out, so that a collection never delays an answer), or between
-any two callbacks once ten times the young threshold is pending. A young collection took up to
-0.3 ms here on a loaded machine, once every few hundred samples.
+(``gc.freeze``): a full collection of a node process (rclpy, numpy, the message types, about 40 000
+objects) takes several milliseconds, more inside a running loop. The automatic collector is then
+turned off, and the collections it would have run (by the same thresholds) run between callbacks,
+at the process's safe point when it names one (``safe_point``: the adaptive loop's is right after a
+command went out, so that a collection never delays an answer), or between any two callbacks once
+ten times the young threshold is pending. A young collection takes a fraction of a millisecond,
+once every few hundred samples.
 
 Exit status: 0 after SIGINT, SIGTERM or an external shutdown; 2 if a parameter or a process
 option is invalid (the message names it, on stderr).
