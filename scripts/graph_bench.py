@@ -139,23 +139,77 @@ def _hop_worker(role: str, loops: int, warmup: int, timeout_s: float, kind: str)
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from dc_motor_common.ros_common import SAMPLE_QOS
+    from dc_motor_common.ros_common import LATEST_QOS, SAMPLE_QOS
 
     quiet = PublisherEventCallbacks(use_default_callbacks=False)
 
     class Relay(Node):
-        """Answers every message of ``source`` with a new one on ``target``."""
+        """Answers every message of ``source`` with a new one on ``target``.
 
-        def __init__(self, name: str, source: str, target: str) -> None:
+        With ``forward`` the new message also goes to that callable right after it is
+        published, and nothing subscribes ``source`` (``subscribe`` False): the direct
+        hand-over of adaptive_loop.
+        """
+
+        def __init__(self, name: str, source: str, target: str, subscribe: bool = True,
+                     forward: Optional[Callable[[Any], None]] = None) -> None:
             super().__init__(name)
             self._publisher = self.create_publisher(JointState, target, SAMPLE_QOS,
                                                     event_callbacks=quiet)
-            self.create_subscription(JointState, source, self._on_message, SAMPLE_QOS)
+            self._forward = forward
+            if subscribe:
+                self.create_subscription(JointState, source, self.on_message, SAMPLE_QOS)
 
-        def _on_message(self, msg: Any) -> None:
+        def on_message(self, msg: Any) -> None:
             out = JointState(name=list(msg.name), position=[float(msg.position[0])])
             out.header.stamp = msg.header.stamp
             self._publisher.publish(out)
+            if self._forward is not None:
+                self._forward(out)
+
+    class RealtimeSource(Node):
+        """Sends sample k at start + k h from a wall timer; counts answers in time."""
+
+        def __init__(self, rate_hz: float, samples: int) -> None:
+            super().__init__('hop_source')
+            self._publisher = self.create_publisher(JointState, 'hop1', SAMPLE_QOS,
+                                                    event_callbacks=quiet)
+            self.create_subscription(JointState, 'hop3', self._on_back, LATEST_QOS)
+            self.period_ns = round(_NS_PER_S / rate_hz)
+            self.samples = samples
+            self.k = -1
+            self.start_ns = 0
+            self.sent_ns: Dict[int, int] = {}
+            self.in_time: set[int] = set()
+            self.latency_ns: List[int] = []
+            self.done = False
+            self.timer = self.create_timer(1.0 / rate_hz, self.tick)
+
+        def tick(self) -> None:
+            now = time.monotonic_ns()
+            if self.k < 0:
+                self.start_ns = now
+                self.timer.reset()
+            due = 0 if self.k < 0 else (now - self.start_ns) // self.period_ns
+            if due <= self.k:
+                return
+            self.k = min(int(due), self.samples)
+            if self.k >= self.samples:
+                self.done = True
+                return
+            msg = JointState(name=['motor'], position=[float(self.k)])
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
+                self.k * self.period_ns, _NS_PER_S)
+            self.sent_ns[self.k] = time.monotonic_ns()
+            self._publisher.publish(msg)
+
+        def _on_back(self, msg: Any) -> None:
+            now = time.monotonic_ns()
+            k = int(msg.position[0])
+            if k in self.sent_ns and k not in self.in_time:
+                self.latency_ns.append(now - self.sent_ns.pop(k))
+                if k == self.k and now < self.start_ns + (k + 1) * self.period_ns:
+                    self.in_time.add(k)
 
     class Source(Node):
         """Sends sample k, waits for it to come back, sends k + 1; times each loop."""
@@ -199,15 +253,29 @@ def _hop_worker(role: str, loops: int, warmup: int, timeout_s: float, kind: str)
     if role in ('all', 'source'):
         source = Source()
         nodes.append(source)
+    if role.startswith('rtsource:'):
+        rt_source = RealtimeSource(float(role.split(':', 1)[1]), loops)
+        nodes.append(rt_source)
     if role in ('all', 'relay1'):
         nodes.append(Relay('hop_relay1', 'hop1', 'hop2'))
     if role in ('all', 'relay2'):
         nodes.append(Relay('hop_relay2', 'hop2', 'hop3'))
+    if role == 'relays':
+        # The two relays of the two-process layout: the second one fed by a direct call.
+        second = Relay('hop_relay2', 'hop2', 'hop3', subscribe=False)
+        nodes += [Relay('hop_relay1', 'hop1', 'hop2', forward=second.on_message), second]
     for node in nodes:
         executor.add_node(node)
     gc.collect()
     gc.freeze()
     try:
+        if role.startswith('rtsource:'):
+            ok = _spin_until(executor, lambda: rt_source.done, timeout_s)
+            # The samples whose deadline passed: 0 .. samples - 1.
+            print(json.dumps({'ok': ok, 'deadlines': rt_source.samples,
+                              'in_time': len(rt_source.in_time),
+                              'latency_ns': rt_source.latency_ns}))
+            return 0 if ok else 1
         if role not in ('all', 'source'):
             while rclpy.ok():
                 executor.spin_once(timeout_sec=_SPIN_TIMEOUT)
@@ -349,6 +417,91 @@ def ceiling(processes: int, config: GraphConfig, logs: Path,
     return figures
 
 
+def realtime_ping(processes: int, rate_hz: float, seconds: float, logs: Path,
+                  kind: str = 'events') -> Dict[str, Any]:
+    """Run the raw rclpy ping loop in real time: the baseline of a real-time graph row.
+
+    A source publishes sample k at start + k h from a wall timer and takes the answers
+    KEEP_LAST 1, as motor_sim does; the two relays answer as the estimator and the controller
+    would, in one process with a direct call between them (``processes`` 2) or in two (3).
+    A deadline is missed when the answer of sample k did not come before sample k + 1 was due.
+    """
+    samples = int(round(rate_hz * seconds))
+    timeout = str(60.0 + 3.0 * seconds)
+    load = os.getloadavg()[0]
+    log = logs / f'rtping_{processes}p_{kind}_{rate_hz:g}hz.log'
+    roles = ['relays'] if processes == 2 else ['relay1', 'relay2']
+    relays = [_start(_worker_command('hop', role, '0', '0', timeout, kind), log)
+              for role in roles]
+    time.sleep(2.0)  # discovery before the first sample (the ping has no start gate)
+    source = _start(_worker_command('hop', f'rtsource:{rate_hz:g}', str(samples), '0',
+                                    timeout, kind), log, capture=True)
+    try:
+        assert source.stdout is not None
+        output = source.stdout.read().decode()
+        source.wait()
+    finally:
+        _stop(relays + [source])
+    try:
+        result = json.loads(output.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        return {'status': 'failed', 'reason': f'no result (see {log})', 'load_average': load}
+    deadlines = int(result['deadlines'])
+    return {'status': 'done' if result['ok'] else 'failed', 'processes': processes,
+            'executor': kind, 'rate_hz': rate_hz, 'deadlines': deadlines,
+            'missed_fraction': 1.0 - int(result['in_time']) / deadlines if deadlines else math.nan,
+            'latency': _percentiles(result['latency_ns']), 'load_average': load}
+
+
+def deployment_benchmarks(seconds: float, logs: Path,
+                          progress: Callable[[str], None]) -> Dict[str, Any]:
+    """Real time in the recommended deployment and in three processes, with ping baselines.
+
+    paper_noisy, the EventsExecutor (the executables' default): motor_sim + adaptive_loop
+    at 1 kHz, and the three executables at 1 kHz and 500 Hz, each right after the ping loop
+    of its layout at its rate.
+    """
+    from dc_motor_bringup import bringup
+
+    scenario = bringup.resolve_scenario('paper_noisy')
+    rows: Dict[str, Any] = {}
+    for processes, rate in ((2, 1000.0), (3, 1000.0), (3, 500.0)):
+        layout = bringup.TWO_PROCESS if processes == 2 else bringup.THREE_PROCESS
+        key = f'{processes}p_{rate:g}hz'
+        progress(f'[graph] real-time ping, {processes} processes, {rate:g} Hz')
+        rows[f'ping_{key}'] = realtime_ping(processes, rate, seconds, logs)
+        progress(f'[graph] paper_noisy in real time, {layout}, {rate:g} Hz')
+        rows[f'graph_{key}'] = run_graph(1, True, False, seconds, 0, logs, 'events', scenario,
+                                         layout=layout, rate_hz=rate)
+    return rows
+
+
+def deployment_table(rows: Dict[str, Any]) -> List[str]:
+    """Markdown rows of ``deployment_benchmarks``."""
+    lines = ['| loop | processes | rate, Hz | missed deadlines | latency median / p99 / max, '
+             'ms | stale commands | CPU per sample, ms | load avg |',
+             '|---|---|---|---|---|---|---|---|']
+    for key, row in rows.items():
+        kind, processes, rate = key.split('_')
+        name = ('raw rclpy ping (baseline)' if kind == 'ping' else
+                'paper_noisy: motor_sim + adaptive_loop' if processes == '2p' else
+                'paper_noisy: the three executables')
+        head = f'| {name} | {processes[0]} | {rate[:-2]}'
+        complete = row.get('status') == 'done' and (kind == 'ping' or row.get('complete'))
+        if not complete:
+            lines.append(f'{head} | failed: {row.get("reason", "")} | | | | |')
+            continue
+        lat = row['latency']
+        stale = cpu = '-'
+        if kind == 'graph':
+            stale = _f(sum(loop.get('stale_commands', 0) for loop in row['loops']), 6)
+            cpu = _f(row['cpu_ms_per_sample'])
+        lines.append(f'{head} | {_pct(row["missed_fraction"])} | {_f(lat["median_ms"])} / '
+                     f'{_f(lat["p99_ms"])} / {_f(lat["max_ms"])} | {stale} | {cpu} | '
+                     f'{row["load_average"]:.2f} |')
+    return lines
+
+
 class _Probe:
     """A node in this process that watches the graph and the simulators' diagnostics."""
 
@@ -386,11 +539,14 @@ class _Probe:
                  else self.node.get_subscriptions_info_by_topic(topic))
         return {(info.node_namespace, info.node_name) for info in infos}
 
-    def peers_ready(self, namespace: str) -> bool:
+    def peers_ready(self, namespace: str, layout: str = 'three-process') -> bool:
         """Tell whether the estimator's and controller's endpoints of one loop are seen."""
         prefix = namespace.rstrip('/')
+        if layout == 'two-process':
+            two = (('encoder', False, ('estimator',)), ('voltage_command', True, ('controller',)))
+            return all(all((namespace, name) in self.endpoints(f'{prefix}/{topic}', publishers)
+                           for name in names) for topic, publishers, names in two)
         checks = (('encoder', False, ('estimator', 'controller')),
-                  ('applied_voltage', False, ('estimator',)),
                   ('estimator/estimate', False, ('controller',)),
                   ('estimator/estimate', True, ('estimator',)),
                   ('voltage_command', True, ('controller',)))
@@ -428,7 +584,8 @@ def _number(report: Dict[str, Any], key: str) -> float:
 
 def run_graph(motors: int, realtime: bool, single_process: bool, duration_s: float,
               warmup_samples: int, logs: Path, kind: str = 'single',
-              scenario: Optional[Path] = None) -> Dict[str, Any]:
+              scenario: Optional[Path] = None, layout: str = 'three-process',
+              rate_hz: Optional[float] = None) -> Dict[str, Any]:
     """Run ``motors`` loops (three nodes each) to the end; return the simulators' figures.
 
     With ``kind`` 'single' the three processes of a loop are the nodes' executables (as
@@ -440,18 +597,18 @@ def run_graph(motors: int, realtime: bool, single_process: bool, duration_s: flo
 
     namespaces = _namespaces(motors)
     scenario = scenario or bringup.resolve_scenario(SCENARIO)
-    plans = {ns: bringup.plan_graph(scenario, duration_s, realtime, ns, recorder=False)
+    plans = {ns: bringup.plan_graph(scenario, duration_s, realtime, ns, recorder=False,
+                                    layout=layout, rate_hz=rate_hz)
              for ns in namespaces}
     final = plans[namespaces[0]].final_sample
     mode = 'realtime' if realtime else 'lockstep'
-    label = f'{mode}_{motors}m_{"1p" if single_process else "3p"}_{kind}_{scenario.stem}'
+    processes = 1 if single_process else (2 if layout == bringup.TWO_PROCESS else 3)
+    label = (f'{mode}_{motors}m_{processes}p_{kind}_{scenario.stem}'
+             + ('' if rate_hz is None else f'_{rate_hz:g}hz'))
 
     def command(namespace: str, node_plan: Any) -> List[str]:
-        if kind == 'single':
-            return [executable(node_plan.package, node_plan.executable),
-                    *node_plan.ros_args(namespace)]
-        return _worker_command('graph', namespace, mode, repr(duration_s), kind, str(scenario),
-                               node_plan.node_name)
+        return [executable(node_plan.package, node_plan.executable), '--executor', kind,
+                *node_plan.ros_args(namespace)]
 
     log = logs / f'{label}.log'
     load = os.getloadavg()[0]
@@ -479,13 +636,22 @@ def run_graph(motors: int, realtime: bool, single_process: bool, duration_s: flo
                 pids_of[ns].append(process.pid)
         else:
             for ns in namespaces:
+                if layout == bringup.TWO_PROCESS:
+                    loop_args = bringup.loop_ros_args(
+                        plans[ns], logs / f'{label}{ns.replace("/", "_")}.params.yaml')
+                    process = _start([executable('adaptive_pd', bringup.LOOP_EXECUTABLE),
+                                      '--executor', kind, *loop_args], log)
+                    children.append(process)
+                    pids_of[ns].append(process.pid)
+                    continue
                 for node_plan in plans[ns].nodes:
                     if node_plan.node_name == 'motor_sim':
                         continue
                     process = _start(command(ns, node_plan), log)
                     children.append(process)
                     pids_of[ns].append(process.pid)
-            if not probe.spin_until(lambda: all(probe.peers_ready(ns) for ns in namespaces),
+            if not probe.spin_until(lambda: all(probe.peers_ready(ns, layout)
+                                                for ns in namespaces),
                                     60.0 + 10.0 * motors):
                 raise RuntimeError('the estimators and controllers did not come up')
             for ns in namespaces:
@@ -512,7 +678,8 @@ def run_graph(motors: int, realtime: bool, single_process: bool, duration_s: flo
                            marks.get(_sim_name(ns), []), final, warmup_samples)
              for ns in namespaces]
     return {'status': status, 'reason': reason, 'motors': motors, 'mode': mode,
-            'processes': 1 if single_process else 3, 'executor': kind,
+            'processes': processes, 'layout': layout, 'scenario': scenario.stem,
+            'executor': kind,
             'sample_time_s': plans[namespaces[0]].sample_time_s, 'duration_s': duration_s,
             'final_sample': final, 'load_average': load, 'loops': loops,
             **_combine(loops)}
@@ -887,6 +1054,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or '').split('\n')[0])
     parser.add_argument('--quick', action='store_true', help='a smoke run (seconds)')
     parser.add_argument('--out', type=Path, default=Path('out/bench'), help='output folder')
+    parser.add_argument('--deployment', type=float, default=None, metavar='SECONDS',
+                        help='only the real-time deployment table, runs of this long')
     parser.add_argument('--worker', nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
@@ -897,6 +1066,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         namespace, mode, duration, executor, scenario, *only = rest
         return _graph_worker(namespace, mode == 'realtime', float(duration), executor,
                              Path(scenario), *only)
+    if args.deployment is not None:
+        isolate_environment()
+        logs = args.out / 'graph_logs'
+        logs.mkdir(parents=True, exist_ok=True)
+        rows = _plain(deployment_benchmarks(args.deployment, logs, lambda text: print(
+            text, file=sys.stderr, flush=True)))
+        report = '\n'.join(
+            [f'Real time, {args.deployment:g} s per run, {os.cpu_count()} cores', ''] +
+            deployment_table(rows))
+        print(report)
+        (args.out / 'deployment.md').write_text(report + '\n')
+        (args.out / 'deployment.json').write_text(json.dumps(rows, indent=1))
+        return 0
     result = run_benchmarks(args.quick, args.out)
     report = render(result.raw)
     print(report)
