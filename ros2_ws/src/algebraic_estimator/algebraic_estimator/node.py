@@ -573,13 +573,7 @@ class EstimatorNode(Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the estimator node until SIGINT or SIGTERM.
-
-    Returns
-    -------
-    int
-        0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
-    """
+    """Run the estimator node until SIGINT or SIGTERM; return the exit status of ``run_node``."""
     return run_node('estimator', EstimatorNode, args)
 
 

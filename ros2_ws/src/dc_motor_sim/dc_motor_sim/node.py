@@ -617,13 +617,7 @@ class MotorSimNode(Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the motor_sim node until SIGINT or SIGTERM.
-
-    Returns
-    -------
-    int
-        0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
-    """
+    """Run the motor_sim node until SIGINT or SIGTERM; return the exit status of ``run_node``."""
     return run_node('motor_sim', MotorSimNode, args)
 
 
