@@ -1,7 +1,7 @@
 """ROS plumbing shared by the nodes and tools of the DC motor graph.
 
 - :mod:`dc_motor_common.ros_common`: the QoS profiles every node agrees on, stamp
-  conversions, quiet publishers, parameter descriptors and the ``/diagnostics`` status;
+  conversions, quiet publishers and the ``/diagnostics`` status;
 - :mod:`dc_motor_common.ros_main`: ``run_node``, the ``main()`` of every node executable;
 - :mod:`dc_motor_common.node_parts`: what every node builds itself from: publishers without
   the default QoS-event handler, wall timers, the ``/diagnostics`` status, warn-once logging;

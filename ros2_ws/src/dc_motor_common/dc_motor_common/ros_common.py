@@ -7,11 +7,10 @@ and the tools depend on this package, and it depends on none of them.
 
 from __future__ import annotations
 
-from typing import Dict, Mapping, Optional, Tuple, Union
+from typing import Dict, Mapping, Tuple
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -88,28 +87,6 @@ def quiet_publisher() -> PublisherEventCallbacks:
     theirs: they warn about an incompatible publisher, which is where a QoS mismatch shows.
     """
     return PublisherEventCallbacks(use_default_callbacks=False)
-
-
-def parameter_descriptor(name: str, description: str, default: object,
-                         lower: Optional[Union[int, float]] = None,
-                         upper: Optional[Union[int, float]] = None, read_only: bool = True,
-                         constraints: str = '') -> ParameterDescriptor:
-    """Return the descriptor of a parameter, with its inclusive range when it has both bounds.
-
-    The range is an integer range for an int default and a floating-point one for a float
-    default; a bool or a string has none.
-    """
-    descriptor = ParameterDescriptor(
-        name=name, description=description, read_only=read_only,
-        additional_constraints=constraints)
-    if lower is not None and upper is not None and not isinstance(default, bool):
-        if isinstance(default, int):
-            descriptor.integer_range = [IntegerRange(
-                from_value=int(lower), to_value=int(upper), step=1)]
-        elif isinstance(default, float):
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(lower), to_value=float(upper), step=0.0)]
-    return descriptor
 
 
 def new_problems(problems: Mapping[str, int], reported: Mapping[str, int]) -> Dict[str, int]:
