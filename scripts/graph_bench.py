@@ -36,7 +36,7 @@ changed by it. Workers: ``--worker hop ROLE ...`` (the ping loop) and ``--worker
 MODE DURATION EXECUTOR SCENARIO [NODE]`` (the three nodes, or one, on one executor).
 
 CPU per sample is the user + system time of the graph's processes (``/proc``) between the
-same two reports, per sample and motor: on this 2-core machine 1 ms of CPU per sample is all
+same two reports, per sample and motor: on a 2-core machine 1 ms of CPU per sample is all
 of one core at 1 kHz. The load average before each measurement is recorded: other work on
 the machine shows in every figure.
 """

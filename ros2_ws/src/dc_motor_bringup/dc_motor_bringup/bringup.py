@@ -178,11 +178,11 @@ def node_overrides(node_name: str, duration_s: float, realtime: bool,
         values['lockstep.wait_for_subscribers' if not realtime
                else 'realtime.wait_for_subscribers'] = subscribers
         return values
-    # No use_sim_time for the estimator and the controller: their laws use the stamps, and
-    # a node on sim time takes every sample's /clock message too, one more executor wake-up
-    # and callback per sample and node in the hot path (0.26 ms of CPU per sample of the
-    # three processes in lock-step here, a tenth). Their /diagnostics and /rosout are stamped
-    # with the wall clock, as the simulator's are; the recorder files such messages at the
+    # No use_sim_time for the estimator and the controller: their laws use the stamps, and a node
+    # on sim time takes every sample's /clock message too, one more executor wake-up and callback
+    # per sample and node in the hot path (about a tenth of the three processes' CPU per sample in
+    # lock-step; scripts/graph_bench.py measures that CPU). Their /diagnostics and /rosout are
+    # stamped with the wall clock, as the simulator's are; the recorder files such messages at the
     # latest /clock.
     values: Dict[str, Any] = {}
     if node_name == 'estimator':
@@ -843,7 +843,7 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
                     start(node_plan)
         monitor = _Monitor(recorder, plan, progress, children)
         # What is alive now (rclpy, the nodes, the recorder) leaves the garbage collector: a
-        # full collection of it stalls the loop by 10 ms and more (see
+        # full collection of it stalls the loop by milliseconds (see
         # dc_motor_common.ros_main.run_node). Undone in the finally clause.
         gc.collect()
         gc.freeze()
