@@ -21,7 +21,8 @@ TYPED_CORES = [
     str(SRC / package / package / f'{module}.py')
     for package, modules in (
         ('algebraic_estimator',
-         ('estimator', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
+         ('estimator', 'base', 'estimator_settings', 'estimates', 'noise', 'identification',
+          'near_rest', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
           'output_error', 'settings', '__init__')),
         ('adaptive_pd', ('control', 'reference', 'safety', 'settings', '__init__')),
         ('dc_motor_sim', ('motor', 'settings', '__init__')),

@@ -1,0 +1,193 @@
+"""The state the algebraic estimator keeps between samples, and what its parts share.
+
+:class:`EstimatorBase` holds the samples, the models and the windows' bookkeeping, and the
+helpers that the identification (``identification.py``), the states near rest
+(``near_rest.py``) and the sample's handling (``estimator.py``) all use.
+"""
+
+from collections import deque
+from dataclasses import replace
+import math
+from typing import Any, Deque, Dict, Optional, Tuple
+
+import numpy as np
+
+from .estimates import Estimate, Published
+from .estimator_settings import EstimatorSettings
+from .hybrid import VelocityEnvelope
+from .identifier import IdentifierSolution, ParameterIdentifier, WindowInformation
+from .kernels import FloatArray
+from .noise import least_squares_slope, NoiseMonitor
+from .numerical import NumericalDifferentiator
+from .output_error import OutputErrorStage
+from .states import StateObserver
+
+
+class EstimatorBase:
+    """Samples, models and bookkeeping of :class:`~algebraic_estimator.AlgebraicEstimator`.
+
+    Parameters
+    ----------
+    settings : EstimatorSettings, optional
+        All settings; keyword arguments override its fields (or build it from the defaults).
+
+    """
+
+    def __init__(self, settings: Optional[EstimatorSettings] = None, **overrides: Any) -> None:
+        if settings is None:
+            settings = EstimatorSettings(**overrides)
+        elif overrides:
+            settings = replace(settings, **overrides)
+        self._settings = settings
+        h = settings.sample_time
+        self._h = h
+        self._state_n = max(2, int(round(settings.state_window / h)))
+        self._initial_n = max(2, int(round(settings.initial_state_window / h)))
+        self._observer = StateObserver(h, max(self._state_n, self._initial_n))
+        self._numerical = NumericalDifferentiator(h)
+        self._identifier = ParameterIdentifier(h)
+        self._consistency_n = settings.consistency_window
+        self._change_n = max(1, int(round(settings.change_confirm_time / h)))
+        self.counters: Dict[str, int] = {}
+        self.last_rejection = ''
+        # Identification state (set by reset()).
+        self._window_info: Optional[WindowInformation] = None
+        self._window_solution: Optional[IdentifierSolution] = None
+        # rad/s: disagreement of the window filters with the positions near standstill.
+        self._model_doubt = 0.0
+        # Factor of the position noise in the predicted deviations (misfit_policy 'scale').
+        self._std_scale = 1.0
+        # The information of the closed windows (set by _clear_archive()).
+        self._archive_normal: FloatArray
+        self._archive_moment: FloatArray
+        self._archive_duration: float
+        self._archive_chi2: float
+        self._archive_dof: int
+        self._archive_sign_normal: FloatArray
+        self._archive_sign_moment: FloatArray
+        self._archive_gamma: FloatArray
+        self._archive_gamma_weight: FloatArray
+        self._clear_archive()
+        self._reset_counters()
+        self.reset()
+
+    @property
+    def settings(self) -> EstimatorSettings:
+        """The settings in use."""
+        return self._settings
+
+    def _reset_counters(self) -> None:
+        for key in ('samples', 'rejected_non_finite', 'rejected_duplicate',
+                    'rejected_out_of_order', 'time_reversals', 'gaps', 'identifications',
+                    'parameter_changes', 'windows', 'model_violations', 'bridged'):
+            self.counters[key] = 0
+
+    def reset(self) -> None:
+        """Restart identification from scratch (A0, B0 again); the counters are kept."""
+        s = self._settings
+        self._model: Tuple[float, float] = (s.A0, s.B0)
+        self._observer.set_model(s.A0, s.B0)
+        self._identified = False
+        self._published: Optional[Published] = None
+        self._last: Optional[Estimate] = None
+        self._window_sign = 0
+        self._window_info = None
+        self._window_ok = False
+        self._solution: Optional[IdentifierSolution] = None
+        self._clear_archive()
+        self._restart_windows()
+        # The output-error stage follows the record from this sample, the motor at rest.
+        self._stage: Optional[OutputErrorStage] = (
+            OutputErrorStage(self._h) if s.output_error else None)
+
+    def _restart_windows(self) -> None:
+        """Forget the samples (after a reset, a gap or a time reversal), not the results."""
+        # The output-error stage needs the whole record from rest: a gap ends it.
+        self._stage = None
+        self._last_t: Optional[float] = None
+        self._observer.reset()
+        self._numerical.reset()
+        self._noise = NoiseMonitor()
+        self._last_measured: Optional[float] = None
+        # Recent samples for the delayed identifier: (theta, voltage, omega2), oldest first.
+        size = 2 * self._settings.sign_window + 1
+        self._recent: Deque[Tuple[float, float, float, bool]] = deque(maxlen=size)
+        self._omega1 = 0.0
+        self._omega2 = 0.0
+        self._since_origin = 0
+        # Intervals since the first sample of the current motion in one direction, as the
+        # delayed identifier classified it (None: at rest, or not known yet), and the
+        # direction of the last classified sample.
+        self._segment_age: Optional[int] = None
+        self._center_direction = 0
+        # From rest (see _from_rest): the model's velocity and the samples since the last
+        # standstill decision (None outside a rest, and once the window filters have a window
+        # wholly in the motion), the model's displacement since the rest began, and the
+        # measured positions since then, less that displacement.
+        self._launch: Optional[Tuple[float, int]] = None
+        # Samples left until the window filters' window is wholly after a rest whose model
+        # from rest the samples disagreed with (see _states).
+        self._straddle = 0
+        self._displacement = 0.0
+        self._rest: Deque[float] = deque(maxlen=self._state_n)
+        # The velocities the model allows since the last estimate of the window filters
+        # wholly in the motion (see _follow_envelope); None while they are not in charge.
+        self._envelope: Optional[VelocityEnvelope] = None
+        # The measured positions since that estimate, less the model's nominal displacement.
+        self._carried: Deque[float] = deque(maxlen=4 * self._state_n)
+        self._close_window(archive=True)
+
+    def _clear_archive(self) -> None:
+        """Forget the information of closed windows (a reset or a changed motor)."""
+        self._archive_normal = np.zeros((2, 2))
+        self._archive_moment = np.zeros(2)
+        self._archive_duration = 0.0
+        self._archive_chi2 = 0.0
+        self._archive_dof = 0
+        # Per direction of motion (index 0 forward, 1 backward): the normal equations, and
+        # the pooled friction terms of gamma_moments with their weights.
+        self._archive_sign_normal = np.zeros((2, 2, 2))
+        self._archive_sign_moment = np.zeros((2, 2))
+        self._archive_gamma = np.zeros((2, 7))
+        self._archive_gamma_weight = np.zeros(2)
+        self._std_scale = 1.0
+        self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)
+        self._solution = None
+        # The stall of the identification (see _check_stall): the best of max(relative
+        # deviation of A, of B), and when it last fell by 5 %.
+        self._stall_best = math.inf
+        self._stall_since = math.nan
+
+    def _close_window(self, archive: bool = False) -> None:
+        """End the current identification window (``identification.WindowIdentification``)."""
+        raise NotImplementedError
+
+    def _current_gain(self) -> float:
+        if self._published is not None:
+            return self._published.A
+        if self._solution is not None:
+            return self._solution.A
+        return self._model[0]
+
+    def _current_viscous(self) -> float:
+        if self._published is not None:
+            return self._published.B
+        if self._solution is not None:
+            return self._solution.B
+        return self._model[1]
+
+    def noise_std(self) -> float:
+        """Return the position noise used for the predicted deviations, rad."""
+        std = self._noise.std
+        if not math.isfinite(std):
+            return math.inf
+        return max(std, self._noise.quantization, self._settings.noise_floor)
+
+    def _slope(self, lo: int, hi: int) -> Tuple[float, float]:
+        """Least-squares slope (rad/s) of the recent samples lo..hi and its noise gain (1/s)."""
+        return least_squares_slope([self._recent[i][0] for i in range(lo, hi + 1)], self._h)
+
+    def _centered_slope(self, center: int) -> Tuple[float, float]:
+        """Least-squares slope (rad/s) of the samples around ``center`` and its noise gain."""
+        d = self._settings.sign_window
+        return self._slope(max(0, center - d), min(len(self._recent) - 1, center + d))

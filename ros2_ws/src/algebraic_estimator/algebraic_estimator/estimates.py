@@ -1,0 +1,120 @@
+"""What the algebraic estimator reports: the estimate of a sample, and its parts.
+
+Pure Python dataclasses.
+"""
+
+from dataclasses import dataclass
+import math
+
+#: Standard deviation reported while it is not known yet (the noise or the window is not
+#: estimated): large and finite, so that nothing non-finite is ever reported, and a consumer
+#: that divides by it gets a gain of about zero.
+UNKNOWN_STD = 1e9
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What the estimator says after a sample.
+
+    Attributes
+    ----------
+    t : float
+        Time of the sample, s.
+    A, B, mu : float
+        Gain rad/(s^2 V), viscous coefficient 1/s, Coulomb coefficient rad/s^2. Once ready,
+        the identified values; before, the current window's running values (or A0, B0, 0).
+    c : float
+        Constant offset of the friction, rad/s^2 (0 unless ``friction_offset``, and until
+        both directions of motion have been seen).
+    velocity, acceleration : float
+        Estimated states at t, rad/s and rad/s^2 (from the left: the acceleration under the
+        voltage held over the interval that ends at t).
+    ready : bool
+        True when A and B are known to be right (see :class:`EstimatorSettings`).
+    A_std, B_std : float
+        Predicted standard deviations of A and B, same units (``UNKNOWN_STD`` = 1e9 while
+        unknown).
+    velocity_std : float
+        Predicted standard deviation of ``velocity`` from the position noise, rad/s
+        (``UNKNOWN_STD`` while the noise or the window is not known yet; 0 at a standstill
+        decision, where the velocity is the model's 0, not a filter's output, and during a
+        start from rest the model's error from the identification's deviation).
+    noise_std : float
+        Estimated standard deviation of the position noise, rad.
+    identification_time : float
+        Length of the window the reported A, B come from, s.
+    status : str
+        A short human-readable state.
+    accepted : bool
+        False when the sample was rejected (the previous values are repeated).
+    position : float
+        Estimated position at t, rad: the measurement itself (or the prediction that bridged
+        a missing one) while the motor moves; from a standstill decision until the window
+        filters take over again, the rest position (the mean of the last measured samples
+        since the stop, at most ``state_window``, each less the model's displacement since)
+        plus the model's displacement from rest.
+    position_std : float
+        Predicted standard deviation of ``position`` from the position noise, rad:
+        ``noise_std``, or ``noise_std / sqrt(n)`` for the mean of n samples from rest
+        (``UNKNOWN_STD`` while the noise is not known yet).
+
+    """
+
+    t: float
+    A: float
+    B: float
+    mu: float
+    velocity: float
+    acceleration: float
+    ready: bool
+    A_std: float
+    B_std: float
+    noise_std: float
+    identification_time: float
+    status: str
+    accepted: bool = True
+    velocity_std: float = UNKNOWN_STD
+    c: float = 0.0
+    position: float = math.nan
+    position_std: float = UNKNOWN_STD
+
+
+@dataclass(frozen=True)
+class DirectionEstimates:
+    """Direction-dependent friction: one B and one Coulomb level per direction of motion.
+
+    From the same windows as the estimate, with A shared: theta'' + B_pos theta' + mu_pos = A V
+    while theta' > 0 and theta'' + B_neg theta' - mu_neg = A V while theta' < 0 (an offset c is
+    not separable from asymmetric Coulomb levels; it is inside mu_pos and mu_neg).
+
+    Attributes
+    ----------
+    A : float
+        Gain, rad/(s^2 V).
+    B_pos, B_neg : float
+        Viscous coefficient moving forward and backward, 1/s.
+    mu_pos, mu_neg : float
+        Constant friction moving forward and backward, rad/s^2 (both > 0 for a dissipative
+        friction).
+    """
+
+    A: float
+    B_pos: float
+    B_neg: float
+    mu_pos: float
+    mu_neg: float
+
+
+@dataclass(frozen=True)
+class Published:
+    """The latched identification that is reported once ready."""
+
+    A: float
+    B: float
+    mu: float
+    c: float
+    var: float
+    A_std: float
+    B_std: float
+    duration: float
+    stalled: bool = False

@@ -1,0 +1,428 @@
+"""Identification across windows: direction of motion, readiness, changes of the motor.
+
+The windows' bookkeeping of :class:`~algebraic_estimator.AlgebraicEstimator`: the delayed
+classification of each sample's direction of motion, one identification window per
+direction, the windows' information pooled, the friction of each direction, readiness (the
+predicted deviations, consistency, a stalled identification), a confirmed change of the
+motor, and the optional output-error stage (``docs/derivation.md``, sections 5-7).
+"""
+
+import math
+from typing import Optional, Tuple
+
+import numpy as np
+
+from .base import EstimatorBase
+from .estimates import DirectionEstimates, Published
+from .identifier import gamma_from_moments, gamma_moments, IdentifierSolution, solve_normal
+from .kernels import FloatArray
+from .noise import MISFIT_FLOOR
+
+#: Readiness: the rows' misfit may be at most this many times the noise variance (per degree
+#: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted.
+CHI2_READY = 9.0
+MODEL_VIOLATION = 100.0
+
+
+class WindowIdentification(EstimatorBase):
+    """The identification of A, B, mu (and c) from the windows of one direction of motion."""
+
+    def _close_window(self, archive: bool = False) -> None:
+        """End the current identification window; keep its information if ``archive``."""
+        if archive and self._window_info is not None and self._window_ok:
+            info = self._window_info
+            k = direction_index(self._window_sign)
+            self._archive_normal = self._archive_normal + info.normal
+            self._archive_moment = self._archive_moment + info.moment
+            self._archive_duration += info.duration
+            self._archive_chi2 += info.chi2
+            self._archive_dof += info.dof
+            self._archive_sign_normal[k] += info.normal
+            self._archive_sign_moment[k] += info.moment
+            moments, weight = gamma_moments(info.gamma_terms, self._current_viscous())
+            self._archive_gamma[k] += moments
+            self._archive_gamma_weight[k] += weight
+        if self._window_sign != 0:
+            self.counters['windows'] += 1
+        self._window_sign = 0
+        self._window_info = None
+        self._window_ok = False
+        self._window_solution = None
+        self._change_count = 0
+
+    def _identify_delayed(self) -> None:
+        s = self._settings
+        d = s.sign_window
+        # The sample D back from the newest, once D samples after it are known; right after
+        # an origin the first samples are decided with the samples there are.
+        count = len(self._recent)
+        if self._since_origin <= d:
+            return
+        center = count - 1 - d
+        slope, gain = self._centered_slope(center)
+        noise = self.noise_std()
+        threshold = max(s.speed_threshold, 5.0 * noise * gain) if math.isfinite(noise) \
+            else math.inf
+        direction = 0
+        if slope > threshold:
+            direction = 1
+        elif slope < -threshold:
+            direction = -1
+        if direction != 0 and s.misfit_policy == 'scale':
+            # The friction changes sign at a reversal, so the deceleration before it differs
+            # from the acceleration after it: the centered slope keeps the old sign for a few
+            # samples past the reversal (about mu D h / 2 of speed), and those samples would
+            # put a reversal inside the window. Under 'reject' the window's misfit shows it
+            # and the window is dropped; under 'scale' nothing would, so each half of the
+            # stencil must agree: the later half has turned as soon as the reversal is at or
+            # before the center, the earlier half only once it is behind. (Not under 'reject':
+            # with noise, the halves' slopes disagree often at low speed in closed loop, and
+            # the noisy paper scenario then switches later.)
+            later, _ = self._slope(center, min(count - 1, center + d))
+            earlier, _ = self._slope(max(0, center - d), center)
+            if later * direction <= 0.0 or earlier * direction <= 0.0:
+                direction = 0
+        if direction != self._center_direction:
+            self._segment_age = None
+        self._center_direction = direction
+        if (direction != 0 and self._segment_age is None
+                and self._moving_before(center, direction)):
+            self._segment_age = d
+        theta, volt, _, measured = self._recent[center]
+        if not measured:
+            # A predicted (bridged) sample: identify from measurements only.
+            if self._window_sign != 0:
+                self._close_window(archive=True)
+            return
+        if self._window_sign != 0:
+            too_long = self._identifier.duration >= s.max_window - 0.5 * self._h
+            if direction != self._window_sign or too_long:
+                self._close_window(archive=True)
+            else:
+                self._identifier.add(theta, volt)
+                self._solve()
+                return
+        if direction != 0 and self._moving_before(center, direction):
+            # Open a window with this sample as its origin.
+            self._identifier.restart(theta)
+            self._window_sign = direction
+
+    def _moving_before(self, center: int, direction: int) -> bool:
+        """Whether the samples up to ``center`` move in ``direction``: a window's origin.
+
+        The centered slope turns as soon as the later half of its stencil moves, so right
+        after a rest it would put the origin a few samples before the start, and the window
+        would hold stuck intervals. A start from rest with static friction is then exactly
+        the response of another motor: under a voltage step V at the start, A' = (A V -
+        mu) / V with no friction fits every sample (on exact data the estimator was ready
+        with A 83 % low). The earlier half's slope must have the direction as well: on exact
+        data that puts the origin at the first sample of the motion.
+        """
+        d = self._settings.sign_window
+        earlier, _ = self._slope(max(0, center - d), center)
+        return earlier * direction > 0.0
+
+    def _solve(self) -> None:
+        """Update the current window, combine it with the closed ones, and judge."""
+        s = self._settings
+        b_guess = self._solution.B if self._solution is not None else self._model[1]
+        info = self._identifier.information(b_guess)
+        if info is None:
+            return
+        noise = self.noise_std()
+        if not math.isfinite(noise):
+            return
+        misfit_noise = max(noise, MISFIT_FLOOR)
+        misfit = info.chi2 / (info.dof * misfit_noise ** 2) if info.dof > 0 else 0.0
+        scale = s.misfit_policy == 'scale'
+        if (not scale and misfit > MODEL_VIOLATION
+                and info.duration >= s.min_identification_time):
+            # The window holds something the model does not (a reversal the slope missed, a
+            # change of the motor): everything it would say from now on is biased, and so
+            # is its information. Drop it.
+            self.counters['model_violations'] += 1
+            self._close_window(archive=False)
+            return
+        self._window_info = info
+        self._window_ok = scale or misfit <= CHI2_READY
+        self._window_solution = info.solve()
+        combined = solve_normal(self._archive_normal + info.normal,
+                                self._archive_moment + info.moment, info.chi2, info.dof,
+                                self._archive_duration + info.duration, info.gamma_terms)
+        if combined is None or not (math.isfinite(combined.A) and math.isfinite(combined.B)):
+            return
+        self._solution = combined
+        self._history.append((combined.A, combined.B))
+        if scale:
+            # The pooled misfit per degree of freedom estimates the error variance of the
+            # rows (model error and noise together), in units of the noise variance.
+            dof = self._archive_dof + info.dof
+            pooled = (self._archive_chi2 + info.chi2) / (dof * misfit_noise ** 2) \
+                if dof > 0 else 1.0
+            self._std_scale = math.sqrt(max(pooled, 1.0))
+            own_noise = noise * math.sqrt(max(misfit, 1.0))
+            self._judge(combined, 0.0, noise * self._std_scale, own_noise)
+        else:
+            self._judge(combined, misfit, noise, noise)
+
+    def _pooled_gamma(self) -> Tuple[FloatArray, FloatArray]:
+        """Friction terms and weights per direction, closed windows and the current one."""
+        moments = self._archive_gamma.copy()
+        weights = self._archive_gamma_weight.copy()
+        if self._window_info is not None and self._window_sign != 0 and self._window_ok:
+            k = direction_index(self._window_sign)
+            extra, weight = gamma_moments(self._window_info.gamma_terms, self._current_viscous())
+            moments[k] += extra
+            weights[k] += weight
+        return moments, weights
+
+    def _friction(self, sol: IdentifierSolution) -> Tuple[float, float]:
+        """(mu, c): inverse-variance means of each window's friction (eq. 41 averaged).
+
+        Each window of one direction s gives Gamma = mu s + c. Without an offset, mu is the
+        weighted mean of s Gamma over all windows; with one, mu and c are half the difference
+        and half the sum of the two directions' means, once both are seen (c = 0 before).
+        """
+        moments, weights = self._pooled_gamma()
+        means = [gamma_from_moments(moments[k], weights[k], sol.A, sol.B)
+                 if weights[k] > 0.0 else math.nan for k in (0, 1)]
+        forward, backward = means
+        both = weights[0] > 0.0 and weights[1] > 0.0
+        if both and self._settings.friction_offset:
+            mu, offset = 0.5 * (forward - backward), 0.5 * (forward + backward)
+        elif both:
+            mu = (weights[0] * forward - weights[1] * backward) / (weights[0] + weights[1])
+            offset = 0.0
+        elif weights[0] > 0.0:
+            mu, offset = forward, 0.0
+        elif weights[1] > 0.0:
+            mu, offset = -backward, 0.0
+        else:
+            return 0.0, 0.0
+        if not (math.isfinite(mu) and math.isfinite(offset)):
+            return 0.0, 0.0
+        return max(mu, 0.0), offset
+
+    def direction_estimates(self) -> Optional[DirectionEstimates]:
+        """Return A with one B and one Coulomb level per direction, from the windows so far.
+
+        None until both directions have been identified from (see :class:`DirectionEstimates`).
+        A real drive's friction is often asymmetric; the symmetric model's B and mu are then
+        compromises between the two directions, and this says by how much they differ.
+        """
+        normal = self._archive_sign_normal.copy()
+        moment = self._archive_sign_moment.copy()
+        info = self._window_info
+        if info is not None and self._window_sign != 0 and self._window_ok:
+            k = direction_index(self._window_sign)
+            normal[k] += info.normal
+            moment[k] += info.moment
+        moments, weights = self._pooled_gamma()
+        if not (weights[0] > 0.0 and weights[1] > 0.0):
+            return None
+        # Unknowns (A, B_pos, B_neg): each direction's rows see A and its own B.
+        joint = np.zeros((3, 3))
+        rhs = np.zeros(3)
+        for k in (0, 1):
+            index = [0, 1 + k]
+            joint[np.ix_(index, index)] += normal[k]
+            rhs[index] += moment[k]
+        try:
+            a_val, b_pos, b_neg = (float(x) for x in np.linalg.solve(joint, rhs))
+        except np.linalg.LinAlgError:
+            return None
+        mu_pos = gamma_from_moments(moments[0], weights[0], a_val, b_pos)
+        mu_neg = -gamma_from_moments(moments[1], weights[1], a_val, b_neg)
+        values = (a_val, b_pos, b_neg, mu_pos, mu_neg)
+        if not all(math.isfinite(v) for v in values):
+            return None
+        return DirectionEstimates(*values)
+
+    def _relative_std(self, sol: IdentifierSolution,
+                      noise: float) -> Tuple[float, float, float, float]:
+        s = self._settings
+        a_std = noise * math.sqrt(max(sol.cov_unit[0, 0], 0.0))
+        b_std = noise * math.sqrt(max(sol.cov_unit[1, 1], 0.0))
+        rel_a = a_std / abs(sol.A) if sol.A != 0.0 else math.inf
+        rel_b = b_std / max(abs(sol.B), s.viscous_scale)
+        return a_std, b_std, rel_a, rel_b
+
+    def _judge(self, sol: IdentifierSolution, misfit: float, noise: float,
+               own_noise: float) -> None:
+        """Readiness, latching of the best estimate, and detection of a changed motor.
+
+        ``noise`` scales the combined solution's deviations, ``own_noise`` the current
+        window's (they differ under misfit_policy 'scale', where each is its own misfit).
+        """
+        s = self._settings
+        a_std, b_std, rel_a, rel_b = self._relative_std(sol, noise)
+        confident = (sol.A != 0.0 and sol.duration >= s.min_identification_time
+                     and rel_a <= s.ready_rel_std and rel_b <= s.ready_rel_std
+                     and misfit <= CHI2_READY and self._consistent(sol))
+        pub = self._published
+        own = self._window_solution
+        # Under misfit_policy 'scale' a window that disagrees with the others is model error
+        # as much as a change (a real drive's friction differs between the directions by far
+        # more than the noise): no change detection, every window is pooled.
+        detect = s.misfit_policy == 'reject'
+        if detect and pub is not None and own is not None and own.A != 0.0:
+            # A change of the motor shows in the current window alone, once it is confident
+            # by itself; the combined estimate would average it away.
+            own_a, own_b, own_ra, own_rb = self._relative_std(own, own_noise)
+            if own_ra <= s.ready_rel_std and own_rb <= s.ready_rel_std and misfit <= CHI2_READY:
+                if self._differs(pub, own.A, own.B, own_a, own_b):
+                    self._change_count += 1
+                    if self._change_count >= self._change_n:
+                        self._parameter_change()
+                    return
+                self._change_count = 0
+        if not confident:
+            return
+        candidate = self._candidate(sol, (a_std, b_std, rel_a, rel_b))
+        if pub is None:
+            self._publish(candidate)
+        elif not detect:
+            # misfit_policy 'scale': the deviation follows the pooled model error rather than
+            # the amount of data; the longer pooled identification is the better one.
+            if candidate.duration > pub.duration:
+                self._refine(candidate)
+        elif candidate.var < pub.var and not self._differs(pub, sol.A, sol.B, a_std, b_std):
+            self._refine(candidate)
+
+    def _parameter_change(self) -> None:
+        """Handle a change of the motor: forget all but the current window, and re-identify."""
+        self.counters['parameter_changes'] += 1
+        self._published = None
+        self._identified = False
+        self._change_count = 0
+        self._stage = None  # its record is the old motor's
+        info, ok, sign = self._window_info, self._window_ok, self._window_sign
+        self._clear_archive()
+        self._window_info, self._window_ok, self._window_sign = info, ok, sign
+
+    def _check_stall(self, t: float, sol: IdentifierSolution, noise: float) -> None:
+        """Publish an identification that no longer improves, if within ``stall_rel_std``.
+
+        The worst of the relative deviations of A and B must not have fallen by 5 % for
+        ``stall_time``, and be within ``stall_rel_std``; the rest is as for readiness: A
+        non-zero (of either sign), the last estimates consistent, the window long enough.
+        """
+        s = self._settings
+        if s.stall_time <= 0.0 or not math.isfinite(noise):
+            return
+        deviations = self._relative_std(sol, noise * self._std_scale)
+        worst = max(deviations[2], deviations[3])
+        if not math.isfinite(worst):
+            return
+        if worst <= 0.95 * self._stall_best:
+            self._stall_best, self._stall_since = worst, t
+            return
+        if not (t - self._stall_since >= s.stall_time and worst <= s.stall_rel_std
+                and sol.A != 0.0 and sol.duration >= s.min_identification_time
+                and self._consistent(sol)):
+            return
+        self._publish(self._candidate(sol, deviations, stalled=True))
+
+    def _candidate(self, sol: IdentifierSolution,
+                   deviations: Tuple[float, float, float, float],
+                   stalled: bool = False) -> Published:
+        """Return the identification ``sol`` as it would be reported.
+
+        ``deviations`` are those of :meth:`_relative_std`: A's and B's, and relative.
+        """
+        a_std, b_std, rel_a, rel_b = deviations
+        mu, offset = self._friction(sol)
+        return Published(A=sol.A, B=sol.B, mu=mu, c=offset, var=rel_a ** 2 + rel_b ** 2,
+                         A_std=a_std, B_std=b_std, duration=sol.duration, stalled=stalled)
+
+    def _output_error(self, noise: float) -> None:
+        """Start, advance and judge the output-error stage (``output_error`` setting).
+
+        The stage's predicted deviations are scaled by the root of its mean squared
+        normalized innovation where that exceeds 1: the residuals' own estimate of the noise
+        when it is larger than the noise monitor's (or the model holds less well than the
+        noise says). Noise-free, the noise is floored at ``MISFIT_FLOOR``, the rounding the
+        exact model still leaves.
+        """
+        s = self._settings
+        stage = self._stage
+        assert stage is not None
+        stage_noise = max(noise, MISFIT_FLOOR)
+        if not stage.started:
+            sol = self._solution
+            if sol is None or sol.A * s.A0 <= 0.0:
+                return
+            _, _, rel_a, rel_b = self._relative_std(sol, noise * self._std_scale)
+            prior = s.output_error_prior_rel_std
+            # A within a third of its prior, B within its prior: the output is nearly linear
+            # in A and mu, and B is the slowest to come from the windows (30 % until 0.3 s on
+            # the noisy loop at a = 20). A start the model cannot have is no start: B < 0 (a
+            # motor that gains energy) or more friction than the largest drive so far.
+            mu, _ = self._friction(sol)
+            drive = abs(sol.A) * stage.largest_voltage
+            if rel_a > prior / 3.0 or rel_b > prior or sol.B < 0.0 or mu > drive:
+                return
+            scales = (abs(sol.A), max(abs(sol.B), s.viscous_scale), max(mu, drive))
+            if not stage.start((sol.A, sol.B, mu), (prior * scales[0], prior * scales[1],
+                                                    prior * scales[2]), stage_noise):
+                return
+        state = stage.advance(stage_noise)
+        if state is None or state.A * s.A0 <= 0.0 or not state.mu >= 0.0:
+            return
+        inflation = math.sqrt(max(state.innovation_chi2, 1.0))
+        a_std, b_std = inflation * state.A_std, inflation * state.B_std
+        rel_a = a_std / abs(state.A)
+        rel_b = b_std / max(abs(state.B), s.viscous_scale)
+        ready = s.output_error_ready_rel_std
+        if not (rel_a <= ready and rel_b <= ready and math.isfinite(state.B)):
+            return
+        candidate = Published(A=state.A, B=state.B, mu=state.mu, c=0.0,
+                              var=rel_a ** 2 + rel_b ** 2, A_std=a_std, B_std=b_std,
+                              duration=state.t)
+        pub = self._published
+        if pub is None:
+            self._publish(candidate)
+        elif candidate.var < pub.var:
+            self._refine(candidate)
+
+    def _consistent(self, sol: IdentifierSolution) -> bool:
+        s = self._settings
+        if len(self._history) < self._consistency_n:
+            return False
+        values = np.array(self._history)
+        spread = values.max(axis=0) - values.min(axis=0)
+        return bool(spread[0] <= s.consistency_tol * abs(sol.A)
+                    and spread[1] <= s.consistency_tol * max(abs(sol.B), s.viscous_scale))
+
+    def _differs(self, pub: Published, a_val: float, b_val: float, a_std: float,
+                 b_std: float) -> bool:
+        s = self._settings
+        for old_v, new_v, old_sd, new_sd, scale in (
+                (pub.A, a_val, pub.A_std, a_std, abs(pub.A)),
+                (pub.B, b_val, pub.B_std, b_std, max(abs(pub.B), s.viscous_scale))):
+            diff = abs(new_v - old_v)
+            if diff > s.change_tolerance * scale and diff > 5.0 * math.hypot(old_sd, new_sd):
+                return True
+        return False
+
+    def _publish(self, candidate: Published) -> None:
+        self._identified = True
+        self.counters['identifications'] += 1
+        self._refine(candidate)
+
+    def _refine(self, candidate: Published) -> None:
+        """Report a better identification of the same motor: the estimate and every model.
+
+        The model of the state estimates near rest (a start, a creep, a stop, the standstill
+        margin) is this one too: it had stayed at the first identification while the
+        reported one was refined, and on the paper's noisy loop its A was then 0.4 % off
+        (seed 1, against 0.13 % reported), enough to misjudge the drive beyond the friction.
+        """
+        self._published = candidate
+        self._model = (candidate.A, candidate.B)
+        self._observer.set_model(candidate.A, candidate.B)
+
+
+def direction_index(sign: int) -> int:
+    """Index of a direction of motion in the per-direction archives: 0 forward, 1 backward."""
+    return 0 if sign > 0 else 1

@@ -1,0 +1,115 @@
+"""The position noise the estimator assumes, and slopes of equally spaced samples.
+
+Pure numpy: a robust running estimate of white position noise, the lattice of an encoder's
+counts (whose quantization the median of differences cannot see at rest), and the
+least-squares slope that the standstill and trend tests use.
+"""
+
+from collections import deque
+import math
+from typing import Deque, Sequence, Tuple
+
+import numpy as np
+
+#: The misfit test never assumes less position error than this, rad: on exact data the rows
+#: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
+MISFIT_FLOOR = 1e-8
+#: Robust scale of the fourth difference of white noise: sqrt(1 + 16 + 36 + 16 + 1).
+_DIFF4_GAIN = math.sqrt(70.0)
+#: Median of |N(0, 1)|.
+_MAD_SCALE = 0.6744897501960817
+
+
+class NoiseMonitor:
+    """Robust running estimate of the white position noise from fourth differences."""
+
+    def __init__(self, capacity: int = 256, every: int = 8, minimum: int = 4) -> None:
+        self._values: Deque[float] = deque(maxlen=capacity)
+        self._every = every
+        self._minimum = minimum
+        self._since = 0
+        self.std = float('nan')
+        self._quantum = math.inf
+        self._lattice = True
+
+    def reset(self) -> None:
+        self._values.clear()
+        self._since = 0
+        self.std = float('nan')
+        self._quantum = math.inf
+        self._lattice = True
+
+    def step(self, change: float) -> None:
+        """Follow whether the measured positions lie on a lattice (an encoder's counts).
+
+        ``change`` is the difference between two successive measured positions. On a lattice
+        of step q every change is a whole number of q: q is the greatest common step of the
+        changes seen. Noise or continuous exact data have none (it would be a thousandth of
+        a change, or less), and that decides it for good.
+        """
+        size = abs(change)
+        if size == 0.0 or not self._lattice:
+            return
+        if not math.isfinite(self._quantum):
+            self._quantum = size
+            return
+        common = common_step(self._quantum, size)
+        if common == 0.0:
+            self._lattice = False
+        else:
+            self._quantum = common
+
+    @property
+    def quantization(self) -> float:
+        """Quantization noise q / sqrt(12) on a lattice of step q (else 0), rad.
+
+        The fourth differences do not see it where the motor rests or crawls behind an
+        encoder: the counts stand still, most differences are exactly 0, and their median
+        is 0. A positions' error of up to q/2 is there all the same, and the deviations
+        predicted from a noise of 0 made a window of creeping counts, 2.8 % off in A,
+        look exact enough to replace a right identification (2000 counts per revolution).
+        """
+        if self._lattice and math.isfinite(self._quantum):
+            return self._quantum / math.sqrt(12.0)
+        return 0.0
+
+    def push(self, diff4: float) -> None:
+        self._values.append(abs(diff4))
+        self._since += 1
+        # Every sample while there are few values, then every ``every`` samples.
+        due = self._since >= self._every or len(self._values) < 4 * self._every
+        if len(self._values) >= self._minimum and due:
+            self._since = 0
+            self.std = float(np.median(np.fromiter(self._values, float))) / (
+                _MAD_SCALE * _DIFF4_GAIN)
+
+
+def common_step(first: float, second: float) -> float:
+    """Greatest common step of two positive steps, to rounding (Euclid's algorithm).
+
+    Two changes of an encoder's position are whole numbers of counts, to the rounding of the
+    positions (1e-12 of a count of 6e-5 rad at a few rad; 1e-8 allows positions up to a few
+    thousand). 0 where the common step would be below 1e-3 of the smaller one: no lattice.
+    Exact, continuous data at a nearly constant speed pass while successive changes agree to
+    1e-8, where nothing is identified anyway (a constant voltage leaves A unknown).
+    """
+    small = min(first, second)
+    tolerance = 1e-8 * small
+    a, b = max(first, second), small
+    while b >= 1e-3 * small:
+        r = math.fmod(a, b)
+        if r <= tolerance or b - r <= tolerance:
+            return b
+        a, b = b, r
+    return 0.0
+
+
+def least_squares_slope(values: Sequence[float], h: float) -> Tuple[float, float]:
+    """Least-squares slope of equally spaced ``values`` (per s) and its noise gain (1/s)."""
+    theta = np.asarray(values, dtype=float)
+    dev = np.arange(theta.size, dtype=float)
+    dev -= dev.mean()
+    denom = float(dev @ dev)
+    if denom <= 0.0:
+        return 0.0, math.inf
+    return float(dev @ (theta - theta.mean())) / (denom * h), 1.0 / (h * math.sqrt(denom))
