@@ -17,7 +17,8 @@ PYTHON="${PYTHON:-python3}"
 
 _log() { printf '[setup] %s\n' "$*" >&2; }
 
-_sha() { sha256sum "$@" | sha256sum | cut -c1-16; }
+# The stamp is of the requirements' content alone: the same venv serves every checkout of them.
+_sha() { cat "$@" | sha256sum | cut -c1-16; }
 
 if [[ "${ROS_DISTRO:-}" == "jazzy" ]] && "$PYTHON" -c 'import rclpy' 2>/dev/null; then
     VENV="$ROOT/.venv-ros"
