@@ -1,7 +1,7 @@
 """A long real-time run of the closed loop: memory of every process and latency over time.
 
 Run with ``./scripts/soak`` (``--minutes M``, ``--rate HZ``, ``--out DIR``). It starts the
-bring-up in real time (the three node processes and the recorder), samples the resident memory
+bring-up in real time (motor_sim, adaptive_loop and the recorder), samples the resident memory
 of each process once a second from ``/proc``, and after the run reads the simulator's
 ``/diagnostics`` from the bag: sample-to-command latency (median, p99, max of each 1 s window)
 and the late and missed deadlines. It prints a Markdown table and writes ``soak.md`` and

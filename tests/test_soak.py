@@ -20,7 +20,7 @@ def test_short_soak_reports_memory_of_every_process_and_latency(
         runpy.run_path(str(ROOT / 'scripts' / 'soak.py'), run_name='__main__')
     assert exit_info.value.code == 0
     figures = json.loads((tmp_path / 'soak.json').read_text())
-    assert {'bringup + recorder', 'motor_sim', 'estimator', 'controller'} <= set(
-        figures['memory'])
+    # Real time runs the recommended deployment: motor_sim and adaptive_loop.
+    assert {'bringup + recorder', 'motor_sim', 'adaptive_loop'} <= set(figures['memory'])
     assert figures['latency'], 'no latency report of the simulator in the bag'
     assert '| motor_sim |' in (tmp_path / 'soak.md').read_text()
