@@ -50,9 +50,8 @@ class EstimatorSettings:
         stop is known before the samples around it are integrated.
     ready_rel_std : float
         Readiness: the predicted standard deviations of A and B, relative to their values,
-        must both be below this (dimensionless). 0.0035 puts 2 % at 5.7 standard deviations
-        (0.0025 switched the noisy closed loop later and on fewer seeds; README, "What has
-        been measured").
+        must both be below this (dimensionless). 0.0035 puts 2 % at 5.7 standard
+        deviations.
     consistency_window : int
         Readiness: the estimates of the last this many samples must agree, samples.
     consistency_tol : float
@@ -86,21 +85,13 @@ class EstimatorSettings:
         ``ready_rel_std`` of max(|B|, a), which keeps the error it makes in the model's
         velocity over one closed-loop time constant 1/a, and in the PD's damping
         coefficient 2a, within that fraction. Below B = a, B's relative error at ready may be
-        larger (3.5 % at three deviations for B = 3): with 0.1 a noisy closed loop on a motor
-        with B of a few 1/s waited for B to 0.35 % of itself, and where the pre-switch loop
-        stopped short of its target (no compensation yet) it never got there (18 of 75
-        noisy runs on 25 random motors at 1e-3 rad; 7 with 10, and B more than 1 % off at
-        the switch in 7 of the 68 switches, all with B < 10, largest 5.4 % for B = 0.85,
-        against 1 of 57). For identification alone, set it low (``config/emps.yaml``: 0.1).
+        larger (3.5 % at three deviations for B = 3). For identification alone, set it low.
     stall_time : float
         Readiness when the data stop bringing information: if the predicted relative
         deviations of A and B have not fallen by 5 % for this long, s (0: never), the
         identification is ready once both are within ``stall_rel_std``. Before the switch the
-        controller does not compensate the Coulomb friction, and on a motor with a lot of it
-        (mu/A of 2.7-4 V) under 1e-3 rad of noise the initial loop stops 0.05-0.1 rad short of
-        the reference once the move ends, with B known to 0.4-0.5 %, not to
-        ``ready_rel_std``: it never switched (5 of 60 random motors with noise,
-        ``scripts/motor_sweep.py``; with this, 1, whose deviations are 8 % and 43 % there).
+        controller does not compensate the Coulomb friction, and a motor with a lot of it
+        stops short of the reference once the move ends: nothing more is learnt there.
     stall_rel_std : float
         The relative deviations of A and B within which a stalled identification is ready
         (dimensionless). 0.01: 3 % at three deviations, ample for the pole placement, and the

@@ -414,9 +414,8 @@ class WindowIdentification(EstimatorBase):
         """Report a better identification of the same motor: the estimate and every model.
 
         The model of the state estimates near rest (a start, a creep, a stop, the standstill
-        margin) is this one too: it had stayed at the first identification while the
-        reported one was refined, and on the paper's noisy loop its A was then 0.4 % off
-        (seed 1, against 0.13 % reported), enough to misjudge the drive beyond the friction.
+        margin) is this one too: near rest the drive beyond the friction is a small
+        difference of two large terms, and the best identification judges it best.
         """
         self._published = candidate
         self._model = (candidate.A, candidate.B)

@@ -16,24 +16,18 @@ from .hybrid import acceleration_at, hybrid_step, VelocityEnvelope
 from .noise import least_squares_slope, MISFIT_FLOOR
 from .states import model_free_states, StateObserver
 
-#: Standstill is possible while |A V| <= mu (1 + STANDSTILL_MARGIN): the compensation at rest
-#: holds |A V| a few 1e-5 of mu above mu noise-free, where the motor creeps too slowly for the
-#: positions to show it; with 1e-3 rad noise the controller's dead zone of three noise
-#: deviations lets the PD command at rest reach about 0.03 V, 2-5 % of mu over A, and the
-#: motor creeps in stick-slip there (a few mrad/s). At 1 % those samples were not standstill,
-#: and the window filters misread the stick-slip by up to 0.3 rad/s (noisy closed loop,
-#: 12 seeds: velocity RMS after the switch 0.065 rad/s median; 0.026 at 3 %, 0.038 at 5 %;
-#: noise-free and quantized unchanged; over the move's end, ready to 1.2 s, the bench's
-#: figure went from 0.037 to 0.046). Wider is worse: at 10 % a motor still moving at
-#: 0.2 rad/s near the end of a move passed for stuck within the 0.4 rad/s the noisy slope
-#: cannot resolve.
+#: Standstill is possible while |A V - c| <= mu (1 + STANDSTILL_MARGIN), dimensionless. At
+#: rest under compensation the controller's command is the compensation mu / A plus a PD
+#: command inside its dead zone of three noise deviations; with 1e-3 rad of noise that PD
+#: command reaches a few hundredths of mu / A, where the motor sticks and slips by less than
+#: the noisy slope resolves. The margin covers that command; a wider one would take a motor
+#: still coasting at the end of a move for stuck.
 STANDSTILL_MARGIN = 0.03
 #: How many of its deviations the drive beyond the friction, |A V - c| - mu, must clear for
-#: the model to trust it near rest (a creep, a stop). The identification's deviations are a
-#: random-error estimate; with three the weaker motor's noisy loop (A = 12, B = 3, mu = 4,
-#: six seeds) ended 0.25 mrad off the target in the median (0.58 worst) against 0.10 (0.21)
-#: with ten, the paper's about the same either way (velocity after the switch 0.026 against
-#: 0.027 rad/s median, ten seeds). A measured choice, not derived.
+#: the model to carry a creep from rest (dimensionless). The identification's deviations
+#: describe a random error; a creep is a small difference of two large terms, and a model
+#: that carries a creep it does not know holds the loop short of its target with its own
+#: damping. A setting of the method's confidence, not derived from the model.
 CREEP_DEVIATIONS = 10.0
 #: The velocity of an estimate of the window filters is taken to lie within this many of its
 #: deviations when the model carries it on (a Gaussian error beyond three: 0.27 %).
@@ -139,14 +133,10 @@ class NearRestStates(EstimatorBase):
                     return started
                 # The motor moves otherwise than the model from rest says, and the window
                 # filters' window still holds the rest, where the friction was not
-                # mu sign(theta'): they were off by up to 5 rad/s there (mu = 287, the
-                # motor creeping across a count of the encoder at rest). Until their window
-                # is wholly in the motion, the model-free slope of the recent samples, where
-                # its noise is below mu h, the velocity one sample of that friction makes
-                # (behind an encoder, or with a lot of friction). With 1e-3 rad of noise on
-                # the paper's motor it is not (0.095 against 0.035 rad/s), and there the
-                # slope's noise cost more than the filters' error (the noisy loop's
-                # velocity after the switch 0.028 rad/s median against 0.027, ten seeds).
+                # mu sign(theta'). Until their window is wholly in the motion, the model-free
+                # slope of the recent samples, where its noise is below mu h (the velocity
+                # one sample of misread friction makes): behind an encoder, or with a lot of
+                # friction. Where the slope is noisier than that, the filters.
                 assert self._launch is not None
                 remaining = self._state_n - self._launch[1]
                 self._launch = None
@@ -299,13 +289,11 @@ class NearRestStates(EstimatorBase):
 
         From rest the motor moves by the drive beyond the friction, n = |A V - c| - mu, if it
         is positive. The creep is known where n is more than ``CREEP_DEVIATIONS`` of its
-        deviation (:meth:`_drive_deviation`). Mostly not on the paper's noisy loop at rest,
-        where n is a few hundredths of mu: where it is not known the velocity stays 0 until
-        the slope, a start from rest or the filters show the motion. (With the model carrying
-        every creep there, and a model that had stayed at the first identification, the
-        model's creep was two to five times the motor's and its damping held the loop
-        0.3-0.8 mrad short, against 0.05-0.26 with 0.) Where the motor is stuck (n < 0) the
-        rest goes on as it is. On exact data, and behind a fine encoder, the creep is known.
+        deviation (:meth:`_drive_deviation`). Under a compensated command at rest with noise
+        n is a few hundredths of mu and mostly not known: the velocity then stays 0 until the
+        slope, a start from rest or the filters show the motion. Where the motor is stuck
+        (n < 0) the rest goes on as it is. On exact data, and behind a fine encoder, the
+        creep is known.
         """
         mu, offset = friction
         drive = abs(self._model[0] * voltage - offset)
