@@ -29,11 +29,13 @@ What is measured, all in one run, on the paper's motor at 1 kHz (``paper_noise_f
    ``/m<i>``, three processes per motor: the lock-step rate of each loop and the real-time
    latency (median of the motors' medians, worst p99 and max, missed deadlines over all).
 
-The full run repeats 1 to 3 with rclpy's experimental ``EventsExecutor`` in place of the
-``SingleThreadedExecutor`` (the same node classes and parameters, in workers of this script):
-a what-if that shows how much of the cost is the executor's. The nodes' executables are not
-changed by it. Workers: ``--worker hop ROLE ...`` (the ping loop) and ``--worker graph NS
-MODE DURATION EXECUTOR SCENARIO [NODE]`` (the three nodes, or one, on one executor).
+The full run repeats 1 to 3 with rclpy's experimental ``EventsExecutor`` (the executables'
+default, ``--executor events``) in place of the ``SingleThreadedExecutor`` (``--executor
+single``): the same executables, or, in one process, workers of this script. ``--deployment
+SECONDS`` runs only the real-time table of the recommended deployment (motor_sim +
+adaptive_loop) and the three processes, each after its ping baseline. Workers: ``--worker
+hop ROLE ...`` (the ping loop) and ``--worker graph NS MODE DURATION EXECUTOR SCENARIO
+[NODE]`` (the three nodes, or one, on one executor).
 
 CPU per sample is the user + system time of the graph's processes (``/proc``) between the
 same two reports, per sample and motor: on a 2-core machine 1 ms of CPU per sample is all
@@ -791,7 +793,7 @@ def _key(kind: str, processes: int, rate_hz: Optional[float] = None) -> str:
 
 
 EXECUTOR_NAMES = {'single': 'SingleThreadedExecutor',
-                  'events': 'EventsExecutor (what-if, not what the nodes use)'}
+                  'events': "EventsExecutor (the executables' default)"}
 
 
 def lockstep_table(ceilings: Dict[str, Dict[str, Any]], graphs: Dict[str, Dict[str, Any]],
@@ -892,10 +894,9 @@ def scale_table(lockstep: Dict[str, Dict[str, Any]], realtime: Dict[str, Dict[st
 NOTES = [
     'Rates are samples (loops) per wall second after the warm-up; "x real time" is the rate '
     "over 1 kHz. The ratio divides the real loop rate by the ping loop's with the same executor "
-    'and process layout, measured in the same run. The SingleThreadedExecutor rows are the '
-    "graph as it is deployed (the nodes' executables); the EventsExecutor rows run the same "
-    "node classes with the same parameters on rclpy's experimental EventsExecutor instead, "
-    'to show what the executor costs.',
+    "and process layout, measured in the same run. Both executors run the nodes' "
+    'executables (--executor single / events; events is their default); in one process, '
+    'workers of this script with the same node classes and parameters.',
 ]
 REALTIME_NOTES = [
     "Latency: from the simulator's monotonic clock just before it publishes sample k to its "
