@@ -19,6 +19,7 @@ from typing import Callable, Optional, Protocol
 
 from dc_motor_common.parameters import parameter
 
+from .breakaway import BreakawayCompensation
 from .reference import BezierReference
 from .safety import Fault, SafetyMonitor, SafetySettings
 
@@ -35,6 +36,11 @@ __all__ = [
 #: A predicted velocity deviation this large or larger means "unknown", rad/s (the estimator
 #: reports 1e9 then): the velocity gain is 0, and kp is not lowered with it.
 UNKNOWN_VELOCITY_STD = 1e6
+#: Position noise deviations (of one sample) within which a stuck motor is at the target and
+#: not pushed (adaptive_pd.breakaway). Above half a count of a quantizing encoder, whose
+#: deviation is a count over sqrt(12) (1.73 deviations), so that a motor whose count reads
+#: the target rests; below the three deviations of target 1's rest check.
+BREAKAWAY_DEVIATIONS = 2.0
 #: Values of ``position_source``.
 POSITION_SOURCES = ('estimate', 'measured')
 #: Values of ``sign_policy``.
@@ -403,6 +409,13 @@ class AdaptivePDParameters:
         "wired the other way round), seen in its first motion or in a ready estimate: 'stop', "
         "a latched fault and 0 V; 'adapt', the gains are negated and the loop goes on",
         constraints="'stop' or 'adapt'")
+    breakaway_ramp_time: float = parameter(
+        0.1, 'Once switched, while the motor is stuck away from the target the compensation '
+        'grows by mu/A in this time until the motor breaks away (static friction above '
+        'Coulomb); 0 disables', 's', lower=0.0)
+    breakaway_max_ratio: float = parameter(
+        2.0, 'Largest static over Coulomb friction the breakaway compensation overcomes: it '
+        'adds at most (breakaway_max_ratio - 1) mu/A', 'dimensionless', lower=1.0)
 
     def __post_init__(self) -> None:
         """Validate every parameter (see the class docstring)."""
@@ -430,6 +443,8 @@ class AdaptivePDParameters:
                 or self.chatter_samples < 0):
             raise ValueError(f'chatter_samples = {self.chatter_samples!r} must be an integer '
                              '>= 0')
+        _check_finite('breakaway_ramp_time', self.breakaway_ramp_time, 's', 0.0, strict=False)
+        _check_finite('breakaway_max_ratio', self.breakaway_max_ratio, '-', 1.0, strict=False)
         if self.position_source not in POSITION_SOURCES:
             raise ValueError(f'position_source = {self.position_source!r} must be one of '
                              f'{", ".join(repr(x) for x in POSITION_SOURCES)}')
@@ -504,6 +519,9 @@ class ControllerState:
         the command was seen under ``sign_policy`` 'adapt'.
     fault : str
         Reason of the latched safety fault ('' when none); the command is then 0 V.
+    breakaway_voltage : float
+        Breakaway boost inside ``compensation_voltage``, V (0 unless the motor is stuck
+        away from the target, see :mod:`adaptive_pd.breakaway`).
     """
 
     t: float
@@ -531,6 +549,7 @@ class ControllerState:
     measured_position: float = math.nan
     plant_sign: float = 1.0
     fault: str = ''
+    breakaway_voltage: float = 0.0
 
 
 class AdaptivePD:
@@ -649,17 +668,25 @@ chatter_samples, sign_policy
         chatter_samples: int = 3,
         sign_policy: str = 'stop',
         safety: Optional[SafetySettings] = None,
+        breakaway_ramp_time: float = 0.1,
+        breakaway_max_ratio: float = 2.0,
     ) -> None:
         self._parameters = AdaptivePDParameters(
             a=a, A0=A0, B0=B0, voltage_limit=voltage_limit, compensation=compensation,
             velocity_band=velocity_band, command_band=command_band,
             velocity_noise_budget=velocity_noise_budget, kp_budget_power=kp_budget_power,
             position_source=position_source, refine_tolerance=refine_tolerance,
-            chatter_samples=chatter_samples, sign_policy=sign_policy)
+            chatter_samples=chatter_samples, sign_policy=sign_policy,
+            breakaway_ramp_time=breakaway_ramp_time,
+            breakaway_max_ratio=breakaway_max_ratio)
         self._reference: ReferenceLike = (
             reference if reference is not None else BezierReference())
         self._monitor = SafetyMonitor(safety, self._parameters.voltage_limit)
         self._kp0, self._kv0 = self._parameters.initial_gains
+        self._breakaway = (
+            BreakawayCompensation(self._parameters.breakaway_ramp_time,
+                                  self._parameters.breakaway_max_ratio)
+            if self._parameters.breakaway_ramp_time > 0.0 else None)
         self.reset()
 
     @classmethod
@@ -738,6 +765,8 @@ chatter_samples, sign_policy
         self._offset_voltage = 0.0
         self._model_c = 0.0
         self._switch_count = 0
+        if self._breakaway is not None:
+            self._breakaway.reset()
         self._reason = (
             f'initial gains from A0, B0: A0 = {self._parameters.A0:g}, '
             f'B0 = {self._parameters.B0:g}, kp0 = {self._kp0:g} V/rad, '
@@ -825,11 +854,20 @@ chatter_samples, sign_policy
                     kp = self._kp0 * (kv / self._kv0) ** self._parameters.kp_budget_power
         pd_voltage = kp * error + kv * (reference_velocity - velocity)
         compensation_on = self._switched and self._parameters.compensation
-        compensation_voltage = 0.0
+        compensation_voltage = breakaway_voltage = 0.0
         if compensation_on:
             velocity_band, command_band = self._bands(estimate, kv, position_noise)
             compensation_voltage = self._compensation_scale * compensation_sign(
                 velocity, pd_voltage, velocity_band, command_band) + self._offset_voltage
+            if self._breakaway is not None:
+                noise_std = float(getattr(estimate, 'noise_std', math.nan))
+                breakaway_voltage = self._breakaway.update(
+                    t, measured_position, noise_std, kp * error,
+                    self._position_band(kp, noise_std),
+                    self._compensation_scale, self._model_A, self._parameters.a)
+                if self._breakaway.holding:  # at rest at the target: no friction to cancel
+                    breakaway_voltage = self._offset_voltage - compensation_voltage
+                compensation_voltage += breakaway_voltage
         # The law is the paper's for the mirrored voltage u = sign(A) V (see sign_policy).
         sign = self._sign
         pd_voltage *= sign
@@ -850,7 +888,7 @@ chatter_samples, sign_policy
             switch_count=self._switch_count, reason=self._reason,
             voltage_unsaturated=unsaturated, voltage=voltage,
             saturated=abs(unsaturated) > limit, held=False, hold_reason='',
-            measured_position=measured_position))
+            measured_position=measured_position, breakaway_voltage=breakaway_voltage))
         # The gains actually used (the noise budget may lower them before the switch).
         self._state = replace(self._state, kp=sign * kp, kv=sign * kv)
         return voltage
@@ -965,6 +1003,17 @@ chatter_samples, sign_policy
             command_band = max(command_band, 3.0 * (self._kp * noise + kv * velocity_std))
         return velocity_band, command_band
 
+    def _position_band(self, kp: float, noise: float) -> float:
+        """Band of kp e inside which a stuck motor is not pushed, V.
+
+        ``BREAKAWAY_DEVIATIONS`` deviations of the position noise ``noise`` (rad, one
+        sample's), at least ``command_band``. The velocity's part of the command band is
+        left out: a stuck motor's velocity is 0 whatever the estimate says.
+        """
+        band = BREAKAWAY_DEVIATIONS * kp * noise if math.isfinite(noise) and noise >= 0.0 \
+            else math.inf
+        return max(self._parameters.command_band, band)
+
     def _process_estimate(self, estimate: Optional[EstimateLike]) -> float:
         """Run the switching logic; return the velocity the law uses, rad/s."""
         if estimate is None:
@@ -1057,6 +1106,8 @@ chatter_samples, sign_policy
         self._compensation_scale = 0.0
         self._offset_voltage = 0.0
         self._model_c = 0.0
+        if self._breakaway is not None:
+            self._breakaway.reset()
         return True
 
     def _with_mode(self, state: ControllerState) -> ControllerState:

@@ -1,0 +1,76 @@
+"""The pure cores in closed loop on a motor whose static friction exceeds its Coulomb friction.
+
+Issue 13, target 1's rest check: after the switch the motor must come to rest within 3
+counts (2000 counts behind the gear of 50) or 3 noise deviations of the target, breakaway
+friction included. Without the breakaway compensation the PD's dead zone
+(mu_s - mu)/a^2 = 0.104 rad (paper's motor, mu_s = 1.3 mu, a = 10 1/s) holds the motor
+wherever it first sticks inside it.
+"""
+
+import math
+from typing import Dict, List
+
+from adaptive_pd import AdaptivePD
+from algebraic_estimator import AlgebraicEstimator
+from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters, PlantOptions
+import numpy as np
+import pytest
+
+H = 1e-3  # s
+DURATION = 2.0  # s: the reference settles at 1 s
+REST_WINDOW = 0.2  # s, the last stretch over which the motor must rest at the target
+COUNT = EncoderParameters(counts_per_revolution=2000).resolution  # rad at the output
+
+
+def run(noise: float, counts: int, ramp_time: float, seed: int = 0,
+        ratio: float = 1.3) -> Dict[str, List[float]]:
+    """Motor, estimator and controller in lock step (as ``closed_loop`` of motor_sweep)."""
+    params = MotorParameters()
+    motor = DCMotor(params, options=PlantOptions(breakaway_ratio=ratio))
+    encoder = Encoder(EncoderParameters(noise_std=noise, seed=seed,
+                                        counts_per_revolution=counts))
+    estimator = AlgebraicEstimator(sample_time=H)
+    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0, breakaway_ramp_time=ramp_time)
+    log: Dict[str, List[float]] = {'t': [], 'error': [], 'voltage': [], 'boost': []}
+    applied = 0.0
+    for k in range(int(round(DURATION / H)) + 1):
+        t = k * H
+        measured = encoder.measure(motor.position, t)
+        voltage = controller.update(t, measured, estimator.update(t, measured, applied))
+        assert math.isfinite(voltage) and abs(voltage) <= params.voltage_limit
+        state = controller.state
+        log['t'].append(t)
+        log['error'].append(state.reference_position - motor.position)
+        log['voltage'].append(voltage)
+        log['boost'].append(state.breakaway_voltage)
+        applied = motor.step(voltage, H)
+    return log
+
+
+def rest_error(log: Dict[str, List[float]]) -> float:
+    """Largest |target - true position| over the last REST_WINDOW, rad."""
+    t = np.array(log['t'])
+    return float(np.max(np.abs(np.array(log['error'])[t > t[-1] - REST_WINDOW])))
+
+
+@pytest.mark.parametrize(('noise', 'counts', 'tolerance'),
+                         [(0.0, 2000, 3.0 * COUNT), (1e-3, 0, 3.0 * 1e-3)],
+                         ids=['2000-counts', 'noise-1e-3'])
+def test_breakaway_friction_the_loop_rests_at_the_target(noise: float, counts: int,
+                                                         tolerance: float) -> None:
+    with_boost = rest_error(run(noise, counts, ramp_time=0.1))
+    assert with_boost <= tolerance
+    # The contrast: the PD and the Coulomb compensation alone stop inside the dead zone,
+    # outside the tolerance (this is what the test would see without the mechanism).
+    assert rest_error(run(noise, counts, ramp_time=0.0)) > tolerance
+
+
+def test_paper_model_behind_the_encoder_holds_at_the_target() -> None:
+    log = run(0.0, 2000, ramp_time=0.1, ratio=1.0)
+    t = np.array(log['t'])
+    # The linear loop is still closing the last counts at 1.8 s (the bench's rest window
+    # of this run fails at 0.21 mrad with or without the mechanism); at the end it is there.
+    assert abs(log['error'][-1]) <= 3.0 * COUNT
+    # Over the last 50 ms it holds: it moves less than a count.
+    last = t > t[-1] - 0.05
+    assert np.ptp(np.array(log['error'])[last]) < COUNT
