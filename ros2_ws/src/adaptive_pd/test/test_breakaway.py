@@ -124,6 +124,6 @@ def test_the_law_refuses_bad_breakaway_parameters(name: str, value: float) -> No
         AdaptivePDParameters(**{name: value})
 
 
-def test_ramp_time_zero_turns_the_breakaway_compensation_off() -> None:
-    assert AdaptivePD(breakaway_ramp_time=0.0).parameters.breakaway_ramp_time == 0.0
-    assert AdaptivePD().parameters.breakaway_ramp_time == 0.1
+def test_the_breakaway_compensation_is_off_by_default() -> None:
+    assert AdaptivePD().parameters.breakaway_ramp_time == 0.0
+    assert AdaptivePD(breakaway_ramp_time=0.1).parameters.breakaway_ramp_time == 0.1
