@@ -113,8 +113,11 @@ def test_a_stronger_motor_stops_the_rail_to_rail_chatter_and_switches_early() ->
     t_switch, estimate = run['at_switch']
     assert t_switch < 0.15  # 0.062 s; 0.485 s without the cut
     assert relative(estimate.A, fast.A) < 1e-3 and relative(estimate.B, fast.B) < 1e-3
+    # Without the cut the rails' chatter leaves the windows to events the slope misses
+    # (five violations in a row within one motion): late, or, once the estimator takes them
+    # for model error, not within the second at all.
     paper = closed_loop(1.0, params=fast, a=25.0, chatter_samples=0)['at_switch']
-    assert paper is not None and paper[0] > 0.3
+    assert paper is None or paper[0] > 0.3
     log = run['log']
     assert np.all(np.abs(log['voltage'][log['t'] > t_switch + 0.05]) < 10.0)
 

@@ -23,7 +23,7 @@ TYPED_CORES = [
         ('algebraic_estimator',
          ('estimator', 'base', 'estimator_settings', 'estimates', 'noise', 'identification',
           'near_rest', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
-          'output_error', 'settings', '__init__')),
+          'output_error', 'pooling', 'settings', '__init__')),
         ('adaptive_pd', ('control', 'breakaway', 'reference', 'safety', 'settings', '__init__')),
         ('dc_motor_sim', ('motor', 'settings', '__init__')),
         ('dc_motor_common', ('parameters',)),

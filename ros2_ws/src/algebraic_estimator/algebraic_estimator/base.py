@@ -22,6 +22,11 @@ from .numerical import NumericalDifferentiator
 from .output_error import OutputErrorStage
 from .states import StateObserver
 
+#: Windows kept for pooling under model error (misfit_policy 'scale', or 'auto' once the model
+#: is found not to fit): a memory bound; beyond it the oldest windows are forgotten (256
+#: windows are minutes of a real drive's strokes).
+POOLED_WINDOWS = 256
+
 
 class EstimatorBase:
     """Samples, models and bookkeeping of :class:`~algebraic_estimator.AlgebraicEstimator`.
@@ -55,8 +60,14 @@ class EstimatorBase:
         self._window_solution: Optional[IdentifierSolution] = None
         # rad/s: disagreement of the window filters with the positions near standstill.
         self._model_doubt = 0.0
-        # Factor of the position noise in the predicted deviations (misfit_policy 'scale').
-        self._std_scale = 1.0
+        # The current window's own error covariance under model error (see _solve).
+        self._window_covariance: Optional[FloatArray] = None
+        # Closed windows' (A, B) and own error covariances for pool_windows, their
+        # between-window covariance T and the sums of (V_i + T)^-1 and (V_i + T)^-1 x_i.
+        self._pooled: Deque[Tuple[FloatArray, FloatArray]]
+        self._between: FloatArray
+        self._pool_information: FloatArray
+        self._pool_moment: FloatArray
         # The information of the closed windows (set by _clear_archive()).
         self._archive_normal: FloatArray
         self._archive_moment: FloatArray
@@ -94,6 +105,12 @@ class EstimatorBase:
         self._window_info = None
         self._window_ok = False
         self._solution: Optional[IdentifierSolution] = None
+        # Model error (misfit_policy 'auto'): windows restarted as model violations within the
+        # current motion since the last window that fitted, whether the model was found not
+        # to fit, and why.
+        self._violations_in_row = 0
+        self._mismatched = s.misfit_policy == 'scale'
+        self._mismatch = ''
         self._clear_archive()
         self._restart_windows()
         # The output-error stage follows the record from this sample, the motor at rest.
@@ -150,7 +167,10 @@ class EstimatorBase:
         self._archive_sign_moment = np.zeros((2, 2))
         self._archive_gamma = np.zeros((2, 7))
         self._archive_gamma_weight = np.zeros(2)
-        self._std_scale = 1.0
+        self._pooled = deque(maxlen=POOLED_WINDOWS)
+        self._between = np.zeros((2, 2))
+        self._pool_information = np.zeros((2, 2))
+        self._pool_moment = np.zeros(2)
         self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)
         self._solution = None
         # The stall of the identification (see _check_stall): the best of max(relative

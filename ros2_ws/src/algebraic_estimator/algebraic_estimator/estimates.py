@@ -58,6 +58,11 @@ class Estimate:
         ``noise_std``, or ``noise_std / sqrt(n)`` for the mean of n samples from rest
         (``UNKNOWN_STD`` while the noise is not known yet).
 
+    model_mismatch : str
+        Why the model does not explain the data to the position noise ('' while it does):
+        the identification then pools its windows with the empirical covariance of their
+        estimates (``misfit_policy``), and ``status`` says 'model mismatch'.
+
     """
 
     t: float
@@ -77,6 +82,7 @@ class Estimate:
     c: float = 0.0
     position: float = math.nan
     position_std: float = UNKNOWN_STD
+    model_mismatch: str = ''
 
 
 @dataclass(frozen=True)

@@ -190,10 +190,9 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
             a_val, b_val = sol.A, sol.B
             mu, offset = self._friction(sol)
             finite_noise = math.isfinite(noise)
-            scaled = noise * self._std_scale
-            a_std = scaled * math.sqrt(max(sol.cov_unit[0, 0], 0.0)) if finite_noise \
+            a_std = noise * math.sqrt(max(sol.cov_unit[0, 0], 0.0)) if finite_noise \
                 else math.nan
-            b_std = scaled * math.sqrt(max(sol.cov_unit[1, 1], 0.0)) if finite_noise \
+            b_std = noise * math.sqrt(max(sol.cov_unit[1, 1], 0.0)) if finite_noise \
                 else math.nan
             duration = sol.duration
             status = 'identifying'
@@ -203,6 +202,9 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
             a_std = b_std = math.nan
             duration = 0.0
             status = 'identifying' if self._window_sign else 'waiting for motion'
+        if self._mismatch:
+            status = (f'{status} (model mismatch: {self._mismatch})' if pub is not None
+                      else f'model mismatch: {self._mismatch}')
         velocity, acceleration, gain = self._states(
             voltage, (mu, offset) if pub is not None else None, noise)
         position, position_gain = self._position()
@@ -223,4 +225,4 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
                         B_std=b_std, noise_std=noise if math.isfinite(noise) else 0.0,
                         identification_time=duration, status=status,
                         velocity_std=velocity_std, c=offset, position=position,
-                        position_std=position_std)
+                        position_std=position_std, model_mismatch=self._mismatch)

@@ -10,7 +10,7 @@ from dc_motor_common.parameters import parameter
 
 STATE_METHODS = ('algebraic', 'numerical')
 INITIAL_STATE_MODELS = ('model-free', 'A0B0')
-MISFIT_POLICIES = ('reject', 'scale')
+MISFIT_POLICIES = ('auto', 'reject', 'scale')
 
 
 @dataclass(frozen=True)
@@ -103,14 +103,17 @@ class EstimatorSettings:
         both directions have been seen (c is 0 until then).
     misfit_policy : str
         What a window whose rows disagree by more than the position noise explains means.
-        'reject' (a simulated or well-modelled motor): something the model does not hold, a
-        reversal the slope missed or a changed motor; such a window is not used (beyond 9
-        times the noise variance) or restarted (beyond 100 times). 'scale' (a real motor, whose
-        unmodelled dynamics exceed the encoder noise by orders of magnitude): every window is
-        used, and the predicted deviations are scaled by the square root of the pooled misfit,
-        the ordinary least-squares estimate of the error variance; a changed motor is not
-        detected (restart identification instead), and once ready the reported estimate is the
-        pooled one of all windows so far whenever that is confident.
+        'reject': an event the model does not hold, a reversal the slope missed or a changed
+        motor; such a window is not used (beyond 9 times the noise variance) or restarted
+        (beyond 100 times). 'scale': model error (a real motor, whose unmodelled dynamics
+        exceed the encoder noise by orders of magnitude); every window is used, each with its
+        own misfit as its error variance, and the windows are pooled with the empirical
+        covariance of their estimates (``docs/derivation.md``, section 9); a changed motor is
+        not detected (restart identification instead). 'auto' (the default): 'reject' until
+        two windows in a row within one motion (no reversal or stop between them) are
+        restarted as model violations with no window that fits between them (one event
+        explains one violation: the restarted window begins after it), then 'scale' until the
+        identification restarts, with the status saying 'model mismatch'.
     output_error : bool
         Follow the algebraic start with the output-error stage (``output_error.py``):
         Gauss-Newton passes that fit (theta(0), A, B, mu) to the whole record from the first
@@ -119,7 +122,8 @@ class EstimatorSettings:
         (and after a reset), and is dropped after a gap or a detected change of the motor.
         Its own deviations decide readiness (``output_error_ready_rel_std``), and its
         estimate is reported whenever its predicted variance is below the reported one's.
-        Needs ``misfit_policy`` 'reject' and no ``friction_offset``.
+        Needs ``misfit_policy`` 'reject' or 'auto' (it is dropped when 'auto' finds a model
+        mismatch) and no ``friction_offset``.
     output_error_ready_rel_std : float
         Readiness from the output-error stage: its predicted deviations of A and B, relative
         as for ``ready_rel_std``, must both be within this (dimensionless). 0.005 puts 1 % at
@@ -216,13 +220,15 @@ class EstimatorSettings:
         'and c separate once both directions of motion are seen)',
         constraints='true or false')
     misfit_policy: str = parameter(
-        'reject', "Windows whose rows disagree beyond the noise: 'reject' (a well-modelled "
-        "motor: not used) or 'scale' (a real motor: used, deviations scaled by the misfit, "
-        'no change detection)', constraints="one of 'reject', 'scale'")
+        'auto', "Windows whose rows disagree beyond the noise: 'reject' (an event: not used), "
+        "'scale' (model error: used, pooled with the empirical covariance of their "
+        "estimates, no change detection) or 'auto' ('reject' until two in a row within one "
+        "motion violate the model, then 'scale', status 'model mismatch')",
+        constraints="one of 'auto', 'reject', 'scale'")
     output_error: bool = parameter(
         False, 'Follow the algebraic start with the output-error stage, a Gauss-Newton fit of '
         '(theta(0), A, B, mu) to the whole record; the motor at rest at the first sample',
-        constraints="true or false; true needs misfit_policy 'reject' and no "
+        constraints="true or false; true needs misfit_policy 'reject' or 'auto' and no "
         'friction_offset')
     output_error_ready_rel_std: float = parameter(
         0.005, 'Readiness from the output-error stage: its relative deviations of A and B '
@@ -265,9 +271,10 @@ class EstimatorSettings:
             raise ValueError(f'friction_offset must be a bool, got {self.friction_offset!r}')
         if not isinstance(self.output_error, bool):
             raise ValueError(f'output_error must be a bool, got {self.output_error!r}')
-        if self.output_error and (self.friction_offset or self.misfit_policy != 'reject'):
-            raise ValueError(f'output_error needs misfit_policy {"reject"!r} and friction_offset '
-                             f'false, got {self.misfit_policy!r} and {self.friction_offset!r}')
+        if self.output_error and (self.friction_offset or self.misfit_policy == 'scale'):
+            raise ValueError(f'output_error needs misfit_policy {"reject"!r} or {"auto"!r} and '
+                             f'friction_offset false, got {self.misfit_policy!r} and '
+                             f'{self.friction_offset!r}')
         if self.state_method not in STATE_METHODS:
             raise ValueError(
                 f'state_method must be one of {STATE_METHODS}, got {self.state_method!r}')

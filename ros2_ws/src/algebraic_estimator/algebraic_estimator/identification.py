@@ -7,6 +7,7 @@ predicted deviations, consistency, a stalled identification), a confirmed change
 motor, and the optional output-error stage (``docs/derivation.md``, sections 5-7).
 """
 
+from dataclasses import replace
 import math
 from typing import Optional, Tuple
 
@@ -17,6 +18,7 @@ from .estimates import DirectionEstimates, Published
 from .identifier import gamma_from_moments, gamma_moments, IdentifierSolution, solve_normal
 from .kernels import FloatArray
 from .noise import MISFIT_FLOOR
+from .pooling import pool_windows
 
 #: Readiness: the rows' misfit may be at most this many times the noise variance (per degree
 #: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted.
@@ -32,6 +34,10 @@ class WindowIdentification(EstimatorBase):
         if archive and self._window_info is not None and self._window_ok:
             info = self._window_info
             k = direction_index(self._window_sign)
+            self._violations_in_row = 0
+            own = self._window_solution
+            if own is not None and self._window_covariance is not None:
+                self._pool_window(np.array([own.A, own.B]), self._window_covariance)
             self._archive_normal = self._archive_normal + info.normal
             self._archive_moment = self._archive_moment + info.moment
             self._archive_duration += info.duration
@@ -48,6 +54,7 @@ class WindowIdentification(EstimatorBase):
         self._window_info = None
         self._window_ok = False
         self._window_solution = None
+        self._window_covariance = None
         self._change_count = 0
 
     def _identify_delayed(self) -> None:
@@ -68,7 +75,7 @@ class WindowIdentification(EstimatorBase):
             direction = 1
         elif slope < -threshold:
             direction = -1
-        if direction != 0 and s.misfit_policy == 'scale':
+        if direction != 0 and self._mismatched:
             # The friction changes sign at a reversal, so the deceleration before it differs
             # from the acceleration after it: the centered slope keeps the old sign for a few
             # samples past the reversal (about mu D h / 2 of speed), and those samples would
@@ -84,6 +91,9 @@ class WindowIdentification(EstimatorBase):
                 direction = 0
         if direction != self._center_direction:
             self._segment_age = None
+            # A reversal or a stop is an event of its own: violations in a row are counted
+            # within one motion.
+            self._violations_in_row = 0
         self._center_direction = direction
         if (direction != 0 and self._segment_age is None
                 and self._moving_before(center, direction)):
@@ -134,36 +144,88 @@ class WindowIdentification(EstimatorBase):
             return
         misfit_noise = max(noise, MISFIT_FLOOR)
         misfit = info.chi2 / (info.dof * misfit_noise ** 2) if info.dof > 0 else 0.0
-        scale = s.misfit_policy == 'scale'
+        scale = self._mismatched
         if (not scale and misfit > MODEL_VIOLATION
                 and info.duration >= s.min_identification_time):
             # The window holds something the model does not (a reversal the slope missed, a
             # change of the motor): everything it would say from now on is biased, and so
-            # is its information. Drop it.
+            # is its information. Drop it. The restarted window begins after that event: a
+            # second violation within the same motion with no window that fits in between is
+            # the model's own.
             self.counters['model_violations'] += 1
+            self._violations_in_row += 1
+            if s.misfit_policy == 'auto' and self._violations_in_row >= 2:
+                self._mismatched = True
+                self._mismatch = (f'{self._violations_in_row} windows in a row disagree with '
+                                  f'the model by {misfit:.3g} times the noise variance')
+                self._stage = None  # the output-error stage assumes the model
             self._close_window(archive=False)
             return
         self._window_info = info
         self._window_ok = scale or misfit <= CHI2_READY
-        self._window_solution = info.solve()
+        own = self._window_solution = info.solve()
         combined = solve_normal(self._archive_normal + info.normal,
                                 self._archive_moment + info.moment, info.chi2, info.dof,
                                 self._archive_duration + info.duration, info.gamma_terms)
         if combined is None or not (math.isfinite(combined.A) and math.isfinite(combined.B)):
             return
+        if not scale:
+            self._solution = combined
+            self._history.append((combined.A, combined.B))
+            self._judge(combined, misfit, noise, noise)
+            return
+        # Model error: each window's own misfit is its error variance, and the windows are
+        # pooled with the empirical covariance of their estimates (pool_windows).
+        dof = self._archive_dof + info.dof
+        pooled = (self._archive_chi2 + info.chi2) / (dof * misfit_noise ** 2) \
+            if dof > 0 else 1.0
+        if pooled > CHI2_READY:
+            self._mismatch = (f'the rows disagree with the model by {pooled:.3g} times the '
+                              'noise variance')
+        # A window's own error variance is its own misfit, and at least the pooled one: a
+        # short window fits its few rows well and still carries the model error that the
+        # longer ones show (the kernels of a short window weigh the fast dynamics most).
+        own_noise = noise * math.sqrt(max(misfit, pooled, 1.0))
+        information, moment = self._pool_information, self._pool_moment
+        if own is not None and math.isfinite(own.A) and math.isfinite(own.B):
+            self._window_covariance = own.cov_unit * own_noise ** 2
+            weight = np.linalg.inv(self._window_covariance + self._between)
+            information = information + weight
+            moment = moment + weight @ np.array([own.A, own.B])
+        if np.linalg.det(information) > 0.0:
+            covariance = np.asarray(np.linalg.inv(information), dtype=np.float64) / noise ** 2
+            mean = covariance @ moment * noise ** 2
+            combined = replace(combined, A=float(mean[0]), B=float(mean[1]),
+                               cov_unit=covariance)
         self._solution = combined
         self._history.append((combined.A, combined.B))
-        if scale:
-            # The pooled misfit per degree of freedom estimates the error variance of the
-            # rows (model error and noise together), in units of the noise variance.
-            dof = self._archive_dof + info.dof
-            pooled = (self._archive_chi2 + info.chi2) / (dof * misfit_noise ** 2) \
-                if dof > 0 else 1.0
-            self._std_scale = math.sqrt(max(pooled, 1.0))
-            own_noise = noise * math.sqrt(max(misfit, 1.0))
-            self._judge(combined, 0.0, noise * self._std_scale, own_noise)
-        else:
-            self._judge(combined, misfit, noise, noise)
+        self._judge(combined, 0.0, noise, own_noise)
+
+    def _pool_window(self, estimate: FloatArray, covariance: FloatArray) -> None:
+        """Add a closed window to the pool of model error and update its sums."""
+        self._pooled.append((estimate, covariance))
+        _, _, self._between = pool_windows([w[0] for w in self._pooled],
+                                           [w[1] for w in self._pooled])
+        weights = np.linalg.inv(np.array([w[1] for w in self._pooled]) + self._between)
+        self._pool_information = weights.sum(axis=0)
+        self._pool_moment = np.einsum('kij,kj->i', weights,
+                                      np.array([w[0] for w in self._pooled]))
+        sol, pub = self._solution, self._published
+        if sol is None or pub is None:
+            return
+        # Once ready, the estimate pooled over the closed windows is the best one, with the
+        # covariance of their scatter, whether or not that is within ready_rel_std: a
+        # smaller covariance is no test here, since the scatter of the first windows of
+        # one direction understates the model error. The open window is left out: its
+        # estimate still moves with every sample.
+        pooled_covariance = np.asarray(np.linalg.inv(self._pool_information), dtype=np.float64)
+        mean = pooled_covariance @ self._pool_moment
+        if not (all(math.isfinite(v) for v in mean) and mean[0] * pub.A > 0.0):
+            return
+        pooled = replace(sol, A=float(mean[0]), B=float(mean[1]), cov_unit=pooled_covariance)
+        a_std, b_std, rel_a, rel_b = self._relative_std(pooled, 1.0)
+        candidate = self._candidate(pooled, (a_std, b_std, rel_a, rel_b))
+        self._refine(candidate)
 
     def _pooled_gamma(self) -> Tuple[FloatArray, FloatArray]:
         """Friction terms and weights per direction, closed windows and the current one."""
@@ -264,7 +326,7 @@ class WindowIdentification(EstimatorBase):
         # Under misfit_policy 'scale' a window that disagrees with the others is model error
         # as much as a change (a real drive's friction differs between the directions by far
         # more than the noise): no change detection, every window is pooled.
-        detect = s.misfit_policy == 'reject'
+        detect = not self._mismatched
         if detect and pub is not None and own is not None and own.A != 0.0:
             # A change of the motor shows in the current window alone, once it is confident
             # by itself; the combined estimate would average it away.
@@ -276,16 +338,13 @@ class WindowIdentification(EstimatorBase):
                         self._parameter_change()
                     return
                 self._change_count = 0
+        if pub is not None and not detect:
+            return  # model error: refined as each window closes (_pool_window)
         if not confident:
             return
         candidate = self._candidate(sol, (a_std, b_std, rel_a, rel_b))
         if pub is None:
             self._publish(candidate)
-        elif not detect:
-            # misfit_policy 'scale': the deviation follows the pooled model error rather than
-            # the amount of data; the longer pooled identification is the better one.
-            if candidate.duration > pub.duration:
-                self._refine(candidate)
         elif candidate.var < pub.var and not self._differs(pub, sol.A, sol.B, a_std, b_std):
             self._refine(candidate)
 
@@ -310,7 +369,7 @@ class WindowIdentification(EstimatorBase):
         s = self._settings
         if s.stall_time <= 0.0 or not math.isfinite(noise):
             return
-        deviations = self._relative_std(sol, noise * self._std_scale)
+        deviations = self._relative_std(sol, noise)
         worst = max(deviations[2], deviations[3])
         if not math.isfinite(worst):
             return
@@ -352,7 +411,7 @@ class WindowIdentification(EstimatorBase):
             sol = self._solution
             if sol is None or sol.A * s.A0 <= 0.0:
                 return
-            _, _, rel_a, rel_b = self._relative_std(sol, noise * self._std_scale)
+            _, _, rel_a, rel_b = self._relative_std(sol, noise)
             prior = s.output_error_prior_rel_std
             # A within a third of its prior, B within its prior: the output is nearly linear
             # in A and mu, and B is the slowest to come from the windows (30 % until 0.3 s on

@@ -551,6 +551,10 @@ class EstimatorNode(Node):
               and self._last_t - self._not_ready_since > self._node_settings.ready_warn_time):
             level = DiagnosticStatus.WARN
             message += f'; not ready after {self._last_t - self._not_ready_since:.3f} s'
+        elif estimate is not None and estimate.model_mismatch:
+            # The status says 'model mismatch' and why: the estimates' deviations are then the
+            # scatter of the windows, not the sensor noise's.
+            level = DiagnosticStatus.WARN
         level, message = with_new_problems(level, message, new)
         values = {key: str(value) for key, value in self.counters.items()}
 
@@ -566,6 +570,7 @@ class EstimatorNode(Node):
             'c': number('c'),
             'noise_std': number('noise_std'),
             'identification_time': number('identification_time'),
+            'model_mismatch': '' if estimate is None else estimate.model_mismatch,
             'last_rejection': self._estimator.last_rejection,
             'last_sample_time': 'nan' if self._last_t is None else repr(self._last_t),
         })

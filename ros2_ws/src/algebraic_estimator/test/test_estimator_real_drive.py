@@ -108,23 +108,30 @@ def test_direction_estimates_recover_asymmetric_viscous_friction() -> None:
          directions.mu_neg], [PAPER.A, *viscous, PAPER.mu, PAPER.mu], rtol=1e-4)
 
 
-def test_scale_policy_identifies_what_the_reject_policy_refuses() -> None:
+@pytest.mark.parametrize('policy', ['auto', 'scale'])
+def test_model_error_is_identified_where_the_reject_policy_refuses(policy: str) -> None:
     # A 0.5 ms lag between command and voltage: invisible to the model, and far above the
     # zero noise, so that the 'reject' policy restarts window after window.
     data = simulate(back_and_forth, 1500, lag=0.0005)
-    reject = AlgebraicEstimator(sample_time=H)
-    scale = AlgebraicEstimator(sample_time=H, misfit_policy='scale', ready_rel_std=0.01)
+    reject = AlgebraicEstimator(sample_time=H, misfit_policy='reject')
+    estimator = AlgebraicEstimator(sample_time=H, misfit_policy=policy, ready_rel_std=0.01)
     run(reject, data)
-    final = run(scale, data)[-1]
+    estimates = run(estimator, data)
+    final = estimates[-1]
     assert reject.counters['model_violations'] > 10
-    assert scale.counters['model_violations'] == 0
-    assert final.ready
-    # The lag biases the estimates (by 0.2 % and 0.8 % here); the deviation scaled by the
-    # misfit is no longer the zero noise's but that of the model error. It is a random-error
-    # estimate and understates a bias (here by about six): a lower bound, not a guarantee.
+    assert all(not estimate.model_mismatch for estimate in run(
+        AlgebraicEstimator(sample_time=H, misfit_policy='reject'), data))
+    # 'auto' takes the second violation in a row for the model's, and stops rejecting.
+    assert estimator.counters['model_violations'] == (2 if policy == 'auto' else 0)
+    assert final.ready and final.model_mismatch
+    assert 'model mismatch' in final.status and final.model_mismatch in final.status
+    if policy == 'auto':  # the model is presumed to fit until the windows say otherwise
+        assert not any(estimate.model_mismatch for estimate in estimates[:50])
+    # The lag biases the estimates (by under 2 % here); the deviation is that of the windows'
+    # scatter, no longer the zero noise's: far above the 1e-9 of the encoder noise alone.
     for value, truth, std in ((final.A, PAPER.A, final.A_std), (final.B, PAPER.B, final.B_std)):
         assert abs(value / truth - 1.0) < 0.02
-        assert 1e-4 * truth < std < abs(value - truth)
+        assert 1e-4 * truth < std
 
 
 @pytest.mark.parametrize('policy', ['reject', 'scale'])

@@ -528,3 +528,25 @@ def test_a_non_finite_deviation_is_published_as_unknown() -> None:
     assert values[ESTIMATE_CHANNELS.index('A_std')] == UNKNOWN_STD
     assert values[ESTIMATE_CHANNELS.index('B_std')] == UNKNOWN_STD
     assert all(math.isfinite(value) for value in values)
+
+
+def test_a_model_mismatch_is_a_warning_with_its_reason(injected) -> None:
+    # The paper's motor driven one sample late: the recorded voltage is not the one that
+    # moved it, exactly, so two windows in a row disagree with the model beyond the noise.
+    estimator, recorder, send, diagnostics = injected()
+    motor = DCMotor(MOTOR)
+    pending = applied = 0.0
+    samples: List[Sample] = []
+    for k in range(120):
+        samples.append((k * PERIOD_NS, motor.position, applied))
+        command = paper_voltage(k * PERIOD_NS / NS_PER_S)
+        motor.step(pending, PERIOD_NS / NS_PER_S)
+        pending = applied = command
+    for stamp, position, voltage in samples:
+        send(stamp, [position], [voltage])
+    final = core_run(samples)[-1]
+    assert recorder.published()[-1] == final
+    level, message, values = diagnostics()
+    assert level == 1  # WARN
+    assert 'model mismatch' in message and values['model_mismatch'] in message
+    assert 'disagree with the model' in values['model_mismatch']
