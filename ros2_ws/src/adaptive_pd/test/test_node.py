@@ -86,6 +86,7 @@ class Probe(Node):
         self.estimates: Dict[int, JointState] = {}
         self.waiting: Dict[Tuple[int, int], Future] = {}
         self.diagnostics_future: Optional[Future] = None
+        self.diagnostics_commands = ''
         self.state_waiting: Dict[int, Future] = {}
         self.create_subscription(JointState, 'voltage_command', self.command_cb, SAMPLE_QOS)
         self.create_subscription(JointState, 'controller/state', self.state_cb, SAMPLE_QOS)
@@ -111,8 +112,14 @@ class Probe(Node):
             self.waiting[(stamp, nth)] = future
         return future
 
-    def expect_diagnostics(self) -> Future:
+    def expect_diagnostics(self, commands: int) -> Future:
+        """Future of the controller's status once it counts ``commands`` commands.
+
+        A status the 1 Hz timer published before the last command may still be queued; the
+        status asked for is the first that reports the count the controller has now.
+        """
         self.diagnostics_future = Future()
+        self.diagnostics_commands = str(commands)
         return self.diagnostics_future
 
     def expect_state(self, stamp: int) -> Future:
@@ -147,6 +154,8 @@ class Probe(Node):
         for status in msg.status:
             if status.name == self.controller_name and self.diagnostics_future is not None:
                 values = {kv.key: kv.value for kv in status.values}
+                if values.get('commands') != self.diagnostics_commands:
+                    continue
                 self.diagnostics_future.set_result((status.level[0], status.message, values))
                 self.diagnostics_future = None
 
@@ -171,7 +180,7 @@ def assert_commands_valid(probe: Probe, joint_name: str = 'motor', limit: float 
 
 def diagnostics_of(controller: ControllerNode, probe: Probe, spin_until) -> Tuple[int, str,
                                                                                   Dict[str, str]]:
-    future = probe.expect_diagnostics()
+    future = probe.expect_diagnostics(controller.counters['commands'])
     controller.publish_diagnostics()
     spin_until(future, 'the diagnostics of the controller')
     return future.result()
