@@ -24,7 +24,8 @@ TYPED_CORES = [
          ('estimator', 'base', 'estimator_settings', 'estimates', 'noise', 'identification',
           'near_rest', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
           'output_error', 'pooling', 'settings', '__init__')),
-        ('adaptive_pd', ('control', 'breakaway', 'reference', 'safety', 'settings', '__init__')),
+        ('adaptive_pd', ('control', 'control_parameters', 'law', 'noise_bands', 'signals',
+                         'breakaway', 'reference', 'safety', 'settings', '__init__')),
         ('dc_motor_sim', ('motor', 'settings', '__init__')),
         ('dc_motor_common', ('parameters',)),
     )

@@ -4,17 +4,12 @@ The pure control law (no ROS imports): :class:`AdaptivePD`, its parameters and s
 reference :class:`BezierReference`. The rclpy node lives in ``adaptive_pd.node``.
 """
 
-from .control import (
-    AdaptivePD,
-    AdaptivePDParameters,
-    compensation_sign,
-    ControllerState,
-    EstimateLike,
-    pole_placement_gains,
-    ReferenceLike,
-)
+from .control import AdaptivePD
+from .control_parameters import AdaptivePDParameters
+from .law import compensation_sign, pole_placement_gains
 from .reference import BezierReference
 from .safety import Fault, SafetyMonitor, SafetySettings
+from .signals import ControllerState, EstimateLike, ReferenceLike
 
 __all__ = [
     'AdaptivePD',

@@ -58,8 +58,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from .control import ControllerState
 from .settings import ControllerSettings, PARAMETERS
+from .signals import ControllerState
 
 __all__ = [
     'ESTIMATE_CHANNELS', 'EstimateSample', 'STATE_CHANNELS', 'ControllerNode',

@@ -15,7 +15,8 @@ import math
 
 from dc_motor_common.parameters import group, parameter, ParameterSet, ParameterSettings
 
-from .control import AdaptivePD, AdaptivePDParameters
+from .control import AdaptivePD
+from .control_parameters import AdaptivePDParameters
 from .reference import BezierReference
 from .safety import SafetySettings
 

@@ -22,7 +22,7 @@ import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple, TypeVar
 import uuid
 
-from adaptive_pd.control import AdaptivePD, AdaptivePDParameters
+from adaptive_pd import AdaptivePD, AdaptivePDParameters
 from adaptive_pd.node import (
     ControllerNode, estimate_from_message, EstimateSample, STATE_CHANNELS)
 from adaptive_pd.settings import ControllerSettings, PARAMETERS
