@@ -26,8 +26,8 @@ TYPED_CORES = [
           'output_error', 'pooling', 'settings', '__init__')),
         ('adaptive_pd', ('control', 'control_parameters', 'law', 'noise_bands', 'signals',
                          'breakaway', 'reference', 'safety', 'settings', '__init__')),
-        ('dc_motor_sim', ('motor', 'settings', '__init__')),
-        ('dc_motor_common', ('parameters',)),
+        ('dc_motor_sim', ('motor', 'plant_parameters', 'encoder', 'lag', 'settings', '__init__')),
+        ('dc_motor_common', ('parameters', 'hybrid_motion')),
     )
     for module in modules
 ]

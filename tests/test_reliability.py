@@ -34,7 +34,7 @@ import uuid
 from adaptive_pd.node import ControllerNode
 from algebraic_estimator.node import EstimatorNode
 from dc_motor_common.ros_common import DIAGNOSTICS_QOS, EVENTS_QOS, LATCHED_QOS, SAMPLE_QOS
-from dc_motor_sim.motor import MotorParameters
+from dc_motor_sim import MotorParameters
 from dc_motor_sim.node import MotorSimNode
 from dc_motor_testing import joint_state, stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray

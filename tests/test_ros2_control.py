@@ -26,7 +26,7 @@ from adaptive_pd.node import ControllerNode
 from algebraic_estimator import AlgebraicEstimator, EstimatorSettings
 from algebraic_estimator.node import ESTIMATE_CHANNELS, estimate_values, EstimatorNode
 from dc_motor_common.ros_common import NS_PER_S, SAMPLE_QOS, time_msg
-from dc_motor_sim.motor import DCMotor, MotorParameters
+from dc_motor_sim import DCMotor, MotorParameters
 from dc_motor_sim.node import MotorSimNode
 from dc_motor_testing import stamp_ns
 import pytest

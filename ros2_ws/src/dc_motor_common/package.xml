@@ -3,7 +3,7 @@
 <package format="3">
   <name>dc_motor_common</name>
   <version>0.1.0</version>
-  <description>ROS plumbing shared by the DC motor graph: QoS profiles, stamps, diagnostics, parameter files and the nodes' main().</description>
+  <description>ROS plumbing shared by the DC motor graph: QoS profiles, stamps, diagnostics, parameter files, the nodes' main(), and the exact step of the motor model that the simulator and the estimator share.</description>
   <maintainer email="maintainers@dc-motor-adaptive.dev">DC motor adaptive control maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -22,46 +22,7 @@ certain (both ends stuck) or possible (the interval holds 0).
 import math
 from typing import Optional, Tuple
 
-#: Below this |B t| the coefficients come from the series of g(z) = (z - 1 + exp(-z)) / z^2:
-#: its first neglected term is 0.5^16 / 18! < 3e-21, below the float spacing of g (> 0.3).
-_SERIES_LIMIT = 0.5
-_G_SERIES = tuple(1.0 / math.factorial(k + 2) for k in range(15, -1, -1))
-
-
-def propagators(viscous: float, duration: float) -> Tuple[float, float, float]:
-    """Return exp(-B t), phi1 = (1 - exp(-B t)) / B (s) and phi2 = (t - phi1) / B (s^2).
-
-    The coefficients of the solution of v' = a - B v over t = ``duration``: v(t) = v0
-    exp(-B t) + a phi1, x(t) = x0 + v0 phi1 + a phi2. Exact for B = 0 (phi1 = t, phi2 =
-    t^2 / 2) and for either sign of B (an identified B may be slightly negative).
-    """
-    z = viscous * duration
-    decay = math.exp(-z)
-    if abs(z) < _SERIES_LIMIT:
-        g = 0.0
-        for coefficient in _G_SERIES:
-            g = g * -z + coefficient
-        phi2 = duration * duration * g
-        return decay, duration * (1.0 - z * g), phi2
-    phi1 = -math.expm1(-z) / viscous
-    return decay, phi1, (duration - phi1) / viscous
-
-
-def time_to_stop(speed: float, deceleration: float, viscous: float) -> float:
-    """Time for a speed (rad/s, > 0) to fall to 0 under v' = -deceleration - B v, s.
-
-    ``deceleration`` (rad/s^2, > 0) is the constant part opposing the motion:
-    log(1 + B speed / deceleration) / B, speed / deceleration for B = 0; inf if the motion
-    never stops (a negative B whose viscous drive exceeds the deceleration).
-    """
-    ratio = speed / deceleration
-    z = viscous * ratio
-    if z <= -1.0:
-        return math.inf
-    if abs(z) > 1e-3:
-        return math.log1p(z) / viscous
-    # log1p(z) / z -> 1 without loss of accuracy as z -> 0.
-    return ratio * (math.log1p(z) / z) if z != 0.0 else ratio
+from dc_motor_common.hybrid_motion import held_step
 
 
 def hybrid_step(velocity: float, drive: float, friction: float, viscous: float,
@@ -89,36 +50,14 @@ def hybrid_step(velocity: float, drive: float, friction: float, viscous: float,
 
     Notes
     -----
-    A stop inside the interval is located exactly; from there the motor sticks if
-    |drive| <= mu and otherwise breaks away in the direction of the drive for the rest of
-    the interval (a reversal). Moving in the direction of the drive beyond the friction it
-    cannot stop again within the same held interval, so there are at most two phases.
+    The simulator's step (:func:`dc_motor_common.hybrid_motion.held_step`) with the
+    friction mu in both directions, static and moving: a stop inside the interval is
+    located exactly; from there the motor sticks if |drive| <= mu and otherwise breaks away
+    in the direction of the drive for the rest of the interval (a reversal).
     """
-    position = 0.0
-    remaining = duration
-    while True:
-        if velocity == 0.0:
-            if abs(drive) <= friction:
-                return 0.0, position
-            direction = math.copysign(1.0, drive)
-        else:
-            direction = math.copysign(1.0, velocity)
-        accel = drive - friction * direction
-        decelerating = accel * direction < 0.0
-        if decelerating:
-            stop = time_to_stop(abs(velocity), abs(accel), viscous)
-            if stop < remaining:
-                _, phi1, phi2 = propagators(viscous, stop)
-                position += velocity * phi1 + accel * phi2
-                velocity = 0.0
-                remaining -= stop
-                continue
-        decay, phi1, phi2 = propagators(viscous, remaining)
-        position += velocity * phi1 + accel * phi2
-        end = velocity * decay + accel * phi1
-        if decelerating and end * direction <= 0.0:
-            end = 0.0  # the stop falls within rounding of the end of the interval
-        return end + 0.0, position
+    position, end = held_step(0.0, velocity, drive, viscous, duration, friction, friction,
+                              friction, friction)
+    return end, position
 
 
 def acceleration_at(velocity: float, drive: float, friction: float, viscous: float) -> float:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import math
 from typing import Optional, Tuple
 
-from .hybrid import time_to_stop
+from dc_motor_common.hybrid_motion import time_to_stop
 
 #: Below this |B t| the propagators and their B-derivatives are summed from their series (eight
 #: terms: the first neglected one is below 0.05^8 / 10! = 1e-17 of the sum), which needs no

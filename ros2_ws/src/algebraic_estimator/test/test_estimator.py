@@ -365,12 +365,15 @@ def test_a_slow_start_under_noise_has_the_sign_of_the_motion() -> None:
     (0.0, 0.8), (0.5, 0.7), (0.5, 0.2), (-0.3, -0.2), (0.02, 0.0), (-0.02, 0.3)],
     ids=['start', 'accelerate', 'coast', 'coast-backwards', 'stop', 'stop-backwards'])
 def test_one_step_from_rest_matches_the_simulator(velocity: float, voltage: float) -> None:
-    """The estimator's exact interval of the model against the simulator's, sticking too."""
+    """The estimator's exact interval of the model is the simulator's, bit for bit, sticking too.
+
+    Both step with ``dc_motor_common.hybrid_motion.held_step``: the estimator's model of the
+    plant is the plant the simulator runs.
+    """
     motor = DCMotor(PAPER, position=0.0, velocity=velocity)
     motor.step(voltage, H)
     end, step = hybrid_step(velocity, PAPER.A * voltage, PAPER.mu, PAPER.B, H)
-    assert end == pytest.approx(motor.velocity, abs=1e-12)
-    assert step == pytest.approx(motor.position, abs=1e-14)
+    assert (end, step) == (motor.velocity, motor.position)
 
 
 def test_bad_samples_are_rejected_and_counted() -> None:

@@ -25,7 +25,7 @@ from algebraic_estimator.node import (
 from algebraic_estimator.settings import CORE_PARAMETERS, PARAMETERS
 from ament_index_python.packages import get_package_prefix
 from dc_motor_common import joint_io
-from dc_motor_sim.motor import DCMotor, MotorParameters
+from dc_motor_sim import DCMotor, MotorParameters
 from dc_motor_sim.node import MotorSimNode
 from dc_motor_testing import joint_state, stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray

@@ -284,7 +284,7 @@ def resimulate(record: Record, A: float, B: float, mu: float, c: float, horizon_
     and ``measured_velocity``; sample k > s_j is reached by holding voltage[k] - c / A over
     (t_{k-1}, t_k] in ``DCMotor.step`` (exact ZOH with stiction; A (V - c/A) = A V - c).
     """
-    from dc_motor_sim.motor import DCMotor, MotorParameters
+    from dc_motor_sim import DCMotor, MotorParameters
 
     if not (A > 0.0 and B >= 0.0 and mu >= 0.0 and all(
             math.isfinite(value) for value in (A, B, mu, c))):

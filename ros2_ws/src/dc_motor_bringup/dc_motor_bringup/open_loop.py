@@ -21,7 +21,7 @@ from typing import Any, Callable, List, Optional, Sequence, Tuple
 import uuid
 
 from ament_index_python.packages import get_package_prefix
-from dc_motor_sim.motor import DCMotor, MotorParameters
+from dc_motor_sim import DCMotor, MotorParameters
 from dc_motor_sim.node import LATCHED_QOS, SAMPLE_QOS
 import rclpy
 from rclpy.clock import Clock, ClockType

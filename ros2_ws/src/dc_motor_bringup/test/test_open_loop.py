@@ -3,7 +3,7 @@
 import math
 
 from dc_motor_bringup.open_loop import constant_voltage_response, paper_voltage
-from dc_motor_sim.motor import DCMotor, MotorParameters
+from dc_motor_sim import DCMotor, MotorParameters
 import numpy.testing as npt
 import pytest
 

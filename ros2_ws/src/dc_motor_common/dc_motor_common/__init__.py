@@ -11,7 +11,10 @@
 - :mod:`dc_motor_common.parameters`: the ROS parameters declared on the fields of the settings
   dataclasses (unit, range, read-only, description), without rclpy;
 - :mod:`dc_motor_common.ros_parameters`: their descriptors, declaration on a node and
-  validation of a change at run time.
+  validation of a change at run time;
+- :mod:`dc_motor_common.hybrid_motion`: the exact step of the motor's friction model under a
+  held drive (moving, stopping, sticking), the one the simulator steps the plant with and
+  the estimator carries its model with (pure ``math``).
 
 The package root imports nothing, so that a pure tool can use one module without rclpy.
 """

@@ -31,7 +31,8 @@ from dc_motor_common.ros_common import (
     CLOCK_QOS, LATCHED_QOS, LATEST_QOS, NS_PER_S, SAMPLE_QOS, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
 from dc_motor_common.ros_parameters import DeclaredSettings
-from dc_motor_sim.motor import DCMotor, Encoder
+from dc_motor_sim.encoder import Encoder
+from dc_motor_sim.motor import DCMotor
 from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, SimSettings
 from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult

@@ -14,7 +14,7 @@ import math
 from typing import Optional
 
 from dc_motor_common.parameters import group, parameter, ParameterSet, ParameterSettings
-from dc_motor_sim.motor import EncoderParameters, MotorParameters, PlantOptions
+from dc_motor_sim.plant_parameters import EncoderParameters, MotorParameters, PlantOptions
 
 __all__ = ['LOCKSTEP', 'MODES', 'PARAMETERS', 'REALTIME', 'SimSettings']
 

@@ -7,7 +7,7 @@ import math
 import re
 import sys
 
-from dc_motor_sim.motor import Encoder, EncoderParameters
+from dc_motor_sim import Encoder, EncoderParameters
 from hypothesis import given, settings, strategies as st
 import numpy as np
 from numpy.random import Generator, PCG64

@@ -19,7 +19,7 @@ import subprocess
 import sys
 from typing import Callable, Sequence
 
-from dc_motor_sim.motor import DCMotor, MotorParameters
+from dc_motor_sim import DCMotor, MotorParameters
 from hypothesis import given, settings, strategies as st
 import numpy as np
 from numpy.testing import assert_allclose

@@ -15,7 +15,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from dc_motor_common.parameter_files import node_parameters
 from dc_motor_common.ros_common import CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SAMPLE_QOS
-from dc_motor_sim.motor import DCMotor, Encoder, MotorParameters
+from dc_motor_sim import DCMotor, Encoder, MotorParameters
 from dc_motor_sim.node import MotorSimNode
 from dc_motor_sim.settings import PARAMETERS, SimSettings
 from dc_motor_testing import stamp_ns

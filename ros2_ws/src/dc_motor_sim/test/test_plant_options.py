@@ -17,7 +17,7 @@ import math
 import re
 from typing import Sequence
 
-from dc_motor_sim.motor import DCMotor, MotorParameters, PlantOptions
+from dc_motor_sim import DCMotor, MotorParameters, PlantOptions
 from hypothesis import given, settings, strategies as st
 import numpy as np
 from numpy.testing import assert_allclose
