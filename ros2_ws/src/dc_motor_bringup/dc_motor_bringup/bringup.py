@@ -38,6 +38,7 @@ import math
 import os
 from pathlib import Path
 import resource
+import shlex
 import shutil
 import signal
 import subprocess
@@ -99,6 +100,8 @@ THREE_PROCESS, TWO_PROCESS, SINGLE_PROCESS = 'three-process', 'two-process', 'si
 LAYOUTS = (THREE_PROCESS, TWO_PROCESS, SINGLE_PROCESS)
 #: The executable of the estimator and the controller in one process (package adaptive_pd).
 LOOP_EXECUTABLE = 'adaptive_loop'
+# The processes --prefix can name: a node's process, or the estimator and controller's.
+PREFIXABLE = ('motor_sim', 'estimator', 'controller', LOOP_EXECUTABLE)
 #: Real time: the controller's ~/state carries every this many-th sample (100 Hz at 1 kHz).
 REALTIME_STATE_DECIMATION = 10
 # Wall periods [s].
@@ -763,7 +766,8 @@ def make_recorder(plan: GraphPlan, bag: Path, storage: str, context: Context,
 def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool = False,
         timeout_s: float = 300.0, progress: Optional[IO[str]] = sys.stderr,
         stop: Optional[StopRequest] = None,
-        process_options: Optional[ProcessOptions] = None) -> RunResult:
+        process_options: Optional[ProcessOptions] = None,
+        prefixes: Optional[Dict[str, Sequence[str]]] = None) -> RunResult:
     """Run the graph of ``plan`` once and record it into ``out/bag``.
 
     Parameters
@@ -785,6 +789,12 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
     process_options : ProcessOptions, optional
         Executor and scheduling of the node processes (``dc_motor_common.ros_main``); the
         priority only in real time. The default: the executables' defaults.
+    prefixes : dict, optional
+        A command prefix per process, by node name (``motor_sim``, ``estimator``,
+        ``controller``) or ``adaptive_loop``, as a launch file's ``prefix``: e.g.
+        ``['ip', 'netns', 'exec', 'driver']`` runs the simulator in another network namespace,
+        ``['taskset', '-c', '1']`` pins it to a core. The prefix must exec the command (keep
+        its pid), so that stopping the process stops the node.
 
     Returns
     -------
@@ -814,6 +824,7 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
         preexec = _parent_death_signal()
 
         def launch(name: str, command: List[str]) -> None:
+            command = [*(prefixes or {}).get(name, ()), *command]
             with open(logs / f'{name}.log', 'wb') as log:
                 children[name] = subprocess.Popen(
                     command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
@@ -978,8 +989,19 @@ def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
                         help='wall-time bound of the run [s]')
     parser.add_argument('--force', action='store_true',
                         help='replace an existing OUT/bag')
+    parser.add_argument('--prefix', action='append', default=[], metavar='PROCESS=COMMAND',
+                        help="run a process behind a command prefix, as launch's prefix "
+                        '(PROCESS: motor_sim, estimator, controller or adaptive_loop; e.g. '
+                        '"motor_sim=ip netns exec driver"); repeatable')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
     options = parser.parse_args(argv)
+    prefixes: Dict[str, List[str]] = {}
+    for item in options.prefix:
+        name, separator, command = item.partition('=')
+        if not separator or name not in PREFIXABLE or not shlex.split(command):
+            parser.error(f'--prefix {item!r}: expected PROCESS=COMMAND with PROCESS one of '
+                         f'{", ".join(PREFIXABLE)}')
+        prefixes[name] = shlex.split(command)
 
     layout = options.layout or (TWO_PROCESS if options.realtime else THREE_PROCESS)
     if options.single_process:
@@ -1008,7 +1030,7 @@ def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
             f'{layout}, '
             f'{options.storage} bag in {bag}\n')
     result = run(plan, options.out, options.storage, layout == SINGLE_PROCESS, options.timeout,
-                 progress, stop, process_options)
+                 progress, stop, process_options, prefixes)
     if progress is not None or result.exit_code:
         wall = result.wall_time_s
         rate = (f', loop x{result.sim_time_s / result.loop_wall_time_s:.2f} real time'
