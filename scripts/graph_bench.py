@@ -25,9 +25,11 @@ What is measured, all in one run, on the paper's motor at 1 kHz (``paper_noise_f
    sample k + 1 was due (late or never). Also the simulator's own missed ticks (samples it
    stepped more than one period late).
    A 200 Hz run (``./scripts/soak``'s rate) shows the loop where the CPU suffices.
-4. **Scale**: 1, 2, 4 and 8 motors, each with its estimator and controller in namespace
-   ``/m<i>``, three processes per motor: the lock-step rate of each loop and the real-time
-   latency (median of the motors' medians, worst p99 and max, missed deadlines over all).
+4. **Scale**: 1, 2, 4 and 8 motors in the recommended deployment, each with its own driver
+   process (``motor_sim``) and control process (``adaptive_loop``) in namespace ``/m<i>``:
+   the lock-step rate of each loop and, in real time at ``SCALE_RATE_HZ``, the latency
+   (median of the motors' medians, worst p99 and max) and the missed deadlines over all; the
+   largest N whose loops all hold their deadlines (missed <= ``SCALE_MISSED``) is reported.
 
 The full run repeats 1 to 3 with rclpy's experimental ``EventsExecutor`` (the executables'
 default, ``--executor events``) in place of the ``SingleThreadedExecutor`` (``--executor
@@ -71,6 +73,10 @@ SCENARIO = 'paper_noise_free'
 TARGET_RATIO = 0.8
 TARGET_P99_MS = 1.0
 TARGET_MISSED = 0.01
+#: Issue 17's scale target: N motors at 500 Hz hold their deadlines when at most 0.1 % of the
+#: samples of all loops miss them (the deployment's own 1 kHz target).
+SCALE_RATE_HZ = 500.0
+SCALE_MISSED = 0.001
 #: The ping loop re-sends a message that did not come back within this long [s]: the first
 #: message of a fresh graph may be lost before discovery completes.
 _HOP_RESEND = 0.5
@@ -855,39 +861,37 @@ def realtime_row(g: Dict[str, Any]) -> Tuple[str, Dict[str, Any]]:
     return row, {'p99_met': p99_met, 'missed_met': missed_met}
 
 
-def scale_table(lockstep: Dict[str, Dict[str, Any]], realtime: Dict[str, Dict[str, Any]],
-                ceiling_3p: Dict[str, Any]) -> Tuple[List[str], Dict[str, Any]]:
-    """Return the scale table: N motors, lock-step rate and real-time latency."""
+def scale_table(lockstep: Dict[str, Dict[str, Any]], realtime: Dict[str, Dict[str, Any]]
+                ) -> Tuple[List[str], Dict[str, Any]]:
+    """Return the scale table: N motors, lock-step rate, real-time latency and misses."""
     rows = ['| motors | processes | lock-step rate per loop, Hz | all loops, samples/s | '
-            'per-loop ratio to the 3-process ceiling | CPU per sample and motor, ms | '
-            'real time at 1 kHz: latency median / p99 / max, ms | missed deadlines | targets: '
-            '80 % / p99 / missed |', '|---|---|---|---|---|---|---|---|---|']
-    raw: Dict[str, Any] = {}
+            f'CPU per sample and motor, ms | real time at {SCALE_RATE_HZ:g} Hz: latency median '
+            '/ p99 / max, ms | missed deadlines | load avg | holds the deadlines |',
+            '|---|---|---|---|---|---|---|---|---|']
+    raw: Dict[str, Any] = {'holds_up_to': 0}
+    previous = 0
     for motors in sorted({int(key) for key in set(lockstep) | set(realtime)}):
         ls, rt = lockstep.get(str(motors), {}), realtime.get(str(motors), {})
         if ls.get('complete'):
-            ratio = (ls['rate_hz'] / ceiling_3p['rate_hz'] if ceiling_3p.get('status') == 'done'
-                     else math.nan)
             ls_text = (f'{_f(ls["rate_hz"], 4)} | {_f(ls["aggregate_rate_hz"], 4)} | '
-                       f'{_f(ratio)} | {_f(ls["cpu_ms_per_sample"])}')
-            ratio_met = ratio >= TARGET_RATIO if _finite(ratio) else None
+                       f'{_f(ls["cpu_ms_per_sample"])}')
         else:
-            ls_text = f'failed: {ls.get("reason", "")} | | |'
-            ratio_met = None
+            ls_text = f'failed: {ls.get("reason", "")} | |'
+        holds: Optional[bool] = None
         if rt.get('complete'):
             lat = rt['latency']
             rt_text = (f'{_f(lat["median_ms"])} / {_f(lat["p99_ms"])} / {_f(lat["max_ms"])} | '
-                       f'{_pct(rt["missed_fraction"])}')
-            p99_met = lat['p99_ms'] < TARGET_P99_MS if _finite(lat['p99_ms']) else None
-            missed_met = (rt['missed_fraction'] < TARGET_MISSED
-                          if _finite(rt['missed_fraction']) else None)
+                       f'{_pct(rt["missed_fraction"])} | {_f(rt.get("load_average"))}')
+            if _finite(rt['missed_fraction']):
+                holds = rt['missed_fraction'] <= SCALE_MISSED
         else:
-            rt_text = f'failed: {rt.get("reason", "")} |'
-            p99_met = missed_met = None
-        raw[str(motors)] = {'ratio_met': ratio_met, 'p99_met': p99_met,
-                            'missed_met': missed_met}
-        rows.append(f'| {motors} | {3 * motors} | {ls_text} | {rt_text} | {_met(ratio_met)} / '
-                    f'{_met(p99_met)} / {_met(missed_met)} |')
+            rt_text = f'failed: {rt.get("reason", "")} | |'
+        raw[str(motors)] = {'holds': holds}
+        # The largest N below which every N measured held too.
+        if holds and raw['holds_up_to'] == previous:
+            raw['holds_up_to'] = motors
+        previous = motors
+        rows.append(f'| {motors} | {2 * motors} | {ls_text} | {rt_text} | {_met(holds)} |')
     return rows, raw
 
 
@@ -908,9 +912,11 @@ REALTIME_NOTES = [
     'ms. The 200 Hz row is the rate of ./scripts/soak.',
 ]
 SCALE_NOTES = [
-    'Three processes per motor (the executables), motor i in namespace /m<i>. Per loop: the '
-    "median over the motors of rate and latency median, the worst motor's p99 and max, the "
-    'missed deadlines over all motors; CPU per sample and motor.',
+    'Two processes per motor, the recommended deployment (motor_sim and adaptive_loop, the '
+    'EventsExecutor), motor i in namespace /m<i>, paper_noise_free. Per loop: the median over '
+    "the motors of rate and latency median, the worst motor's p99 and max, the missed "
+    f'deadlines over all motors; CPU per sample and motor. N holds the deadlines when at most '
+    f'{100 * SCALE_MISSED:g} % of all samples miss them.',
 ]
 
 
@@ -943,17 +949,17 @@ def graph_benchmarks_raw(config: GraphConfig, logs: Path,
         raw['realtime'][_key('single', 3, rate)] = run_graph(
             1, True, False, config.realtime_seconds, 0, logs,
             scenario=rate_scenario(logs, rate))
+    from dc_motor_bringup.bringup import TWO_PROCESS
+
     for motors in config.scale_motors:
-        if motors == 1:
-            raw['scale_lockstep']['1'] = raw['lockstep'][_key('single', 3)]
-            raw['scale_realtime']['1'] = raw['realtime'][_key('single', 3, 1000.0)]
-            continue
-        step(f'scale: {motors} motors in lock-step')
-        raw['scale_lockstep'][str(motors)] = run_graph(motors, False, False, duration,
-                                                       config.warmup_samples, logs)
-        step(f'scale: {motors} motors in real time')
-        raw['scale_realtime'][str(motors)] = run_graph(motors, True, False,
-                                                       config.realtime_seconds, 0, logs)
+        step(f'scale: {motors} motors in lock-step, two processes each')
+        raw['scale_lockstep'][str(motors)] = run_graph(
+            motors, False, False, duration, config.warmup_samples, logs, 'events',
+            layout=TWO_PROCESS)
+        step(f'scale: {motors} motors in real time at {SCALE_RATE_HZ:g} Hz, two processes each')
+        raw['scale_realtime'][str(motors)] = run_graph(
+            motors, True, False, config.realtime_seconds, 0, logs, 'events',
+            layout=TWO_PROCESS, rate_hz=SCALE_RATE_HZ)
     raw['seconds'] = time.perf_counter() - begin
     return raw
 
@@ -982,13 +988,14 @@ def sections_from_raw(raw: Dict[str, Any]) -> List[Tuple[str, List[str], Dict[st
         row, met = realtime_row(run)
         rt_rows.append(row)
         rt_targets[key] = met
-    scale_rows, scale_targets = scale_table(raw['scale_lockstep'], raw['scale_realtime'],
-                                            raw['ceiling'].get(_key('single', 3), {}))
+    scale_rows, scale_targets = scale_table(raw['scale_lockstep'], raw['scale_realtime'])
+    scale_rows += ['', f'Holds the deadlines at {SCALE_RATE_HZ:g} Hz up to '
+                   f'{scale_targets["holds_up_to"]} motor(s) on this machine.']
     return [
         ('The graph in lock-step against the raw rclpy ceiling', ls_rows + [''] + NOTES,
          {'lockstep': ls_targets}),
         ('The graph in real time', rt_rows + [''] + REALTIME_NOTES, {'realtime': rt_targets}),
-        ('Scale: 1 to 8 motors, each with its estimator and controller in a namespace',
+        ('Scale: 1 to 8 motors, each with its own driver and control process',
          scale_rows + [''] + SCALE_NOTES, {'scale': scale_targets}),
     ]
 

@@ -26,7 +26,8 @@ def test_graph_bench_quick_writes_every_section(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr.decode(errors='replace')[-3000:]
     report = (tmp_path / 'bench.md').read_text()
     for title in ('The graph in lock-step against the raw rclpy ceiling',
-                  'The graph in real time', 'Scale: 1 to 8 motors'):
+                  'The graph in real time',
+                  'Scale: 1 to 8 motors, each with its own driver and control process'):
         assert title in report
     assert 'Estimator benchmark' not in report
     single = 'SingleThreadedExecutor'
@@ -35,7 +36,7 @@ def test_graph_bench_quick_writes_every_section(tmp_path: Path) -> None:
                 f'| motor_sim + estimator + controller | {single} | 3 |',
                 f'| motor_sim + estimator + controller | {single} | 1 |',
                 f'| {single} | 3 | 1000 |', f'| {single} | 1 | 1000 |',
-                f'| {single} | 3 | 200 |', '| 1 | 3 |', '| 2 | 6 |'):
+                f'| {single} | 3 | 200 |', '| 1 | 2 |', '| 2 | 4 |'):
         assert row in report
     assert 'failed' not in report, report
     raw = json.loads((tmp_path / 'bench.json').read_text())
@@ -44,10 +45,12 @@ def test_graph_bench_quick_writes_every_section(tmp_path: Path) -> None:
     assert graph['config']['quick'] is True
     assert set(graph['ceiling']) == {'single_1p', 'single_3p'}
     assert set(graph['realtime']) == {'single_3p_1000hz', 'single_1p_1000hz', 'single_3p_200hz'}
-    assert set(graph['scale_realtime']) == {'1', '2'}
+    assert set(graph['scale_realtime']) == set(graph['scale_lockstep']) == {'1', '2'}
     for run in (*graph['lockstep'].values(), *graph['realtime'].values(),
                 graph['scale_realtime']['2']):
         assert run['status'] == 'done' and run['complete']
         assert all(loop['done'] for loop in run['loops'])
     assert len(graph['scale_realtime']['2']['loops']) == 2
     assert set(raw['graph_targets']) == {'lockstep', 'realtime', 'scale'}
+    assert raw['graph_targets']['scale']['holds_up_to'] in (0, 1, 2)
+    assert 'Holds the deadlines at 500 Hz up to' in report
