@@ -1,14 +1,18 @@
 """A long real-time run of the closed loop: memory of every process and latency over time.
 
-Run with ``./scripts/soak`` (``--minutes M``, ``--rate HZ``, ``--out DIR``). It starts the
-bring-up in real time (motor_sim, adaptive_loop and the recorder), samples the resident memory
-of each process once a second from ``/proc``, and after the run reads the simulator's
-``/diagnostics`` from the bag: sample-to-command latency (median, p99, max of each 1 s window)
-and the late and missed deadlines. It prints a Markdown table and writes ``soak.md`` and
-``soak.json``. Memory that grows, or latency that drifts, shows as a slope per minute.
+Run with ``./scripts/soak`` (``--minutes M``, default 10, ``--rate HZ``, default 1000,
+``--out DIR``). It starts the bring-up in real time in the recommended deployment (motor_sim,
+adaptive_loop and the recorder), samples the resident memory of each process once a second
+from ``/proc``, and after the run reads the simulator's ``/diagnostics`` from the bag:
+sample-to-command latency (median, p99, max of each 1 s window) and the late and missed
+deadlines. It prints a Markdown table, writes ``soak.md`` and ``soak.json`` and the ``soak``
+block of ``docs/benchmarks.md`` (``--no-docs`` leaves it).
 
-Real time at 1 kHz does not keep up in Python here (see the README), so the default rate is
-200 Hz: the soak is about the absence of growth and drift, not about the rate.
+The targets (issue 17): memory growth at most ``RSS_SLOPE_TARGET`` per process after
+start-up, at most ``MISSED_TARGET`` of the deadlines missed, and no latency drift: the change
+of the windows' median latency over the run (the fitted slope times the run's length) within
+the spread of the window medians themselves (their interquartile range), below which a drift
+cannot be told from the load's own variation.
 """
 
 import argparse
@@ -23,6 +27,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 PAGE_KB = os.sysconf('SC_PAGE_SIZE') / 1024.0
+RSS_SLOPE_TARGET = 0.5  # MB/min
+MISSED_TARGET = 0.001  # fraction of the deadlines
 
 
 def children(pid: int) -> Dict[int, str]:
@@ -67,7 +73,7 @@ def scenario_file(out: Path, rate: float) -> Path:
     path = out / 'soak_scenario.yaml'
     sample_time = 1.0 / rate
     path.write_text(
-        '# soak: the paper scenario in real time at a reduced rate\n'
+        '# soak: the paper scenario in real time at the soak rate\n'
         '/**/motor_sim:\n  ros__parameters:\n'
         f'    sample_time: {sample_time!r}\n'
         '    encoder:\n      noise_std: 1.0e-3\n      seed: 1\n'
@@ -93,7 +99,7 @@ def latency_windows(bag: Path) -> List[Dict[str, float]]:
                 values = {kv.key: kv.value for kv in status.values}
                 row = {'t': stamp / 1e9}
                 for key in ('latency_median_ms', 'latency_p99_ms', 'latency_max_ms',
-                            'late_commands', 'deadline_misses', 'sim_time'):
+                            'late_commands', 'deadline_misses', 'deadlines', 'sim_time'):
                     try:
                         row[key] = float(values.get(key, 'nan'))
                     except ValueError:
@@ -142,6 +148,10 @@ def run(minutes: float, rate: float, out: Path) -> Tuple[int, Dict[str, object]]
     return code, figures
 
 
+def _met(ok: bool) -> str:
+    return 'yes' if ok else '**no**'
+
+
 def report(figures: Dict[str, object]) -> str:
     """Return the Markdown report."""
     lines = [f'Soak: real time at {figures["rate_hz"]:g} Hz for {figures["minutes"]:g} min '
@@ -168,10 +178,28 @@ def report(figures: Dict[str, object]) -> str:
                 f'{max(w["latency_max_ms"] for w in part):.3f} |')
         slope = slope_per_minute([w['t'] for w in windows],
                                  [w['latency_median_ms'] for w in windows])
+        medians = np.array([w['latency_median_ms'] for w in windows])
+        spread = float(np.subtract(*np.percentile(medians, [75, 25])))
+        drift = slope * (windows[-1]['t'] - windows[0]['t']) / 60.0
         last = windows[-1]
-        lines += ['', f'Latency median slope: {slope:+.4f} ms/min. Late commands '
-                  f'{last["late_commands"]:g}, missed deadlines {last["deadline_misses"]:g} '
-                  f'(cumulative, at sim time {last["sim_time"]:.1f} s).']
+        missed = (last['deadline_misses'] / last['deadlines']
+                  if np.isfinite(last.get('deadlines', np.nan)) and last['deadlines'] > 0
+                  else float('nan'))
+        slopes = [m['slope_mb_per_min'] for m in figures['memory'].values()  # type: ignore
+                  if np.isfinite(m['slope_mb_per_min'])]
+        growth = max(slopes, default=float('nan'))
+        lines += ['', f'Latency median slope: {slope:+.4f} ms/min, a change of {drift:+.3f} ms '
+                  f'over the run against a spread (IQR) of the window medians of {spread:.3f} '
+                  f'ms. Late commands {last["late_commands"]:g}, missed deadlines '
+                  f'{last["deadline_misses"]:g} of {last.get("deadlines", float("nan")):g} '
+                  f'({100 * missed:.3f} %; cumulative, at sim time {last["sim_time"]:.1f} s).',
+                  '', '| target | measured | met |', '|---|---|---|',
+                  f'| RSS growth <= {RSS_SLOPE_TARGET:g} MB/min (every process) | '
+                  f'{growth:+.2f} MB/min | {_met(growth <= RSS_SLOPE_TARGET)} |',
+                  f'| no latency drift (change within the IQR) | {drift:+.3f} ms | '
+                  f'{_met(abs(drift) <= spread)} |',
+                  f'| missed deadlines <= {100 * MISSED_TARGET:g} % | {100 * missed:.3f} % | '
+                  f'{_met(missed <= MISSED_TARGET)} |']
     else:
         lines.append('| (no latency report in the bag) | 0 | - | - | - |')
     return '\n'.join(lines)
@@ -179,15 +207,23 @@ def report(figures: Dict[str, object]) -> str:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--minutes', type=float, default=5.0, help='length of the run')
-    parser.add_argument('--rate', type=float, default=200.0, help='sample rate, Hz')
+    parser.add_argument('--minutes', type=float, default=10.0, help='length of the run')
+    parser.add_argument('--rate', type=float, default=1000.0, help='sample rate, Hz')
     parser.add_argument('--out', type=Path, default=Path('out/soak'), help='output folder')
+    parser.add_argument('--no-docs', action='store_true',
+                        help='leave docs/benchmarks.md as it is')
     args = parser.parse_args(argv)
     code, figures = run(args.minutes, args.rate, args.out)
     table = report(figures)
     print(table)
     (args.out / 'soak.md').write_text(table + '\n')
     (args.out / 'soak.json').write_text(json.dumps(figures, indent=1))
+    if not args.no_docs and code == 0:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from benchmark_docs import update_block
+
+        update_block('soak', '# Soak\n\n' + table,
+                     ['./scripts/soak', *(argv if argv is not None else sys.argv[1:])])
     return code
 
 

@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_short_soak_reports_memory_of_every_process_and_latency(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(sys, 'argv', ['soak.py', '--minutes', '0.1', '--out', str(tmp_path)])
+    monkeypatch.setattr(sys, 'argv', ['soak.py', '--minutes', '0.1', '--out', str(tmp_path),
+                                      '--no-docs'])
     with pytest.raises(SystemExit) as exit_info:
         runpy.run_path(str(ROOT / 'scripts' / 'soak.py'), run_name='__main__')
     assert exit_info.value.code == 0
