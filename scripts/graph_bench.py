@@ -316,19 +316,19 @@ def _graph_worker(namespace: str, realtime: bool, duration_s: float, kind: str,
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    from dc_motor_bringup import bringup
+    from dc_motor_bringup.bringup import build_in_process_nodes
+    from dc_motor_bringup.graph_plan import plan_graph
 
     stop: List[int] = []
     signal.signal(signal.SIGINT, lambda signum, frame: stop.append(signum))
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
-    plan = bringup.plan_graph(scenario, duration_s, realtime,
-                              namespace, recorder=False)
+    plan = plan_graph(scenario, duration_s, realtime, namespace, recorder=False)
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     if only:
         plan = replace(plan, nodes=(plan.node(only),))
     executor = make_executor(kind, context)
-    nodes = bringup.build_in_process_nodes(plan, context)
+    nodes = build_in_process_nodes(plan, context)
     for node in nodes:
         executor.add_node(node)
     gc.collect()
@@ -373,7 +373,7 @@ def _start(command: Sequence[str], log: Path,
 
 
 def _stop(processes: Sequence['subprocess.Popen[bytes]']) -> None:
-    from dc_motor_bringup.bringup import stop_processes
+    from dc_motor_bringup.processes import stop_processes
 
     stop_processes(list(processes))
     for process in processes:
@@ -469,12 +469,12 @@ def deployment_benchmarks(seconds: float, logs: Path,
     at 1 kHz, and the three executables at 1 kHz and 500 Hz, each right after the ping loop
     of its layout at its rate.
     """
-    from dc_motor_bringup import bringup
+    from dc_motor_bringup import graph_plan
 
-    scenario = bringup.resolve_scenario('paper_noisy')
+    scenario = graph_plan.resolve_scenario('paper_noisy')
     rows: Dict[str, Any] = {}
     for processes, rate in ((2, 1000.0), (3, 1000.0), (3, 500.0)):
-        layout = bringup.TWO_PROCESS if processes == 2 else bringup.THREE_PROCESS
+        layout = graph_plan.TWO_PROCESS if processes == 2 else graph_plan.THREE_PROCESS
         key = f'{processes}p_{rate:g}hz'
         progress(f'[graph] real-time ping, {processes} processes, {rate:g} Hz')
         rows[f'ping_{key}'] = realtime_ping(processes, rate, seconds, logs)
@@ -600,17 +600,17 @@ def run_graph(motors: int, realtime: bool, single_process: bool, duration_s: flo
     ``ros2 run`` starts them); with 'events' each is a worker of this script running the
     same node class with the same arguments on the EventsExecutor.
     """
-    from dc_motor_bringup import bringup
+    from dc_motor_bringup import graph_plan
     from dc_motor_bringup.open_loop import executable
 
     namespaces = _namespaces(motors)
-    scenario = scenario or bringup.resolve_scenario(SCENARIO)
-    plans = {ns: bringup.plan_graph(scenario, duration_s, realtime, ns, recorder=False,
-                                    layout=layout, rate_hz=rate_hz)
+    scenario = scenario or graph_plan.resolve_scenario(SCENARIO)
+    plans = {ns: graph_plan.plan_graph(scenario, duration_s, realtime, ns, recorder=False,
+                                       layout=layout, rate_hz=rate_hz)
              for ns in namespaces}
     final = plans[namespaces[0]].final_sample
     mode = 'realtime' if realtime else 'lockstep'
-    processes = 1 if single_process else (2 if layout == bringup.TWO_PROCESS else 3)
+    processes = 1 if single_process else (2 if layout == graph_plan.TWO_PROCESS else 3)
     label = (f'{mode}_{motors}m_{processes}p_{kind}_{scenario.stem}'
              + ('' if rate_hz is None else f'_{rate_hz:g}hz'))
 
@@ -644,10 +644,10 @@ def run_graph(motors: int, realtime: bool, single_process: bool, duration_s: flo
                 pids_of[ns].append(process.pid)
         else:
             for ns in namespaces:
-                if layout == bringup.TWO_PROCESS:
-                    loop_args = bringup.loop_ros_args(
+                if layout == graph_plan.TWO_PROCESS:
+                    loop_args = graph_plan.loop_ros_args(
                         plans[ns], logs / f'{label}{ns.replace("/", "_")}.params.yaml')
-                    process = _start([executable('adaptive_pd', bringup.LOOP_EXECUTABLE),
+                    process = _start([executable('adaptive_pd', graph_plan.LOOP_EXECUTABLE),
                                       '--executor', kind, *loop_args], log)
                     children.append(process)
                     pids_of[ns].append(process.pid)

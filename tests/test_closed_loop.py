@@ -24,7 +24,7 @@ import uuid
 
 from adaptive_pd.node import STATE_CHANNELS
 from ament_index_python.packages import get_package_share_directory
-from dc_motor_bringup import bringup, review
+from dc_motor_bringup import bringup, graph_plan, review
 from dc_motor_bringup.recorder import reindex
 import pytest
 from rclpy.serialization import deserialize_message
@@ -129,10 +129,10 @@ def metadata_topics(bag: Path) -> Dict[str, Dict[str, Any]]:
 
 def run_in_process(ros_context, add_node, wait_until, bag: Path, storage: str = 'mcap',
                    scenario_name: str = 'paper_noise_free', duration: float = DURATION
-                   ) -> Tuple[bringup.GraphPlan, Any]:
+                   ) -> Tuple[graph_plan.GraphPlan, Any]:
     """Run the graph and the recorder on the test's executor to the last sample; close."""
-    plan = bringup.plan_graph(bringup.resolve_scenario(scenario_name), duration,
-                              namespace='/' + unique('inproc'))
+    plan = graph_plan.plan_graph(graph_plan.resolve_scenario(scenario_name), duration,
+                                 namespace='/' + unique('inproc'))
     recorder = add_node(bringup.make_recorder(plan, bag, storage, ros_context,
                                               single_process=True))
     for node in bringup.build_in_process_nodes(plan, ros_context):
@@ -170,7 +170,7 @@ def test_bringup_reads_scenario_files_as_rcl_does(ros_context, add_node, tmp_pat
         '/**:\n  ros__parameters:\n    B: 3.0\n    A: 50.0\n'
         'motor_sim:\n  ros__parameters:\n    mu: 7.0\n')
     namespace = '/' + unique('params')
-    plan = bringup.plan_graph(overlay, DURATION, namespace=namespace)
+    plan = graph_plan.plan_graph(overlay, DURATION, namespace=namespace)
     sim = plan.node('motor_sim')
     node = add_node(MotorSimNode(context=ros_context, cli_args=sim.ros_args(namespace)),
                     spin=False)

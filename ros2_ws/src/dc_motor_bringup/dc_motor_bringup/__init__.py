@@ -1,6 +1,9 @@
 """Bring-up and tools of the DC motor graph, on top of the simulator, estimator and controller.
 
 - :mod:`dc_motor_bringup.bringup`: the closed loop started as ``ros2 run`` would, recorded;
+  its plan (:mod:`dc_motor_bringup.graph_plan`, also the launch file's), its node processes
+  (:mod:`dc_motor_bringup.processes`) and the checks of the run
+  (:mod:`dc_motor_bringup.run_monitor`);
 - :mod:`dc_motor_bringup.recorder`: the rosbag2 recorder (raw CDR, MCAP or sqlite3);
 - :mod:`dc_motor_bringup.review`: the paper's figures and the metrics of a bag;
 - :mod:`dc_motor_bringup.recording`: recordings of a real drive (bag, MAT, CSV), and their

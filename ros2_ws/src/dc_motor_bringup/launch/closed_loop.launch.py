@@ -5,13 +5,14 @@
 The same three nodes with the same parameter files as ``python -m dc_motor_bringup.bringup``:
 each gets its package's config/<node>.yaml, then the scenario (a name in
 share/dc_motor_bringup/config/scenarios or a path), then the bring-up's overrides
-(``dc_motor_bringup.bringup.node_overrides``). Nothing is recorded: the lock-step simulator waits
+(``dc_motor_bringup.graph_plan.node_overrides``). Nothing is recorded: the lock-step simulator
+waits
 for ``wait_for_subscribers`` encoder subscribers (2: estimator and controller); to record,
 start ``ros2 bag record -a -s mcap`` and launch with ``wait_for_subscribers:=3``, or use the
 bring-up, whose recorder loses nothing.
 """
 
-from dc_motor_bringup.bringup import node_overrides, plan_graph, resolve_scenario
+from dc_motor_bringup.graph_plan import node_overrides, plan_graph, resolve_scenario
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
