@@ -949,7 +949,7 @@ def graph_benchmarks_raw(config: GraphConfig, logs: Path,
         raw['realtime'][_key('single', 3, rate)] = run_graph(
             1, True, False, config.realtime_seconds, 0, logs,
             scenario=rate_scenario(logs, rate))
-    from dc_motor_bringup.bringup import TWO_PROCESS
+    from dc_motor_bringup.graph_plan import TWO_PROCESS
 
     for motors in config.scale_motors:
         step(f'scale: {motors} motors in lock-step, two processes each')
