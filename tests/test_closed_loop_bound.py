@@ -12,7 +12,7 @@ SCRIPTS = Path(__file__).resolve().parents[1] / 'scripts'
 if str(SCRIPTS) not in sys.path:
     sys.path.insert(0, str(SCRIPTS))
 bound = importlib.import_module('closed_loop_bound')
-peers = importlib.import_module('peers')
+peer_output_error = importlib.import_module('peer_output_error')
 
 
 def open_loop_volts(duration: float) -> np.ndarray:
@@ -51,8 +51,8 @@ def test_known_velocity_bound_is_the_closed_form_sensitivities() -> None:
     """An independent Jacobian: the motor's closed-form response (peers), not its stepping.
 
     In open loop the motor never stops, so for a fixed B the positions are linear in
-    theta(0), A, mu (``peers._linear_responses``: exact), and the B column is the central
-    difference of those responses. Both ways give the same Fisher information to the
+    theta(0), A, mu (``peer_output_error._linear_responses``: exact), and the B column is the
+    central difference of those responses. Both ways give the same Fisher information to the
     finite-difference error (1e-6 relative here).
     """
     volts = open_loop_volts(0.3)
@@ -61,11 +61,11 @@ def test_known_velocity_bound_is_the_closed_form_sensitivities() -> None:
     sign = np.ones(held.size)
 
     def response(viscous: float) -> np.ndarray:
-        cols = peers._linear_responses(held, sign, viscous, bound.SAMPLE_TIME)
+        cols = peer_output_error._linear_responses(held, sign, viscous, bound.SAMPLE_TIME)
         return np.asarray(cols[:, 2] * truth.A + cols[:, 3] * truth.mu)
 
     step = 1e-4 * truth.B
-    cols = peers._linear_responses(held, sign, truth.B, bound.SAMPLE_TIME)
+    cols = peer_output_error._linear_responses(held, sign, truth.B, bound.SAMPLE_TIME)
     jacobian = np.column_stack([cols[:, 2], (response(truth.B + step)
                                              - response(truth.B - step)) / (2.0 * step),
                                 cols[:, 3], cols[:, 0]])

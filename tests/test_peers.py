@@ -21,6 +21,7 @@ SCRIPTS = Path(__file__).resolve().parents[1] / 'scripts'
 if str(SCRIPTS) not in sys.path:
     sys.path.insert(0, str(SCRIPTS))
 peers = importlib.import_module('peers')
+peer_kalman = importlib.import_module('peer_kalman')
 
 PAPER = MotorParameters()
 H = 1e-3
@@ -248,7 +249,7 @@ def test_segment_derivatives_are_those_of_the_exact_step(velocity: float, accel:
     order of the step squared, rounding of 1e-16 / 1e-5; the tolerance 1e-7 covers both.
     700 1/s puts B h above 0.5, on the closed forms' branch.
     """
-    travel, end, d_travel, d_end = peers._segment(velocity, accel, viscous, H)
+    travel, end, d_travel, d_end = peer_kalman._segment(velocity, accel, viscous, H)
     if viscous >= 0.0:
         motor = DCMotor(MotorParameters(A=1.0, B=viscous, mu=0.0, voltage_limit=1e3),
                         velocity=velocity)
@@ -261,8 +262,8 @@ def test_segment_derivatives_are_those_of_the_exact_step(velocity: float, accel:
         high, low = point.copy(), point.copy()
         high[index] += step
         low[index] -= step
-        plus = peers._segment(*high, H)[:2]
-        minus = peers._segment(*low, H)[:2]
+        plus = peer_kalman._segment(*high, H)[:2]
+        minus = peer_kalman._segment(*low, H)[:2]
         numeric = (np.array(plus) - np.array(minus)) / (2.0 * step)
         assert_allclose([d_travel[index], d_end[index]], numeric, rtol=1e-7, atol=1e-13)
 
@@ -281,7 +282,7 @@ def test_stop_step_is_the_motor_and_its_jacobian_the_branch(
     squared; tolerance 1e-5 relative.
     """
     state = np.array([0.0, velocity, PAPER.A, PAPER.B, PAPER.mu])
-    position, end, jacobian = peers._stop_step(state, voltage, H)
+    position, end, jacobian = peer_kalman._stop_step(state, voltage, H)
     motor = DCMotor(PAPER, position=0.0, velocity=velocity)
     motor.step(voltage, H)
     assert_allclose([position, end], [motor.position, motor.velocity], rtol=1e-13,
@@ -292,18 +293,19 @@ def test_stop_step_is_the_motor_and_its_jacobian_the_branch(
         high, low = state.copy(), state.copy()
         high[index] += step
         low[index] -= step
-        numeric[:, index] = (np.array(peers._stop_step(high, voltage, H)[:2])
-                             - np.array(peers._stop_step(low, voltage, H)[:2])) / (2.0 * step)
+        numeric[:, index] = (
+            np.array(peer_kalman._stop_step(high, voltage, H)[:2])
+            - np.array(peer_kalman._stop_step(low, voltage, H)[:2])) / (2.0 * step)
     assert_allclose(jacobian, numeric, rtol=1e-5, atol=1e-12)
-    assert peers._stop_step(np.array([0.0, 5.0, PAPER.A, PAPER.B, PAPER.mu]), 5.0, H) is None
+    assert peer_kalman._stop_step(np.array([0.0, 5.0, PAPER.A, PAPER.B, PAPER.mu]), 5.0, H) is None
 
 
 def test_series_and_closed_forms_agree_where_they_switch() -> None:
     """At |B h| = 0.5 both branches are accurate to about 1e-15: they must agree there."""
-    limit = peers._SERIES_LIMIT
+    limit = peer_kalman._SERIES_LIMIT
     for z in (limit, -limit):
-        inside = peers._series_functions(z * (1.0 - 1e-15))
-        outside = peers._series_functions(z * (1.0 + 1e-15))
+        inside = peer_kalman._series_functions(z * (1.0 - 1e-15))
+        outside = peer_kalman._series_functions(z * (1.0 + 1e-15))
         assert_allclose(inside, outside, rtol=1e-13)
 
 
