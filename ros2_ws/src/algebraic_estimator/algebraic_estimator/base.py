@@ -7,6 +7,7 @@ helpers that the identification (``identification.py``), the states near rest
 
 from collections import deque
 from dataclasses import replace
+from itertools import islice
 import math
 from typing import Any, Deque, Dict, Optional, Tuple
 
@@ -17,7 +18,7 @@ from .estimator_settings import EstimatorSettings
 from .hybrid import VelocityEnvelope
 from .identifier import IdentifierSolution, ParameterIdentifier, WindowInformation
 from .kernels import FloatArray
-from .noise import least_squares_slope, NoiseMonitor
+from .noise import least_squares_slope, least_squares_slope_reference, NoiseMonitor
 from .numerical import NumericalDifferentiator
 from .output_error import OutputErrorStage
 from .states import StateObserver
@@ -35,10 +36,15 @@ class EstimatorBase:
     ----------
     settings : EstimatorSettings, optional
         All settings; keyword arguments override its fields (or build it from the defaults).
+    reference : bool, optional
+        Compute with the plain formulation of the identifier and the state filters instead
+        of the batched one (the same estimates to rounding; slower). The tests run both on
+        the same samples.
 
     """
 
-    def __init__(self, settings: Optional[EstimatorSettings] = None, **overrides: Any) -> None:
+    def __init__(self, settings: Optional[EstimatorSettings] = None, *,
+                 reference: bool = False, **overrides: Any) -> None:
         if settings is None:
             settings = EstimatorSettings(**overrides)
         elif overrides:
@@ -50,7 +56,10 @@ class EstimatorBase:
         self._initial_n = max(2, int(round(settings.initial_state_window / h)))
         self._observer = StateObserver(h, max(self._state_n, self._initial_n))
         self._numerical = NumericalDifferentiator(h)
-        self._identifier = ParameterIdentifier(h)
+        self._reference = reference
+        self._least_squares_slope = (least_squares_slope_reference if reference
+                                     else least_squares_slope)
+        self._identifier = ParameterIdentifier(h, reference=reference)
         self._consistency_n = settings.consistency_window
         self._change_n = max(1, int(round(settings.change_confirm_time / h)))
         self.counters: Dict[str, int] = {}
@@ -205,7 +214,8 @@ class EstimatorBase:
 
     def _slope(self, lo: int, hi: int) -> Tuple[float, float]:
         """Least-squares slope (rad/s) of the recent samples lo..hi and its noise gain (1/s)."""
-        return least_squares_slope([self._recent[i][0] for i in range(lo, hi + 1)], self._h)
+        return self._least_squares_slope(
+            [sample[0] for sample in islice(self._recent, lo, hi + 1)], self._h)
 
     def _centered_slope(self, center: int) -> Tuple[float, float]:
         """Least-squares slope (rad/s) of the samples around ``center`` and its noise gain."""

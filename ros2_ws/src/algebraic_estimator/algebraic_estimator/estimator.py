@@ -32,6 +32,8 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
     ----------
     settings : EstimatorSettings, optional
         All settings; keyword arguments override its fields (or build it from the defaults).
+    reference : bool, optional
+        The plain (slower) formulation of the same arithmetic, for the tests that compare.
 
     Notes
     -----

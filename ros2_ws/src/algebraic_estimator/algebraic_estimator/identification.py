@@ -448,10 +448,11 @@ class WindowIdentification(EstimatorBase):
         s = self._settings
         if len(self._history) < self._consistency_n:
             return False
-        values = np.array(self._history)
-        spread = values.max(axis=0) - values.min(axis=0)
-        return bool(spread[0] <= s.consistency_tol * abs(sol.A)
-                    and spread[1] <= s.consistency_tol * max(abs(sol.B), s.viscous_scale))
+        gains = [a_val for a_val, _ in self._history]
+        viscous = [b_val for _, b_val in self._history]
+        return bool(max(gains) - min(gains) <= s.consistency_tol * abs(sol.A)
+                    and max(viscous) - min(viscous)
+                    <= s.consistency_tol * max(abs(sol.B), s.viscous_scale))
 
     def _differs(self, pub: Published, a_val: float, b_val: float, a_std: float,
                  b_std: float) -> bool:

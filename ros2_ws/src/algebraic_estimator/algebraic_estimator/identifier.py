@@ -4,11 +4,19 @@ Pure numpy. One :class:`ParameterIdentifier` holds the running moments of one id
 window; adding a sample costs the same at any window length (a few small matrix-vector
 products), and solving for the parameters costs a small generalized least-squares problem.
 The identity, its discretization and the error analysis are derived in ``docs/derivation.md``.
+
+Two implementations of the same arithmetic: the default one batches the small products into
+a few numpy calls and solves the 4-row generalized least-squares problem in plain floats (a
+Cholesky factor of the rows' noise correlation and a Gram-Schmidt step on the two columns);
+``reference=True`` keeps the plain formulation (each product on its own, the eigenvalue
+decomposition and ``lstsq``), which the tests run beside it on the same samples.
 """
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Deque, Dict, Optional, Sequence, Tuple
+import math
+import operator
+from typing import Deque, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -82,6 +90,8 @@ class ParameterIdentifier:
         Orders N >= 4 of the weights that give the rows of the linear system.
     interpolation_order : int
         Degree p of the Lagrange interpolation of theta on each interval (p + 1 samples).
+    reference : bool
+        Use the plain formulation (module docstring) instead of the batched one.
 
     Notes
     -----
@@ -100,6 +110,7 @@ class ParameterIdentifier:
         sample_time: float,
         rows: Sequence[int] = DEFAULT_ROWS,
         interpolation_order: int = DEFAULT_INTERPOLATION_ORDER,
+        reference: bool = False,
     ) -> None:
         if not sample_time > 0.0:
             raise ValueError(f'sample_time must be > 0 s, got {sample_time!r}')
@@ -147,7 +158,39 @@ class ParameterIdentifier:
         self._inv_ip4 = 1.0 / (np.arange(deg + 1) + 4.0)
         self._hpow = self._h ** (np.arange(deg + 1) + 1.0)
         self._index_diff = np.subtract.outer(np.arange(deg + 1), np.arange(deg + 1))
+        self._reference = bool(reference)
+        self._init_batched()
         self.restart(0.0)
+
+    def _init_batched(self) -> None:
+        """Constants of the batched products (``information``, ``_accumulate``)."""
+        deg = self._degree
+        # Every kernel coefficient is K[r, j] t^(D_r - j) (homogeneous of degree D_r): the
+        # moments scaled by t^-j go through one constant matrix, and row r is then scaled by
+        # t^D_r. Rows: phi, phi', phi'' of each row order, then w, w', w'' of GAMMA_ROW.
+        self._kernels = np.vstack((self._k_phi, self._k_d1, self._k_d2, self._kg_w[None, :],
+                                   self._kg_d1[None, :], self._kg_d2[None, :]))
+        self._row_degrees: List[int] = (
+            [homogeneous_degree(r, 1) for r in self._rows]
+            + [homogeneous_degree(r, 2) for r in self._rows]
+            + [homogeneous_degree(r, 3) for r in self._rows]
+            + [homogeneous_degree(GAMMA_ROW, d) for d in (0, 1, 2)])
+        self._monomials = np.arange(deg + 1, dtype=float)
+        # The rows' noise covariance is h t^(N_r + N_s - 1) S_rs(z) with z = B t:
+        # S = g33 - z (g23 + g23') + z^2 g22 (docs/derivation.md, section 3).
+        count = len(self._rows)
+        pairs = [(r, c) for r in range(count) for c in range(r + 1)]
+        self._corr_terms = [(r, c, float(self._g33[r, c]),
+                             float(self._g23[r, c] + self._g23[c, r]), float(self._g22[r, c]))
+                            for r, c in pairs]
+        self._row_orders = [float(r) for r in self._rows]
+        # Local integrals of Omega_2, Omega_3 over an interval: [1/(i+1), 1/(i+2), 1/(i+3),
+        # 1/(i+4)] for monomial i.
+        self._exact_basis = np.vstack((self._inv_ip1, self._inv_ip2, self._inv_ip3,
+                                       self._inv_ip4))
+        self._lower = self._index_diff >= 0
+        self._lower_index = np.maximum(self._index_diff, 0)
+        self._binom_hpow = self._binom * self._hpow[None, :]
 
     def _exponents(self, rows: Sequence[int], derivative: int) -> FloatArray:
         out = np.zeros((len(rows), self._degree + 1))
@@ -175,10 +218,13 @@ class ParameterIdentifier:
         deg = self._degree
         self._theta_ref = float(theta0)
         self._n = 0
-        self._m_theta = np.zeros(deg + 1)
-        self._m_volt = np.zeros(deg + 1)
-        self._c2 = np.zeros(deg + 1)
-        self._c3 = np.zeros(deg + 1)
+        # Columns: the moments of theta and of V, and the held-voltage corrections of the
+        # moments of Omega_2 and Omega_3 (views below, so that both implementations share them).
+        self._moments = np.zeros((deg + 1, 4))
+        self._m_theta = self._moments[:, 0]
+        self._m_volt = self._moments[:, 1]
+        self._c2 = self._moments[:, 2]
+        self._c3 = self._moments[:, 3]
         self._omega = [0.0, 0.0, 0.0]
         size = self._order + 1
         self._theta_buf: Deque[float] = deque([0.0], maxlen=size)
@@ -201,6 +247,9 @@ class ParameterIdentifier:
         self._n += 1
         p = self._order
         if self._n < p:
+            return
+        if not self._reference and self._n > p:
+            self._accumulate_batched(self._n, self._intervals[-1])
             return
         theta_s = np.array(self._theta_buf)
         om2_s = np.array(self._om2_buf)
@@ -245,6 +294,25 @@ class ParameterIdentifier:
         self._c3 += shift @ e3
         self._m_volt += volt * (shift @ self._inv_ip1)
 
+    def _accumulate_batched(self, interval: int,
+                            record: Tuple[float, float, float, float]) -> None:
+        """Add one interval on the steady stencil: :meth:`_accumulate` in four products."""
+        h = self._h
+        weights = self._weights(self._steady_nodes)
+        om1, om2, om3, volt = record
+        quad = np.array((self._theta_buf, self._om2_buf, self._om3_buf)) @ weights.T
+        exact = np.array(((om2, om1 * h, volt * h * h / 2.0, 0.0),
+                          (om3, om2 * h, om1 * h * h / 2.0, volt * h ** 3 / 6.0))
+                         ) @ self._exact_basis
+        local = np.empty((4, self._degree + 1))
+        local[0] = quad[0]
+        local[1] = volt * self._inv_ip1
+        local[2] = exact[0] - quad[1]
+        local[3] = exact[1] - quad[2]
+        t0 = (interval - 1) * h
+        t0_pow = np.where(self._lower, (t0 ** self._monomials)[self._lower_index], 0.0)
+        self._moments += (self._binom_hpow * t0_pow) @ local.T
+
     def information(self, b_guess: float) -> Optional['WindowInformation']:
         """Return the window's normal equations (per unit noise variance) at ``b_guess``.
 
@@ -262,6 +330,13 @@ class ParameterIdentifier:
         """
         if self._n < self._order:
             return None
+        if not self._reference:
+            info = self._information_batched(b_guess)
+            if info is not None:
+                return info
+        return self._information_reference(b_guess)
+
+    def _information_reference(self, b_guess: float) -> Optional['WindowInformation']:
         t = self._n * self._h
         c_phi = self._k_phi * t ** self._exp_phi
         c_d1 = self._k_d1 * t ** self._exp_d1
@@ -299,6 +374,104 @@ class ParameterIdentifier:
             normal=white.T @ white, moment=white.T @ white_rhs,
             chi2=float(residual @ residual), dof=int(np.count_nonzero(keep)) - 2,
             duration=t, gamma_terms=self._gamma_terms(t))
+
+    def _information_batched(self, b_guess: float) -> Optional['WindowInformation']:
+        """:meth:`information` in plain floats; None where the plain formulation must decide.
+
+        The rows' noise correlation is well conditioned (its eigenvalues span about 2500 at
+        any B t), so its pseudo-inverse is its inverse and a Cholesky factor whitens the rows
+        as the eigenvalue decomposition does. A tiny pivot, a degenerate column or a
+        non-finite value is left to the plain formulation.
+        """
+        h = self._h
+        t = self._n * h
+        b_val = float(b_guess) if math.isfinite(b_guess) else 0.0
+        scaled = self._moments * ((1.0 / t) ** self._monomials)[:, None]
+        prod = (self._kernels @ scaled).tolist()
+        powers = [t ** d for d in range(max(self._row_degrees) + 1)]
+        deg = self._row_degrees
+        count = len(self._rows)
+        col_a: List[float] = []
+        q_b: List[float] = []
+        rhs: List[float] = []
+        for r in range(count):
+            phi = prod[r]
+            d1 = prod[count + r]
+            d2 = prod[2 * count + r]
+            p_phi, p_d1, p_d2 = powers[deg[r]], powers[deg[count + r]], powers[deg[2 * count + r]]
+            d1_c2, d1_c3 = p_d1 * d1[2], p_d1 * d1[3]
+            d2_c2, d2_c3 = p_d2 * d2[2], p_d2 * d2[3]
+            col_a.append(p_phi * phi[1] + b_val * (d1_c2 - b_val * d1_c3)
+                         - (d2_c2 - b_val * d2_c3))
+            q_b.append(p_d1 * d1[0])
+            rhs.append(p_d2 * d2[0])
+        z = b_val * t
+        zz = z * z
+        corr = [[0.0] * count for _ in range(count)]
+        for r, c, g33, g23, g22 in self._corr_terms:
+            corr[r][c] = g33 - z * g23 + zz * g22
+        diag = [corr[r][r] for r in range(count)]
+        if not all(d > 0.0 for d in diag):
+            return None
+        root = [math.sqrt(d) for d in diag]
+        # Cholesky factor of the correlation (unit diagonal), lower triangle, and the three
+        # columns whitened by it as it goes.
+        chol: List[List[float]] = []
+        w_a: List[float] = []
+        w_b: List[float] = []
+        w_y: List[float] = []
+        for r in range(count):
+            row: List[float] = []
+            for c in range(r):
+                value = corr[r][c] / (root[r] * root[c])
+                for k in range(c):
+                    value -= row[k] * chol[c][k]
+                row.append(value / chol[c][c])
+            pivot = 1.0 - _dot(row, row)
+            if not pivot > 1e-10:
+                return None
+            row.append(math.sqrt(pivot))
+            chol.append(row)
+            inv_diag = 1.0 / (root[r] * math.sqrt(h * t ** (2.0 * self._row_orders[r] - 1.0)))
+            for white, vector in ((w_a, col_a), (w_b, q_b), (w_y, rhs)):
+                acc = vector[r] * inv_diag
+                for k in range(r):
+                    acc -= row[k] * white[k]
+                white.append(acc / row[r])
+        n_aa, n_ab, n_bb = _dot(w_a, w_a), _dot(w_a, w_b), _dot(w_b, w_b)
+        m_a, m_b = _dot(w_a, w_y), _dot(w_b, w_y)
+        # The misfit from the residual (modified Gram-Schmidt on [w_a, w_b, w_y]), not from
+        # |y|^2 - x'Nx, which cancels catastrophically on exact data.
+        norm_a = math.sqrt(n_aa)
+        if not (math.isfinite(norm_a) and norm_a > 0.0):
+            return None
+        q_1 = [x / norm_a for x in w_a]
+        r_12 = _dot(q_1, w_b)
+        rest_b = [y - r_12 * x for x, y in zip(q_1, w_b)]
+        norm_b = math.sqrt(_dot(rest_b, rest_b))
+        if not (math.isfinite(norm_b) and norm_b > 1e-8 * math.sqrt(n_bb)):
+            return None
+        q_2 = [x / norm_b for x in rest_b]
+        r_1y = _dot(q_1, w_y)
+        rest_y = [y - r_1y * x for x, y in zip(q_1, w_y)]
+        r_2y = _dot(q_2, rest_y)
+        residual = [y - r_2y * x for x, y in zip(q_2, rest_y)]
+        chi2 = _dot(residual, residual)
+        values = (n_aa, n_ab, n_bb, m_a, m_b, chi2)
+        if not all(math.isfinite(v) for v in values):
+            return None
+        g_w, g_d1, g_d2 = prod[3 * count], prod[3 * count + 1], prod[3 * count + 2]
+        p_w, p_d1, p_d2 = (powers[d] for d in deg[3 * count:])
+        g11, g12, g22 = self._gram_g
+        deg1 = GAMMA_ROW + 1
+        gamma_terms = (p_w * g_w[1], p_d1 * g_d1[0], p_d1 * g_d1[2], p_d1 * g_d1[3],
+                       p_d2 * g_d2[0], p_d2 * g_d2[2], p_d2 * g_d2[3],
+                       self._g_int_w * t ** (GAMMA_ROW + 3),
+                       h * g11 * t ** (2 * deg1 + 1), h * g12 * t ** (2 * deg1),
+                       h * g22 * t ** (2 * deg1 - 1))
+        return WindowInformation(
+            normal=np.array(((n_aa, n_ab), (n_ab, n_bb))), moment=np.array((m_a, m_b)),
+            chi2=chi2, dof=count - 2, duration=t, gamma_terms=gamma_terms)
 
     def solve(self, b_guess: float, iterations: int = 1) -> Optional[IdentifierSolution]:
         """Solve the rows for (A, B) by generalized least squares, then Gamma.
@@ -343,6 +516,11 @@ class ParameterIdentifier:
                 self._g_int_w * t ** (GAMMA_ROW + 3),
                 self._h * g11 * t ** (2 * deg1 + 1), self._h * g12 * t ** (2 * deg1),
                 self._h * g22 * t ** (2 * deg1 - 1))
+
+
+def _dot(first: Sequence[float], second: Sequence[float]) -> float:
+    """Return the dot product of two short sequences of floats."""
+    return float(sum(map(operator.mul, first, second)))
 
 
 def gamma_from_terms(terms: Tuple[float, ...], a_val: float,
@@ -419,16 +597,19 @@ def solve_normal(normal: FloatArray, moment: FloatArray, chi2: float, dof: int,
     ``chi2`` and ``dof`` are passed through: the misfit of the rows (per unit noise variance)
     and their redundancy.
     """
-    det = normal[0, 0] * normal[1, 1] - normal[0, 1] * normal[1, 0]
-    if not (np.isfinite(det) and det > 0.0):
+    # Plain floats: numpy's per-call cost exceeds the arithmetic of a 2x2 system.
+    (n00, n01), (n10, n11) = normal.tolist()
+    m0, m1 = moment.tolist()
+    det = n00 * n11 - n01 * n10
+    if not (math.isfinite(det) and det > 0.0):
         return None
-    cov = np.array([[normal[1, 1], -normal[0, 1]], [-normal[1, 0], normal[0, 0]]]) / det
-    x = cov @ moment
-    trace = normal[0, 0] + normal[1, 1]
-    disc = np.sqrt(max(trace * trace / 4.0 - det, 0.0))
+    c00, c01, c10, c11 = n11 / det, -n01 / det, -n10 / det, n00 / det
+    cov = np.array(((c00, c01), (c10, c11)))
+    trace = n00 + n11
+    disc = math.sqrt(max(trace * trace / 4.0 - det, 0.0))
     low = trace / 2.0 - disc
     cond = (trace / 2.0 + disc) / low if low > 0.0 else float('inf')
-    a_val, b_val = float(x[0]), float(x[1])
+    a_val, b_val = c00 * m0 + c01 * m1, c10 * m0 + c11 * m1
     gamma, gamma_var = gamma_from_terms(gamma_terms, a_val, b_val)
     return IdentifierSolution(A=a_val, B=b_val, gamma=gamma, cov_unit=cov,
                               gamma_var_unit=gamma_var, duration=duration, condition=float(cond),

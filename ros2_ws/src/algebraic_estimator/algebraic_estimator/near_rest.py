@@ -13,7 +13,7 @@ from typing import Optional, Tuple
 
 from .base import EstimatorBase
 from .hybrid import acceleration_at, hybrid_step, VelocityEnvelope
-from .noise import least_squares_slope, MISFIT_FLOOR
+from .noise import MISFIT_FLOOR
 from .states import model_free_states, StateObserver
 
 #: Standstill is possible while |A V - c| <= mu (1 + STANDSTILL_MARGIN), dimensionless. At
@@ -257,7 +257,7 @@ class NearRestStates(EstimatorBase):
         values = list(self._carried)
         if len(values) < 3:
             return True
-        trend, gain = least_squares_slope(values, self._h)
+        trend, gain = self._least_squares_slope(values, self._h)
         allowed = 4.0 * max(noise, MISFIT_FLOOR) * gain + envelope.half_width
         return abs(trend) <= max(self._settings.speed_threshold, allowed)
 
@@ -318,7 +318,7 @@ class NearRestStates(EstimatorBase):
             values.append(theta - self._displacement)
         if len(values) < 3:
             return True
-        trend, gain = least_squares_slope(values, self._h)
+        trend, gain = self._least_squares_slope(values, self._h)
         allowed = (4.0 * max(noise, MISFIT_FLOOR) * gain
                    + ENVELOPE_DEVIATIONS * self._model_doubt)
         return abs(trend) <= max(self._settings.speed_threshold, allowed)

@@ -105,7 +105,26 @@ def common_step(first: float, second: float) -> float:
 
 
 def least_squares_slope(values: Sequence[float], h: float) -> Tuple[float, float]:
-    """Least-squares slope of equally spaced ``values`` (per s) and its noise gain (1/s)."""
+    """Least-squares slope of equally spaced ``values`` (per s) and its noise gain (1/s).
+
+    Plain floats: the stencils are a few tens of samples, where numpy's per-call cost
+    exceeds the arithmetic.
+    """
+    count = len(values)
+    if count < 2:
+        return 0.0, math.inf
+    middle = 0.5 * (count - 1)
+    # sum of (i - middle)^2 over i = 0..count-1
+    denom = count * (count * count - 1) / 12.0
+    mean = math.fsum(values) / count
+    total = 0.0
+    for index, value in enumerate(values):
+        total += (index - middle) * (value - mean)
+    return total / (denom * h), 1.0 / (h * math.sqrt(denom))
+
+
+def least_squares_slope_reference(values: Sequence[float], h: float) -> Tuple[float, float]:
+    """:func:`least_squares_slope` in numpy, as the tests' reference."""
     theta = np.asarray(values, dtype=float)
     dev = np.arange(theta.size, dtype=float)
     dev -= dev.mean()
