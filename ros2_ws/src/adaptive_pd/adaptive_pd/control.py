@@ -18,7 +18,7 @@ A = 61.13, B = 15.15, mu = 34.74.
 
 from dataclasses import fields, replace
 import math
-from typing import Optional
+from typing import Any, Optional
 
 from .breakaway import BreakawayCompensation
 from .control_parameters import AdaptivePDParameters
@@ -306,7 +306,9 @@ chatter_samples, sign_policy
             return self._hold(t, f't = {t!r} s is non-finite')
         if not math.isfinite(position):
             return self._hold(t, f'position = {position!r} rad is non-finite')
-        reference_position, reference_velocity = (float(x) for x in self._reference(t))
+        reference_position, reference_velocity = self._reference(t)
+        reference_position, reference_velocity = float(reference_position), float(
+            reference_velocity)
         if not (math.isfinite(reference_position) and math.isfinite(reference_velocity)):
             return self._hold(
                 t, f'reference ({reference_position!r} rad, {reference_velocity!r} rad/s) is '
@@ -356,18 +358,19 @@ chatter_samples, sign_policy
         voltage = min(max(unsaturated, -limit), limit)
         if not self._switched:
             self._watch_rails(voltage, limit)
-        self._state = self._with_mode(ControllerState(
+        # The mode fields as _with_mode gives them, with the gains actually used (the noise
+        # budget may lower them before the switch).
+        self._state = _snapshot(
             t=t, reference_position=reference_position, reference_velocity=reference_velocity,
-            position=position, velocity=velocity, error=error, kp=self._kp, kv=kv,
+            position=position, velocity=velocity, error=error, kp=sign * kp, kv=sign * kv,
             model_A=self._model_A, model_B=self._model_B, model_mu=self._model_mu,
             pd_voltage=pd_voltage, compensation_voltage=compensation_voltage,
-            compensation_on=compensation_on, switched=self._switched,
-            switch_count=self._switch_count, reason=self._reason,
+            compensation_on=self._switched and self._parameters.compensation,
+            switched=self._switched, switch_count=self._switch_count, reason=self._reason,
             voltage_unsaturated=unsaturated, voltage=voltage,
             saturated=abs(unsaturated) > limit, held=False, hold_reason='',
-            measured_position=measured_position, breakaway_voltage=breakaway_voltage))
-        # The gains actually used (the noise budget may lower them before the switch).
-        self._state = replace(self._state, kp=sign * kp, kv=sign * kv)
+            measured_position=measured_position, breakaway_voltage=breakaway_voltage,
+            plant_sign=self._sign)
         return voltage
 
     def _learn_sign(self, t: float, estimate: Optional[EstimateLike]) -> None:
@@ -448,17 +451,19 @@ chatter_samples, sign_policy
             if self._fall_back():
                 self._reason = 'fallback: no estimate'
             return 0.0
-        fields = (
-            ('A', float(estimate.A)), ('B', float(estimate.B)), ('mu', float(estimate.mu)),
-            ('velocity', float(estimate.velocity)))
-        velocity = fields[3][1]
+        A, B, mu = float(estimate.A), float(estimate.B), float(estimate.mu)
+        velocity = float(estimate.velocity)
+        fields = (('A', A), ('B', B), ('mu', mu), ('velocity', velocity))
         if not math.isfinite(velocity):
             velocity = 0.0
         if not bool(estimate.ready):
             if self._fall_back():
                 self._reason = 'fallback: estimator not ready'
             return velocity
-        bad = next(((name, value) for name, value in fields if not math.isfinite(value)), None)
+        bad = None
+        if not (math.isfinite(A) and math.isfinite(B) and math.isfinite(mu)
+                and math.isfinite(fields[3][1])):
+            bad = next((name, value) for name, value in fields if not math.isfinite(value))
         if bad is not None:
             text = f'estimate non-finite ({bad[0]} = {bad[1]!r})'
             self._reason = (
@@ -467,9 +472,9 @@ chatter_samples, sign_policy
         offset = float(getattr(estimate, 'c', 0.0))
         offset = offset if math.isfinite(offset) else 0.0
         if not self._switched:
-            self._switch(fields[0][1], fields[1][1], fields[2][1], offset)
-        elif self._refines(fields[0][1], fields[1][1], fields[2][1], offset):
-            self._switch(fields[0][1], fields[1][1], fields[2][1], offset, refinement=True)
+            self._switch(A, B, mu, offset)
+        elif self._refines(A, B, mu, offset):
+            self._switch(A, B, mu, offset, refinement=True)
         return velocity
 
     def _refines(self, A: float, B: float, mu: float, offset: float) -> bool:
@@ -478,9 +483,11 @@ chatter_samples, sign_policy
         latched = (self._model_A, self._model_B, self._model_mu, self._model_c)
         if tolerance <= 0.0 or (A, B, max(mu, 0.0), offset) == latched:
             return False
-        return all(abs(new - old) <= tolerance * abs(old)
-                   for new, old in zip((A, B, max(mu, 0.0)), latched[:3])) and (
-            abs(offset - latched[3]) <= tolerance * max(abs(latched[3]), latched[2]))
+        old_A, old_B, old_mu, old_c = latched
+        return (abs(A - old_A) <= tolerance * abs(old_A)
+                and abs(B - old_B) <= tolerance * abs(old_B)
+                and abs(max(mu, 0.0) - old_mu) <= tolerance * abs(old_mu)
+                and abs(offset - old_c) <= tolerance * max(abs(old_c), old_mu))
 
     def _switch(self, A: float, B: float, mu: float, offset: float = 0.0,
                 refinement: bool = False) -> None:
@@ -552,3 +559,15 @@ chatter_samples, sign_policy
         self._state = replace(
             previous, t=t if math.isfinite(t) else previous.t, held=True, hold_reason=why)
         return previous.voltage
+
+
+def _snapshot(**values: Any) -> ControllerState:
+    """Return the ControllerState of ``values`` (every field given), built without __init__.
+
+    The frozen dataclass's __init__ sets each of its 28 fields through object.__setattr__,
+    which costs more than the whole control law; filling the instance's __dict__ gives the
+    same object (equality, repr, replace and asdict read the same fields).
+    """
+    state = object.__new__(ControllerState)
+    state.__dict__.update(values)
+    return state

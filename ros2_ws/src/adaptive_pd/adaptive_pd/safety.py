@@ -208,6 +208,8 @@ class Fault:
 def _number(estimate: Any, name: str, default: float) -> float:
     """Attribute ``name`` of the estimate as a float (``default`` if missing or None)."""
     value = getattr(estimate, name, default) if estimate is not None else default
+    if value.__class__ is float:
+        return value  # type: ignore[no-any-return]
     try:
         return float(value)
     except (TypeError, ValueError):
@@ -495,8 +497,10 @@ class SafetyMonitor:
         if math.isfinite(voltage):
             self._largest_voltage = max(self._largest_voltage, abs(voltage))
         ready = bool(getattr(estimate, 'ready', False))
-        known = (ready and noise > 0.0 and A != 0.0 and all(
-            math.isfinite(x) for x in (A, a_std, B, mu, offset, voltage)) and a_std >= 0.0)
+        isfinite = math.isfinite
+        known = (ready and noise > 0.0 and A != 0.0 and isfinite(A) and isfinite(a_std)
+                 and isfinite(B) and isfinite(mu) and isfinite(offset) and isfinite(voltage)
+                 and a_std >= 0.0)
         margin = max(s.motion_margin, MOTION_DEVIATIONS * a_std / abs(A)) if known else 1.0
         if margin >= 1.0:
             # No model to trust: the motor may have slowed meanwhile, so the model goes on
