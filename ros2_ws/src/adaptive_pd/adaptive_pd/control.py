@@ -16,7 +16,7 @@ with the amplifier voltage :math:`V` in V clamped to :math:`\pm` ``voltage_limit
 A = 61.13, B = 15.15, mu = 34.74.
 """
 
-from dataclasses import fields, replace
+from dataclasses import fields, MISSING, replace
 import math
 from typing import Any, Optional
 
@@ -562,12 +562,17 @@ chatter_samples, sign_policy
 
 
 def _snapshot(**values: Any) -> ControllerState:
-    """Return the ControllerState of ``values`` (every field given), built without __init__.
+    """Return the ControllerState of ``values`` (the fields without a default at least).
 
-    The frozen dataclass's __init__ sets each of its 28 fields through object.__setattr__,
-    which costs more than the whole control law; filling the instance's __dict__ gives the
-    same object (equality, repr, replace and asdict read the same fields).
+    The same object as ``ControllerState(**values)``, built without the frozen dataclass's
+    __init__, which sets each of its fields through object.__setattr__ and costs more than
+    the whole control law.
     """
     state = object.__new__(ControllerState)
+    state.__dict__.update(_STATE_DEFAULTS)
     state.__dict__.update(values)
     return state
+
+
+_STATE_DEFAULTS = {field.name: field.default for field in fields(ControllerState)
+                   if field.default is not MISSING}

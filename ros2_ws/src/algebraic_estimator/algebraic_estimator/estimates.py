@@ -3,8 +3,9 @@
 Pure Python dataclasses.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, MISSING
 import math
+from typing import Any, Dict
 
 #: Standard deviation reported while it is not known yet (the noise or the window is not
 #: estimated): large and finite, so that nothing non-finite is ever reported, and a consumer
@@ -83,6 +84,23 @@ class Estimate:
     position: float = math.nan
     position_std: float = UNKNOWN_STD
     model_mismatch: str = ''
+
+
+def make_estimate(**values: Any) -> Estimate:
+    """Return the Estimate of ``values`` (the fields without a default at least).
+
+    The same object as ``Estimate(**values)``, built without the frozen dataclass's
+    __init__, which sets each field through object.__setattr__ and costs a sizeable share
+    of an estimator update.
+    """
+    state = object.__new__(Estimate)
+    state.__dict__.update(_ESTIMATE_DEFAULTS)
+    state.__dict__.update(values)
+    return state
+
+
+_ESTIMATE_DEFAULTS: Dict[str, Any] = {
+    field.name: field.default for field in fields(Estimate) if field.default is not MISSING}
 
 
 @dataclass(frozen=True)

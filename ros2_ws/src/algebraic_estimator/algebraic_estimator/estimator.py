@@ -15,7 +15,7 @@ theta in rad (or whatever unit the position has: nothing here assumes radians), 
 from dataclasses import replace
 import math
 
-from .estimates import DirectionEstimates, Estimate, UNKNOWN_STD
+from .estimates import DirectionEstimates, Estimate, make_estimate, UNKNOWN_STD
 from .estimator_settings import (
     EstimatorSettings, INITIAL_STATE_MODELS, MISFIT_POLICIES, STATE_METHODS)
 from .identification import WindowIdentification
@@ -215,16 +215,17 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
         velocity_std = max(velocity_std, self._model_doubt)
         a_std = a_std if math.isfinite(a_std) else UNKNOWN_STD
         b_std = b_std if math.isfinite(b_std) else UNKNOWN_STD
-        values = (a_val, b_val, mu, offset, velocity, acceleration, position)
-        if not all(math.isfinite(v) for v in values):
+        isfinite = math.isfinite
+        if not (isfinite(a_val) and isfinite(b_val) and isfinite(mu) and isfinite(offset)
+                and isfinite(velocity) and isfinite(acceleration) and isfinite(position)):
             # Never report a non-finite number: fall back to the model and zero states.
             a_val, b_val = self._model
             mu, offset, velocity, acceleration = 0.0, 0.0, 0.0, 0.0
             position, position_std = self._recent[-1][0], UNKNOWN_STD
             status = 'numerical failure'
-        return Estimate(t=t, A=a_val, B=b_val, mu=mu, velocity=velocity,
-                        acceleration=acceleration, ready=pub is not None, A_std=a_std,
-                        B_std=b_std, noise_std=noise if math.isfinite(noise) else 0.0,
-                        identification_time=duration, status=status,
-                        velocity_std=velocity_std, c=offset, position=position,
-                        position_std=position_std, model_mismatch=self._mismatch)
+        return make_estimate(t=t, A=a_val, B=b_val, mu=mu, velocity=velocity,
+                             acceleration=acceleration, ready=pub is not None, A_std=a_std,
+                             B_std=b_std, noise_std=noise if math.isfinite(noise) else 0.0,
+                             identification_time=duration, status=status,
+                             velocity_std=velocity_std, c=offset, position=position,
+                             position_std=position_std, model_mismatch=self._mismatch)
