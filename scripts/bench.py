@@ -49,6 +49,7 @@ from dataclasses import asdict, dataclass, field, replace
 import importlib
 import json
 import math
+import os
 from pathlib import Path
 import platform
 import sys
@@ -1036,10 +1037,109 @@ def emps_benchmarks(config: BenchConfig) -> List[Section]:
                     {'emps': raw})]
 
 
+#: Replays per path in the cost suite, alternated so that a change of the machine's load
+#: falls on both paths alike.
+COST_REPEATS = 3
+
+
+def _replay_costs(record: Record, reference: bool) -> np.ndarray:
+    """Return the cost of each estimator update (s) replaying ``record`` open loop."""
+    estimator = AlgebraicEstimator(sample_time=H, reference=reference)
+    samples = list(zip(record['t'].tolist(), record['position'].tolist(),
+                       record['voltage'].tolist()))
+    costs = np.zeros(len(samples))
+    clock = time.perf_counter
+    for k, (t, position, voltage) in enumerate(samples):
+        start = clock()
+        estimator.update(t, position, voltage)
+        costs[k] = clock() - start
+    return costs
+
+
+def _controller_costs(record: Record) -> Tuple[np.ndarray, np.ndarray]:
+    """Per-update cost (s) of the controller and of a bare PD law on the same samples.
+
+    The estimates are the estimator's on the record; the PD law (two products and a
+    clamp, in plain floats) is the baseline the controller's figure is a ratio to.
+    """
+    estimator = AlgebraicEstimator(sample_time=H)
+    samples = list(zip(record['t'].tolist(), record['position'].tolist(),
+                       record['voltage'].tolist()))
+    estimates = [estimator.update(t, position, voltage) for t, position, voltage in samples]
+    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    law = np.zeros(len(samples))
+    costs = np.zeros(len(samples))
+    clock = time.perf_counter
+    kp, kv, limit = 100.0, 20.0, 10.0
+    for k, ((t, position, _), estimate) in enumerate(zip(samples, estimates)):
+        start = clock()
+        controller.update(t, position, estimate)
+        costs[k] = clock() - start
+        start = clock()
+        command = kp * (1.0 - position) + kv * (0.0 - estimate.velocity)
+        min(max(command, -limit), limit)
+        law[k] = clock() - start
+    return costs, law
+
+
+def cost_benchmarks(config: BenchConfig) -> List[Section]:
+    """Per-sample cost of the estimator core and the controller core (issue 17).
+
+    The estimator's default (batched) path against its plain formulation
+    (``reference=True``), each replaying the same record open loop, alternated
+    :data:`COST_REPEATS` times; the medians are of every update of every replay, and the
+    ratio is the load-independent figure. Records: the paper's noisy closed loop (the
+    paper_noisy scenario's motor, noise, seed and controller, from the pure cores) and the
+    open loop V = 5 + 2 sin(20 t) V, whose identification window grows for the whole run.
+    """
+    duration_closed, duration_open = (1.0, 0.5) if config.quick else (8.0, 3.0)
+    load_before = os.getloadavg()
+    records = {
+        f'closed loop, paper_noisy, {duration_closed:g} s':
+            closed_loop(Case('paper', 1e-3, 0, 1, 'closed'), duration_closed)[0],
+        f'open loop, 1e-3 rad noise, {duration_open:g} s':
+            simulate(Case('paper', 1e-3, 0, 0), duration_open),
+    }
+    rows = ['| record | path | median, us | p90, us | samples | ratio to the plain path |',
+            '|---|---|---|---|---|---|']
+    raw: Dict[str, object] = {}
+    for name, record in records.items():
+        costs: Dict[bool, List[np.ndarray]] = {False: [], True: []}
+        for _ in range(1 if config.quick else COST_REPEATS):
+            for reference in (True, False):
+                costs[reference].append(_replay_costs(record, reference))
+        fast, plain = np.concatenate(costs[False]), np.concatenate(costs[True])
+        ratio = float(np.median(fast) / np.median(plain))
+        for label, values, shown in (('plain (reference=True)', plain, '1'),
+                                     ('default', fast, f'{ratio:.2f}')):
+            rows.append(f'| {name} | {label} | {np.median(values) * 1e6:.0f} | '
+                        f'{np.percentile(values, 90) * 1e6:.0f} | {values.size} | {shown} |')
+        raw[name] = {'default_us': float(np.median(fast) * 1e6),
+                     'reference_us': float(np.median(plain) * 1e6), 'ratio': ratio}
+    closed = records[next(iter(records))]
+    controller, law = _controller_costs(closed)
+    ctl_ratio = float(np.median(controller) / np.median(law))
+    rows += ['', '| core | median, us | p90, us | ratio to a bare PD law in floats |',
+             '|---|---|---|---|',
+             f'| controller (AdaptivePD.update, closed-loop record) | '
+             f'{np.median(controller) * 1e6:.1f} | {np.percentile(controller, 90) * 1e6:.1f} | '
+             f'{ctl_ratio:.0f} |',
+             f'| bare PD law (baseline) | {np.median(law) * 1e6:.2f} | '
+             f'{np.percentile(law, 90) * 1e6:.2f} | 1 |']
+    raw['controller'] = {'median_us': float(np.median(controller) * 1e6),
+                         'law_us': float(np.median(law) * 1e6), 'ratio': ctl_ratio}
+    load_after = os.getloadavg()
+    rows += ['', f'Load average {load_before[0]:.2f} before, {load_after[0]:.2f} after (1 min); '
+             'one Python thread, time.perf_counter around each call. The two estimator paths '
+             'give the same estimates to rounding (tests/test_estimator_fast_path.py).']
+    return [Section('Cost per sample of the cores', rows, {'cost_per_sample': raw})]
+
+
 #: The benchmark suites by name, in report order. Each takes the configuration and returns
 #: its sections.
 BENCHMARKS: Tuple[Tuple[str, Callable[[BenchConfig], List[Section]]], ...] = (
-    ('estimator', estimator_benchmarks), ('graph', graph_benchmarks), ('emps', emps_benchmarks))
+    ('estimator', estimator_benchmarks), ('graph', graph_benchmarks), ('emps', emps_benchmarks),
+    ('cost', cost_benchmarks))
 
 
 def render(config: BenchConfig, sections: List[Section], elapsed: float) -> str:
@@ -1070,8 +1170,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--jobs', type=int, default=None,
                         help='worker processes for the data sets (default 1 quick, 2 full)')
     parser.add_argument('--sections', default=None,
-                        help='comma-separated suites: estimator, graph, emps (default all; '
-                        'estimator only with --quick)')
+                        help='comma-separated suites: estimator, graph, emps, cost (default '
+                        'all; estimator only with --quick)')
     parser.add_argument('--no-docs', dest='docs', action='store_false',
                         help='leave docs/benchmarks.md as it is (a run rewrites the blocks of '
                         'the suites it ran; --quick never does)')
