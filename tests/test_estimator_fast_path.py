@@ -18,7 +18,10 @@ formulation alone), so A, B and mu agree to about 1e-9 relative, and ``ESTIMATE_
 leaves a factor of about 50 above that. The predicted deviations of the output-error stage
 carry its start's rounding through a recursive filter whose innovations inflate them (1.3e-7
 relative on the quantized record); they decide readiness against tolerances of a few 1e-3
-relative, and ``DEVIATION_RTOL`` compares them to 1e-5 relative. While identifying, an
+relative, and ``DEVIATION_RTOL`` compares them to 1e-5 relative. On exact data the stage's
+innovations are the rounding of the model itself and its deviations are that rounding's own
+(40 % apart between the two paths on the noise-free record under another BLAS kernel): they
+are not compared where the noise is at most ``EXACT_NOISE``. While identifying, an
 estimate whose predicted deviation exceeds its value says nothing about the motor (the first
 windows of a few samples are singular to rounding) and its rounding is unbounded: there the
 difference is compared with the predicted deviation instead (``DEVIATION_SHARE`` of it), and
@@ -33,6 +36,7 @@ from typing import Dict, List, Tuple
 
 from adaptive_pd import AdaptivePD
 from algebraic_estimator import AlgebraicEstimator, Estimate
+from algebraic_estimator.noise import MISFIT_FLOOR
 from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
 import numpy as np
 import pytest
@@ -40,6 +44,8 @@ import pytest
 H = 1e-3
 ESTIMATE_RTOL = 1e-7
 DEVIATION_RTOL = 1e-5
+#: Position noise (rad) at or below which a record is exact data (100 times MISFIT_FLOOR).
+EXACT_NOISE = 100.0 * MISFIT_FLOOR
 DEVIATION_SHARE = 1e-4
 STATE_RTOL = 1e-10
 
@@ -117,6 +123,8 @@ def test_batched_estimator_gives_the_plain_formulations_estimates(
             for name in ('A', 'B', 'mu', 'c'):
                 assert getattr(new, name) == pytest.approx(
                     getattr(old, name), rel=ESTIMATE_RTOL, abs=1e-300), f'{name} at t = {old.t}'
+            if old.noise_std <= EXACT_NOISE:
+                continue  # exact data: the deviations are the rounding's own
             for name in ('A_std', 'B_std'):
                 assert getattr(new, name) == pytest.approx(
                     getattr(old, name), rel=DEVIATION_RTOL), f'{name} at t = {old.t}'

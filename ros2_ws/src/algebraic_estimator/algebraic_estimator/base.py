@@ -54,7 +54,8 @@ class EstimatorBase:
         self._h = h
         self._state_n = max(2, int(round(settings.state_window / h)))
         self._initial_n = max(2, int(round(settings.initial_state_window / h)))
-        self._observer = StateObserver(h, max(self._state_n, self._initial_n))
+        self._observer = StateObserver(h, max(self._state_n, self._initial_n),
+                                       reference=reference)
         self._numerical = NumericalDifferentiator(h)
         self._reference = reference
         self._least_squares_slope = (least_squares_slope_reference if reference

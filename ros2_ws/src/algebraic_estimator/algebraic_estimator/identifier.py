@@ -184,11 +184,15 @@ class ParameterIdentifier:
                              float(self._g23[r, c] + self._g23[c, r]), float(self._g22[r, c]))
                             for r, c in pairs]
         self._row_orders = [float(r) for r in self._rows]
-        # Local integrals of Omega_2, Omega_3 over an interval: [1/(i+1), 1/(i+2), 1/(i+3),
-        # 1/(i+4)] for monomial i.
-        self._exact_basis = np.vstack((self._inv_ip1, self._inv_ip2, self._inv_ip3,
-                                       self._inv_ip4))
-        self._lower = self._index_diff >= 0
+        # One product gives an interval's local integrals int_0^1 u^i f du of theta and of
+        # the held-voltage corrections: the steady stencil's Lagrange weights for the p + 1
+        # samples, then the exact integrals of Omega_2, Omega_3 and V over the interval,
+        # 1/(i+1), 1/(i+2), 1/(i+3) and 1/(i+4) for monomial i (see _accumulate).
+        self._local_basis = np.vstack((
+            self._weights(self._steady_nodes).T, self._inv_ip1, self._inv_ip2, self._inv_ip3,
+            self._inv_ip4))
+        self._stencil_zeros = [0.0] * (self._order + 1)
+        self._lower = (self._index_diff >= 0).astype(float)
         self._lower_index = np.maximum(self._index_diff, 0)
         self._binom_hpow = self._binom * self._hpow[None, :]
 
@@ -296,21 +300,20 @@ class ParameterIdentifier:
 
     def _accumulate_batched(self, interval: int,
                             record: Tuple[float, float, float, float]) -> None:
-        """Add one interval on the steady stencil: :meth:`_accumulate` in four products."""
+        """Add one interval on the steady stencil: :meth:`_accumulate` in two products."""
         h = self._h
-        weights = self._weights(self._steady_nodes)
         om1, om2, om3, volt = record
-        quad = np.array((self._theta_buf, self._om2_buf, self._om3_buf)) @ weights.T
-        exact = np.array(((om2, om1 * h, volt * h * h / 2.0, 0.0),
-                          (om3, om2 * h, om1 * h * h / 2.0, volt * h ** 3 / 6.0))
-                         ) @ self._exact_basis
-        local = np.empty((4, self._degree + 1))
-        local[0] = quad[0]
-        local[1] = volt * self._inv_ip1
-        local[2] = exact[0] - quad[1]
-        local[3] = exact[1] - quad[2]
+        zeros = self._stencil_zeros
+        # Rows: theta, V, the Omega_2 and Omega_3 corrections (exact integral less the
+        # quadrature), as coefficients of the stencil's samples and of the exact integrals.
+        local = np.array((
+            list(self._theta_buf) + [0.0, 0.0, 0.0, 0.0],
+            zeros + [volt, 0.0, 0.0, 0.0],
+            [-x for x in self._om2_buf] + [om2, om1 * h, volt * h * h / 2.0, 0.0],
+            [-x for x in self._om3_buf] + [om3, om2 * h, om1 * h * h / 2.0,
+                                           volt * h ** 3 / 6.0])) @ self._local_basis
         t0 = (interval - 1) * h
-        t0_pow = np.where(self._lower, (t0 ** self._monomials)[self._lower_index], 0.0)
+        t0_pow = (t0 ** self._monomials)[self._lower_index] * self._lower
         self._moments += (self._binom_hpow * t0_pow) @ local.T
 
     def information(self, b_guess: float) -> Optional['WindowInformation']:

@@ -123,12 +123,15 @@ class StateObserver:
         h, s.
     window : int
         Intervals in the full window; shorter windows are used while it fills after a reset.
+    reference : bool
+        Apply the three filters one by one (six dot products) instead of as two stacked
+        products.
 
     """
 
     MIN_WINDOW = 2
 
-    def __init__(self, sample_time: float, window: int) -> None:
+    def __init__(self, sample_time: float, window: int, reference: bool = False) -> None:
         if not sample_time > 0.0:
             raise ValueError(f'sample_time must be > 0 s, got {sample_time!r}')
         if window < self.MIN_WINDOW:
@@ -143,6 +146,10 @@ class StateObserver:
         self._count = 0
         self._model: Optional[Tuple[float, float]] = None
         self._filters: List[Optional[StateFilters]] = []
+        self._reference = reference
+        # Per window length: the position and voltage weights of velocity, acceleration and
+        # Gamma stacked as rows.
+        self._stacked: List[Optional[Tuple[FloatArray, FloatArray]]] = []
 
     @property
     def window(self) -> int:
@@ -169,6 +176,7 @@ class StateObserver:
                 return
         self._model = (float(a_gain), float(b_visc))
         self._filters = [None] * (self._window + 1)
+        self._stacked = [None] * (self._window + 1)
 
     def reset(self) -> None:
         """Forget the samples (the model is kept)."""
@@ -234,9 +242,18 @@ class StateObserver:
         # Positions relative to the newest sample: the filters annihilate constants, and this
         # keeps the products small after a long run.
         rel = theta - theta[-1]
-        vel = float(filters.velocity[0] @ rel + filters.velocity[1] @ volt)
-        acc = float(filters.acceleration[0] @ rel + filters.acceleration[1] @ volt)
-        gam = float(filters.gamma[0] @ rel + filters.gamma[1] @ volt)
+        if self._reference:
+            vel = float(filters.velocity[0] @ rel + filters.velocity[1] @ volt)
+            acc = float(filters.acceleration[0] @ rel + filters.acceleration[1] @ volt)
+            gam = float(filters.gamma[0] @ rel + filters.gamma[1] @ volt)
+            return vel, acc, gam
+        stacked = self._stacked[n]
+        if stacked is None:
+            stacked = (
+                np.vstack((filters.velocity[0], filters.acceleration[0], filters.gamma[0])),
+                np.vstack((filters.velocity[1], filters.acceleration[1], filters.gamma[1])))
+            self._stacked[n] = stacked
+        vel, acc, gam = (stacked[0] @ rel + stacked[1] @ volt).tolist()
         return vel, acc, gam
 
 
