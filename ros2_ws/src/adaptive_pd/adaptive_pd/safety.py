@@ -209,7 +209,7 @@ def _number(estimate: Any, name: str, default: float) -> float:
     """Attribute ``name`` of the estimate as a float (``default`` if missing or None)."""
     value = getattr(estimate, name, default) if estimate is not None else default
     if value.__class__ is float:
-        return value  # type: ignore[no-any-return]
+        return value
     try:
         return float(value)
     except (TypeError, ValueError):

@@ -6,7 +6,9 @@ least-squares slope that the standstill and trend tests use.
 """
 
 from collections import deque
+from functools import lru_cache
 import math
+import operator
 from typing import Deque, Sequence, Tuple
 
 import numpy as np
@@ -108,19 +110,25 @@ def least_squares_slope(values: Sequence[float], h: float) -> Tuple[float, float
     """Least-squares slope of equally spaced ``values`` (per s) and its noise gain (1/s).
 
     Plain floats: the stencils are a few tens of samples, where numpy's per-call cost
-    exceeds the arithmetic.
+    exceeds the arithmetic. The deviations of the sample indices from their mean sum to 0,
+    so the slope is the same for the values less any constant: less the first one, which
+    keeps the products as small as the values' spread.
     """
     count = len(values)
     if count < 2:
         return 0.0, math.inf
-    middle = 0.5 * (count - 1)
-    # sum of (i - middle)^2 over i = 0..count-1
-    denom = count * (count * count - 1) / 12.0
-    mean = math.fsum(values) / count
-    total = 0.0
-    for index, value in enumerate(values):
-        total += (index - middle) * (value - mean)
+    offsets, denom = _slope_stencil(count)
+    first = values[0]
+    total = sum(map(operator.mul, offsets, [value - first for value in values]))
     return total / (denom * h), 1.0 / (h * math.sqrt(denom))
+
+
+@lru_cache(maxsize=64)
+def _slope_stencil(count: int) -> Tuple[Tuple[float, ...], float]:
+    """The index deviations i - (count - 1) / 2 and the sum of their squares."""
+    middle = 0.5 * (count - 1)
+    offsets = tuple(index - middle for index in range(count))
+    return offsets, count * (count * count - 1) / 12.0
 
 
 def least_squares_slope_reference(values: Sequence[float], h: float) -> Tuple[float, float]:

@@ -287,19 +287,26 @@ def model_free_states(theta: FloatArray, volt: FloatArray,
     h = sample_time
     n = volt.size
     om1 = np.concatenate(([0.0], np.cumsum(volt) * h))
-    om2 = np.zeros(n + 1)
-    om3 = np.zeros(n + 1)
-    for k in range(1, n + 1):
-        v_k = volt[k - 1]
-        om3[k] = om3[k - 1] + om2[k - 1] * h + om1[k - 1] * h * h / 2.0 + v_k * h ** 3 / 6.0
-        om2[k] = om2[k - 1] + om1[k - 1] * h + v_k * h * h / 2.0
+    # The recursions in plain floats (numpy's scalar indexing costs more than the sums).
+    om1_list = om1.tolist()
+    om2_list = [0.0]
+    om3_list = [0.0]
+    prev2 = prev3 = 0.0
+    for k, v_k in enumerate(volt.tolist(), start=1):
+        prev1 = om1_list[k - 1]
+        prev2, prev3 = (prev2 + prev1 * h + v_k * h * h / 2.0,
+                        prev3 + prev2 * h + prev1 * h * h / 2.0 + v_k * h ** 3 / 6.0)
+        om2_list.append(prev2)
+        om3_list.append(prev3)
+    om2 = np.array(om2_list)
+    om3 = np.array(om3_list)
     tau = np.arange(n + 1) * h
     span = n * h
     # Scaled columns keep the least-squares problem well conditioned.
     basis = np.column_stack((np.ones(n + 1), tau / span, (tau / span) ** 2, (tau / span) ** 3,
                              om2, om3))
     scale = np.maximum(np.abs(basis).max(axis=0), 1e-300)
-    inverse = np.linalg.pinv(basis / scale, rcond=1e-9) / scale[:, None]
+    inverse = _pinv(basis / scale, 1e-9) / scale[:, None]
     # Derivatives of the basis at the window's end, per coefficient.
     vel_row = np.array([0.0, 1.0 / span, 2.0 / span, 3.0 / span, om1[-1], om2[-1]])
     acc_row = np.array([0.0, 0.0, 2.0 / span ** 2, 6.0 / span ** 2, volt[-1], om1[-1]])
@@ -307,3 +314,15 @@ def model_free_states(theta: FloatArray, volt: FloatArray,
     rel = theta - theta[-1]
     return (float(vel_weights @ rel), float(acc_row @ (inverse @ rel)),
             float(np.linalg.norm(vel_weights)))
+
+
+def _pinv(matrix: FloatArray, rcond: float) -> FloatArray:
+    """Return numpy.linalg.pinv(matrix, rcond) of a real matrix: the same operations.
+
+    Without pinv's handling of stacks, complex and Hermitian input, which costs about as
+    much as the SVD of a window's basis.
+    """
+    u, s, vt = np.linalg.svd(matrix, full_matrices=False)
+    large = s > rcond * np.max(s)
+    s_inv = np.where(large, 1.0 / np.where(large, s, 1.0), 0.0)
+    return np.asarray(vt.T @ (s_inv[:, None] * u.T), dtype=np.float64)
