@@ -125,7 +125,7 @@ def least_squares_slope(values: Sequence[float], h: float) -> Tuple[float, float
 
 @lru_cache(maxsize=64)
 def _slope_stencil(count: int) -> Tuple[Tuple[float, ...], float]:
-    """The index deviations i - (count - 1) / 2 and the sum of their squares."""
+    """Return the index deviations i - (count - 1) / 2 and the sum of their squares."""
     middle = 0.5 * (count - 1)
     offsets = tuple(index - middle for index in range(count))
     return offsets, count * (count * count - 1) / 12.0
