@@ -489,18 +489,19 @@ class SafetyMonitor:
             self._reanchor(t, position, estimate)
             self._anchor_band = distance
             return None
-        A = _number(estimate, 'A', math.nan)
-        a_std = _number(estimate, 'A_std', math.inf)
-        B = _number(estimate, 'B', math.nan)
-        mu = _number(estimate, 'mu', math.nan)
-        offset = _number(estimate, 'c', 0.0)
         if math.isfinite(voltage):
             self._largest_voltage = max(self._largest_voltage, abs(voltage))
-        ready = bool(getattr(estimate, 'ready', False))
-        isfinite = math.isfinite
-        known = (ready and noise > 0.0 and A != 0.0 and isfinite(A) and isfinite(a_std)
-                 and isfinite(B) and isfinite(mu) and isfinite(offset) and isfinite(voltage)
-                 and a_std >= 0.0)
+        known = bool(getattr(estimate, 'ready', False)) and noise > 0.0
+        if known:
+            A = _number(estimate, 'A', math.nan)
+            a_std = _number(estimate, 'A_std', math.inf)
+            B = _number(estimate, 'B', math.nan)
+            mu = _number(estimate, 'mu', math.nan)
+            offset = _number(estimate, 'c', 0.0)
+            isfinite = math.isfinite
+            known = (A != 0.0 and isfinite(A) and isfinite(a_std) and isfinite(B)
+                     and isfinite(mu) and isfinite(offset) and isfinite(voltage)
+                     and a_std >= 0.0)
         margin = max(s.motion_margin, MOTION_DEVIATIONS * a_std / abs(A)) if known else 1.0
         if margin >= 1.0:
             # No model to trust: the motor may have slowed meanwhile, so the model goes on
