@@ -23,7 +23,7 @@ TYPED_CORES = [
         ('algebraic_estimator',
          ('estimator', 'base', 'estimator_settings', 'estimates', 'noise', 'identification',
           'near_rest', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
-          'output_error', 'pooling', 'settings', '__init__')),
+          'output_error', 'pooling', 'settings', 'sample_period', 'stamped', '__init__')),
         ('adaptive_pd', ('control', 'control_parameters', 'law', 'noise_bands', 'signals',
                          'breakaway', 'reference', 'safety', 'settings', '__init__')),
         ('dc_motor_sim', ('motor', 'plant_parameters', 'encoder', 'lag', 'settings', '__init__')),

@@ -23,7 +23,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import uuid
 
 from adaptive_pd.node import ControllerNode
-from algebraic_estimator import AlgebraicEstimator, EstimatorSettings
+from algebraic_estimator import EstimatorSettings, StampedEstimator
 from algebraic_estimator.node import ESTIMATE_CHANNELS, estimate_values, EstimatorNode
 from dc_motor_common.ros_common import NS_PER_S, SAMPLE_QOS, time_msg
 from dc_motor_sim import DCMotor, MotorParameters
@@ -64,7 +64,7 @@ def overrides(values: Dict[str, object]) -> List[Parameter]:
 
 def core_run(samples: Sequence[Sample]) -> List[Tuple[int, Tuple[float, ...]]]:
     """(stamp, published values) that the pure core gives for the accepted samples."""
-    core = AlgebraicEstimator(EstimatorSettings())
+    core = StampedEstimator(EstimatorSettings())
     published = []
     for stamp, position, voltage in samples:
         estimate = core.update(stamp / NS_PER_S, position, voltage)

@@ -1,6 +1,7 @@
 """On-line algebraic identification of a DC motor (Mamani, Becedas, Feliu-Batlle).
 
-The pure core (no ROS): :class:`AlgebraicEstimator` and its settings and estimates. The ROS
+The pure core (no ROS): :class:`AlgebraicEstimator` and its settings and estimates, and
+:class:`StampedEstimator`, which takes the sample period from the stamps. The ROS
 node lives in :mod:`algebraic_estimator.node` and is not imported here.
 """
 
@@ -9,6 +10,8 @@ from .estimator import (
     UNKNOWN_STD)
 from .identifier import IdentifierSolution, ParameterIdentifier
 from .numerical import NumericalDifferentiator
+from .sample_period import SamplePeriod
+from .stamped import StampedEstimator
 from .states import design_filters, StateObserver
 
 __all__ = [
@@ -19,7 +22,9 @@ __all__ = [
     'INITIAL_STATE_MODELS',
     'NumericalDifferentiator',
     'ParameterIdentifier',
+    'SamplePeriod',
     'STATE_METHODS',
+    'StampedEstimator',
     'StateObserver',
     'UNKNOWN_STD',
     'design_filters',

@@ -27,6 +27,10 @@ from .states import StateObserver
 #: is found not to fit): a memory bound; beyond it the oldest windows are forgotten (256
 #: windows are minutes of a real drive's strokes).
 POOLED_WINDOWS = 256
+#: The estimator's counters (``counters``), in order.
+COUNTERS = ('samples', 'rejected_non_finite', 'rejected_duplicate', 'rejected_out_of_order',
+            'time_reversals', 'gaps', 'identifications', 'parameter_changes', 'windows',
+            'model_violations', 'bridged')
 
 
 class EstimatorBase:
@@ -49,6 +53,9 @@ class EstimatorBase:
             settings = EstimatorSettings(**overrides)
         elif overrides:
             settings = replace(settings, **overrides)
+        if not settings.sample_time > 0.0:
+            raise ValueError('sample_time = 0 (from the stamps) needs the StampedEstimator, '
+                             'which takes it from them; AlgebraicEstimator needs it > 0 [s]')
         self._settings = settings
         h = settings.sample_time
         self._h = h
@@ -98,9 +105,7 @@ class EstimatorBase:
         return self._settings
 
     def _reset_counters(self) -> None:
-        for key in ('samples', 'rejected_non_finite', 'rejected_duplicate',
-                    'rejected_out_of_order', 'time_reversals', 'gaps', 'identifications',
-                    'parameter_changes', 'windows', 'model_violations', 'bridged'):
+        for key in COUNTERS:
             self.counters[key] = 0
 
     def reset(self) -> None:

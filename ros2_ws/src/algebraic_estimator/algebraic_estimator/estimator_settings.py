@@ -20,8 +20,10 @@ class EstimatorSettings:
     Attributes
     ----------
     sample_time : float
-        Sampling period h of the position and voltage samples, s. Samples are expected every
-        h; a gap of more than 1.5 h restarts the windows (the voltage over it is unknown).
+        Sampling period h of the position and voltage samples, s; 0 (the default): taken from
+        the samples' stamps (``StampedEstimator``; :class:`AlgebraicEstimator` needs it set).
+        Samples are expected every h; a gap of more than 1.5 h restarts the windows (the
+        voltage over it is unknown).
     A0 : float
         Arbitrary initial gain, rad/(s^2 V), used by the state estimates until A is
         identified (paper, note 1). Must be non-zero.
@@ -142,8 +144,10 @@ class EstimatorSettings:
     # The ROS parameters of the estimator node (dc_motor_common.parameters): one line for a
     # user, unit and the descriptor's inclusive range; the checks are in __post_init__.
     sample_time: float = parameter(
-        0.001, 'Sampling period of the position and voltage samples; a gap of more than 1.5 '
-        'periods restarts the windows', 's', lower=0.0, upper=math.inf, constraints='> 0')
+        0.0, 'Sampling period of the position and voltage samples, 0: from their stamps (a set '
+        'value that the stamps contradict is an ERROR on /diagnostics); a gap of more than 1.5 '
+        'periods restarts the windows', 's', lower=0.0, upper=math.inf,
+        constraints='>= 0, 0: from the stamps')
     A0: float = parameter(
         1.0, 'Initial (arbitrary) gain of the state estimates until A is identified (paper, '
         'note 1)', 'rad/(s^2 V)', lower=-math.inf, upper=math.inf, constraints='finite, non-zero')
@@ -248,14 +252,15 @@ class EstimatorSettings:
                     raise ValueError(f'{field.name} must be a number, got {value!r}')
                 if not math.isfinite(value):
                     raise ValueError(f'{field.name} must be finite, got {value!r}')
-        positive = ('sample_time', 'state_window', 'initial_state_window', 'ready_rel_std',
+        positive = ('state_window', 'initial_state_window', 'ready_rel_std',
                     'consistency_tol', 'max_window', 'change_tolerance', 'noise_floor',
                     'time_restart_threshold', 'viscous_scale', 'stall_rel_std',
                     'output_error_ready_rel_std', 'output_error_prior_rel_std')
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)!r}')
-        for name in ('min_identification_time', 'change_confirm_time', 'speed_threshold',
+        for name in ('sample_time', 'min_identification_time', 'change_confirm_time',
+                     'speed_threshold',
                      'stall_time'):
             if getattr(self, name) < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)!r}')

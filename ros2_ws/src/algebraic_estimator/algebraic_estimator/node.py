@@ -50,8 +50,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
-from .estimator import AlgebraicEstimator, Estimate, EstimatorSettings, UNKNOWN_STD
+from .estimator import Estimate, EstimatorSettings, UNKNOWN_STD
 from .settings import NodeSettings, PARAMETERS, VOLTAGE_SOURCES
+from .stamped import StampedEstimator
 
 __all__ = [
     'DIAGNOSTICS_QOS', 'ESTIMATE_CHANNELS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD',
@@ -133,8 +134,10 @@ class EstimatorNode(Node):
     def __init__(self, node_name: str = 'estimator', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self._declared = DeclaredSettings(self, PARAMETERS)
-        self._estimator = AlgebraicEstimator(self._core_settings)
-        self._period_ns = round(self._core_settings.sample_time * NS_PER_S)
+        self._estimator = StampedEstimator(self._core_settings)
+        # ns: the newest step between stamps of the pairing buffer, the pairing horizon's
+        # period until the sample period is known.
+        self._newest_step_ns = 0
         self._restart_ns = round(self._core_settings.time_restart_threshold * NS_PER_S)
 
         # Pairing buffer: stamp [ns] -> position [rad] / voltage [V], and the newest stamp.
@@ -186,8 +189,10 @@ class EstimatorNode(Node):
 
         self._publish_ready(False)
         settings = self._core_settings
+        rate = (f'{1.0 / settings.sample_time:g} Hz' if settings.sample_time > 0.0
+                else 'sample period from the stamps')
         self.get_logger().info(
-            f'{1.0 / settings.sample_time:g} Hz, A0={settings.A0:g} B0={settings.B0:g}, '
+            f'{rate}, A0={settings.A0:g} B0={settings.B0:g}, '
             f'states {settings.state_method}; joint {self._node_settings.joint_name!r}, '
             f'voltage from {source}; pairing horizon {self._node_settings.pairing_horizon} '
             'samples')
@@ -207,14 +212,21 @@ class EstimatorNode(Node):
     # Access for tests and tools -----------------------------------------------------------
 
     @property
-    def estimator(self) -> AlgebraicEstimator:
+    def estimator(self) -> StampedEstimator:
         """The core (read its counters; do not feed it directly while the node runs)."""
         return self._estimator
 
     @property
     def counters(self) -> Dict[str, int]:
         """The core's counters and the node's, as published on /diagnostics."""
-        return {**self._estimator.counters, **self._node_counters}
+        return {**self._estimator.counters, **self._node_counters,
+                'period_changes': self._estimator.period_changes}
+
+    @property
+    def _period_ns(self) -> int:
+        """The sample period [ns]: the core's, or the newest step between stamps before."""
+        period = self._estimator.period.period
+        return round(period * NS_PER_S) if period > 0.0 else self._newest_step_ns
 
     # Input ------------------------------------------------------------------------------
 
@@ -361,6 +373,8 @@ class EstimatorNode(Node):
             self._voltages.clear()
             newest = None
         if newest is None or stamp > newest:
+            if newest is not None:
+                self._newest_step_ns = stamp - newest
             self._newest_ns = newest = stamp
         if stamp < newest - self._node_settings.pairing_horizon * self._period_ns:
             self._discard([stamp])
@@ -432,8 +446,8 @@ class EstimatorNode(Node):
             The core's output (``accepted`` False for a rejected sample), or None if the core
             raised.
         """
-        counters = self._estimator.counters
-        before = dict(counters)
+        before = self._estimator.counters
+        problem = self._estimator.problem
         t = stamp_ns / NS_PER_S
         try:
             estimate = self._estimator.update(t, position, voltage)
@@ -442,6 +456,14 @@ class EstimatorNode(Node):
             self._log_once('core_error', f'the estimator raised {error!r} at '
                            f'{stamp_text(stamp_ns)} s: sample dropped')
             return None
+        counters = self._estimator.counters
+        if self._estimator.last_event or self._estimator.problem != problem:
+            self._period_decided(stamp_ns, self._estimator.last_event, problem)
+        if counters.get('gaps', 0) > before.get('gaps', 0):
+            after = '' if self._last_t is None else f' {t - self._last_t:.6g} s after the last'
+            self._log_once('gap', (
+                f'sample at {stamp_text(stamp_ns)} s comes{after}, more than 1.5 sample periods '
+                'after the one before it: a gap; the identification windows restart after it'))
         if counters.get('bridged', 0) > before.get('bridged', 0):
             self._log_once('bridged', f'encoder sample at {stamp_text(stamp_ns)} s has no '
                            f'usable position: {self._estimator.last_rejection}')
@@ -489,6 +511,25 @@ class EstimatorNode(Node):
             self._not_ready_since = t
         return estimate
 
+    def _period_decided(self, stamp_ns: int, event: str, problem: str) -> None:
+        """Log what the stamps said about the sample period; report a problem at once."""
+        period = self._estimator.period
+        if event == 'inferred' and not self._estimator.problem:
+            self.get_logger().info(
+                f'sample period {period.period:.9g} s ({1.0 / period.period:.6g} Hz), from '
+                f'the stamps up to {stamp_text(stamp_ns)} s')
+        elif event == 'changed':
+            self._log_once('period_changed', (
+                f'the stamps up to {stamp_text(stamp_ns)} s are {period.period:.9g} s apart: '
+                'the driver changed its rate; identification restarted for that period'))
+            self._restart_identification(force_ready=True)
+        new_problem = self._estimator.problem
+        if new_problem and new_problem != problem:
+            self.get_logger().error(f'at {stamp_text(stamp_ns)} s: {new_problem}')
+        if new_problem != problem or event == 'changed':
+            # Say it now, not at the next 1 Hz tick.
+            self.publish_diagnostics()
+
     def _restart_identification(self, force_ready: bool) -> None:
         """After a reset of the core: publish ready False and restart the readiness clock."""
         self._not_ready_since = None
@@ -531,7 +572,8 @@ class EstimatorNode(Node):
         """Counters whose increase deserves a warning."""
         counters = self.counters
         return {key: counters[key] for key in sorted(counters) if key.startswith('rejected')
-                or key in ('unpaired', 'duplicate_halves', 'position_out_of_range',
+                or key in ('unpaired', 'duplicate_halves', 'position_out_of_range', 'gaps',
+                           'period_changes',
                            'suppressed_non_finite', 'core_errors', 'time_reversals',
                            'bridged', 'missing_joint', 'commands_missing')}
 
@@ -544,7 +586,11 @@ class EstimatorNode(Node):
             message = 'waiting for samples'
         else:
             message = estimate.status
-        if 'core_errors' in new or (
+        period_problem = self._estimator.problem
+        if period_problem:
+            level = DiagnosticStatus.ERROR
+            message = period_problem
+        elif 'core_errors' in new or (
                 estimate is not None and estimate.status == 'numerical failure'):
             level = DiagnosticStatus.ERROR
         elif (not self._ready and self._not_ready_since is not None and self._last_t is not None
@@ -573,6 +619,10 @@ class EstimatorNode(Node):
             'model_mismatch': '' if estimate is None else estimate.model_mismatch,
             'last_rejection': self._estimator.last_rejection,
             'last_sample_time': 'nan' if self._last_t is None else repr(self._last_t),
+            'sample_time': repr(self._core_settings.sample_time),
+            'sample_period': repr(self._estimator.period.period),
+            'stamp_period': repr(self._estimator.period.measured),
+            'period_problem': period_problem,
         })
         self._diagnostics.publish(level, message, values)
 

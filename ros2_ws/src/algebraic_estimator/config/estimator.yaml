@@ -8,7 +8,7 @@
 # Doubles must be written with a decimal point: ROS rejects 1 for a double parameter.
 /**:
   ros__parameters:
-    sample_time: 0.001       # s, 1 kHz, the motor sim's sample time
+    sample_time: 0.0         # s; 0: from the samples' stamps (set: checked against them)
     A0: 1.0                  # rad/(s^2 V), the paper's arbitrary initial gain
     B0: 1.0                  # 1/s, the paper's arbitrary initial viscous coefficient
     state_method: algebraic  # or numerical (the paper's backward differences, for comparison)

@@ -437,7 +437,7 @@ def test_every_published_number_is_finite_under_garbage() -> None:
 
 
 @pytest.mark.parametrize(('field', 'value', 'match'), [
-    ('sample_time', 0.0, 'sample_time must be > 0'),
+    ('sample_time', -1e-3, 'sample_time must be >= 0'),
     ('A0', 0.0, 'A0 must be non-zero'),
     ('state_method', 'spline', 'state_method must be one of'),
     ('ready_rel_std', -1.0, 'ready_rel_std must be > 0'),

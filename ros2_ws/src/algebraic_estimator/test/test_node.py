@@ -18,7 +18,8 @@ import subprocess
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 import uuid
 
-from algebraic_estimator import AlgebraicEstimator, EstimatorSettings, settings
+from algebraic_estimator import (
+    AlgebraicEstimator, EstimatorSettings, settings, StampedEstimator)
 from algebraic_estimator.node import (
     DIAGNOSTICS_QOS, ESTIMATE_CHANNELS, estimate_values, EstimatorNode, LATCHED_QOS,
     SAMPLE_QOS, UNKNOWN_STD)
@@ -41,7 +42,7 @@ import yaml
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'estimator.yaml'
 NS_PER_S = 1_000_000_000
-PERIOD_NS = 1_000_000  # 1 kHz, the default sample_time
+PERIOD_NS = 1_000_000  # 1 kHz
 MOTOR = MotorParameters()  # Table 1 of the paper: A = 61.13, B = 15.15, mu = 34.74
 
 Sample = Tuple[int, float, float]  # stamp [ns], position [rad], applied voltage [V]
@@ -52,25 +53,30 @@ def paper_voltage(t_s: float) -> float:
     return 5.0 + 2.0 * math.sin(20.0 * t_s)
 
 
-def open_loop_samples(count: int, start_ns: int = 0) -> List[Sample]:
+#: The core's settings once the period of the samples is known.
+KNOWN_PERIOD = EstimatorSettings(sample_time=PERIOD_NS / NS_PER_S)
+
+
+def open_loop_samples(count: int, start_ns: int = 0,
+                      period_ns: int = PERIOD_NS) -> List[Sample]:
     """Return samples k = 0..count-1 of the paper's motor from rest under 5 + 2 sin(20 t) V.
 
     The voltage of sample k is the one held over (t_{k-1}, t_k] (0 V for k = 0), as the
-    motor sim publishes it on applied_voltage.
+    motor sim publishes it on applied_voltage; the samples are ``period_ns`` apart.
     """
     motor = DCMotor(MOTOR)
     samples: List[Sample] = []
     applied = 0.0
     for k in range(count):
-        samples.append((start_ns + k * PERIOD_NS, motor.position, applied))
-        applied = motor.step(paper_voltage(k * PERIOD_NS / NS_PER_S), PERIOD_NS / NS_PER_S)
+        samples.append((start_ns + k * period_ns, motor.position, applied))
+        applied = motor.step(paper_voltage(k * period_ns / NS_PER_S), period_ns / NS_PER_S)
     return samples
 
 
 def core_run(samples: Sequence[Sample],
              settings: Optional[EstimatorSettings] = None) -> List[Tuple[int, Tuple[float, ...]]]:
     """(stamp, published values) that the pure core gives for the accepted samples."""
-    core = AlgebraicEstimator(settings or EstimatorSettings())
+    core = StampedEstimator(settings or EstimatorSettings())
     published = []
     for stamp, position, voltage in samples:
         estimate = core.update(stamp / NS_PER_S, position, voltage)
@@ -315,7 +321,7 @@ def test_pairing_horizon_may_change_at_run_time(ros_context, add_node) -> None:
 
 @pytest.mark.parametrize(('parameter', 'error', 'match'), [
     (Parameter('state_method', value='magic'), ValueError, '^state_method'),
-    (Parameter('state_window', value=0.001), ValueError, '^state_window'),
+    (Parameter('state_window', value=0.0), ValueError, '^state_window'),
     (Parameter('sample_time', value=-1.0), ParameterException, 'sample_time'),
     (Parameter('sign_window', value=1.5), ParameterException, 'sign_window'),
     (Parameter('pairing_horizon', value=0), ParameterException, 'pairing_horizon'),
@@ -477,11 +483,12 @@ def test_restart_service_resets_ready(injected, ros_context, add_node, spin_unti
     spin_until(fell, 'ready False after the restart')
     assert recorder.ready == [False, True, False]
 
-    # Identification starts over: the next samples are a fresh core's first ones.
+    # Identification starts over: the next samples are a fresh core's first ones, with the
+    # sample period known.
     for stamp, position, voltage in samples[60:]:
         send(stamp, [position], [voltage])
     after = [item for item in recorder.published() if item[0] >= samples[60][0]]
-    assert after == core_run(samples[60:])
+    assert after == core_run(samples[60:], KNOWN_PERIOD)
     assert all(dict(zip(ESTIMATE_CHANNELS, values))['ready'] == 0.0 for _, values in after)
     assert estimator.counters['restarts'] == 1
 
@@ -503,7 +510,7 @@ def test_time_reversal_restarts_identification(injected, spin_until) -> None:
 
     published = recorder.published()
     assert published[:60] == core_run(first_run)
-    assert published[60:] == core_run(second_run)  # exactly a fresh start
+    assert published[60:] == core_run(second_run, KNOWN_PERIOD)  # a fresh start, same period
     assert estimator.counters['time_reversals'] == 1
     assert estimator.counters['unpaired'] == 0
     assert recorder.ready[:3] == [False, True, False]
@@ -523,7 +530,7 @@ def test_first_sample_publishes_the_cores_estimate(injected) -> None:
 
 
 def test_a_non_finite_deviation_is_published_as_unknown() -> None:
-    estimate = AlgebraicEstimator().update(0.0, 0.0, 0.0)
+    estimate = AlgebraicEstimator(sample_time=1e-3).update(0.0, 0.0, 0.0)
     values = estimate_values(replace(estimate, A_std=math.nan, B_std=math.inf))
     assert values[ESTIMATE_CHANNELS.index('A_std')] == UNKNOWN_STD
     assert values[ESTIMATE_CHANNELS.index('B_std')] == UNKNOWN_STD
@@ -550,3 +557,45 @@ def test_a_model_mismatch_is_a_warning_with_its_reason(injected) -> None:
     assert level == 1  # WARN
     assert 'model mismatch' in message and values['model_mismatch'] in message
     assert 'disagree with the model' in values['model_mismatch']
+
+
+# The sample period -------------------------------------------------------------------------
+
+
+def test_a_200_hz_driver_is_identified_with_the_defaults(injected, spin_until) -> None:
+    """The period comes from the stamps: the node is the core run with sample_time 5 ms."""
+    estimator, recorder, send, diagnostics = injected()
+    became_ready = recorder.expect_ready(True)
+    samples = open_loop_samples(60, period_ns=5_000_000)
+    for stamp, position, voltage in samples:
+        send(stamp, [position], [voltage])
+    spin_until(became_ready, 'ready True at 200 Hz')
+    published = recorder.published()
+    assert published == core_run(samples)
+    # From the tenth sample on (the period is known), as if sample_time had been set.
+    assert published[9:] == core_run(samples, EstimatorSettings(sample_time=0.005))[9:]
+    level, message, report = diagnostics()
+    assert level == 0, message
+    assert float(report['sample_period']) == 0.005 and report['gaps'] == '0'
+
+
+def test_a_contradicting_sample_time_is_an_error_at_once(injected, spin_until, capfd) -> None:
+    """sample_time 1 ms on 200 Hz stamps: ERROR with both values, before the 1 Hz timer."""
+    estimator, recorder, send, diagnostics = injected({'sample_time': 0.001})
+    # The fixture cancelled the node's timer: a status that comes now is the immediate one.
+    reported = recorder.expect_diagnostics()
+    samples = open_loop_samples(30, period_ns=5_000_000)
+    for stamp, position, voltage in samples[:10]:
+        send(stamp, [position], [voltage])
+    spin_until(reported, 'the ERROR on /diagnostics')
+    level, message, report = reported.result()
+    assert level == 2, message  # ERROR
+    assert 'sample_time = 0.001 s' in message and '0.005 s apart' in message
+    assert 'set sample_time to 0.005 s' in message
+    # Decided on the tenth sample, 45 ms of stamps after the first.
+    assert float(report['last_sample_time']) <= samples[9][0] / NS_PER_S
+    for stamp, position, voltage in samples[10:]:
+        send(stamp, [position], [voltage])
+    level, message, report = diagnostics()
+    assert level == 2 and message.startswith(report['period_problem'])
+    assert capfd.readouterr().err.count('not sample_time = 0.001 s') == 1  # logged once

@@ -40,8 +40,9 @@ ros__parameters: {...}``, any key that matches ``--node-name``, merged as rcl do
 ``dc_motor_common.parameter_files.node_parameters``), mapped onto ``EstimatorSettings`` through the
 node's own parameter table (``algebraic_estimator.settings.CORE_PARAMETERS``: names,
 defaults, types and ranges) as the node would declare them; the node's own parameters
-(``pairing_horizon``, ...) are accepted and unused. Without a ``sample_time`` the record's
-step is used; with one, it must agree with the record's step.
+(``pairing_horizon``, ...) are accepted and unused. Without a ``sample_time`` (or with 0, the
+node's default: from the stamps) the record's step is used, inferred from its time column;
+with one, it must agree with the record's step within ``--tolerance``.
 
 Exit codes: 0 done, 1 the output cannot be written, 2 bad arguments, an unusable recording or
 invalid settings.
@@ -144,11 +145,13 @@ def estimator_settings(params_files: Sequence[Path], sample_time_s: float,
             raise ValueError(f"{name} = {value!r} is out of the node's range "
                              f'[{bounds[0]}, {bounds[1]}]')
         values[name] = value
-    if 'sample_time' in used:
+    if 'sample_time' in used and values['sample_time'] != 0.0:
         given_step = float(values['sample_time'])
         if abs(given_step - sample_time_s) > tolerance * sample_time_s:
             raise ValueError(f'sample_time = {given_step!r} s in the parameters, but the '
-                             f"recording's step is {sample_time_s!r} s")
+                             f"recording's step is {sample_time_s!r} s: set sample_time to "
+                             f'{sample_time_s!r} s, or to 0 (or leave it out) to take the '
+                             "record's step")
     else:
         values['sample_time'] = sample_time_s
     unused = sorted(set(given) - used)

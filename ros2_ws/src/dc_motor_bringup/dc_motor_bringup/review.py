@@ -8,7 +8,7 @@ bag (``rosbags`` AnyReader, MCAP or sqlite3) of the graph and writes into DIR:
   acceleration against the true ones, the tracking of the reference, the tracking error and
   the voltage; and the comparison of the algebraic state estimates with the fifth-order
   numerical derivatives (the paper's comparison), computed here by running the pure
-  ``AlgebraicEstimator`` offline on the bag's encoder and applied_voltage samples with
+  ``StampedEstimator`` offline on the bag's encoder and applied_voltage samples with
   ``state_method='numerical'``;
 - ``metrics.json``: switch time, final A, B, mu and their errors against
   ``ground_truth/parameters``, velocity RMS error after the switch, tracking RMS error over
@@ -224,16 +224,12 @@ def _estimator_settings(recording: Recording, state_method: str) -> Any:
     names = {item.name for item in fields(EstimatorSettings)}
     given = recording.run_info.get('parameters', {}).get('estimator', {})
     values = {key: value for key, value in given.items() if key in names}
-    if 'sample_time' not in values:
-        steps = np.diff(recording.encoder.t)
-        if len(steps):
-            values['sample_time'] = float(np.median(steps))
     values['state_method'] = state_method
     return EstimatorSettings(**values)
 
 
 def offline_estimates(recording: Recording, state_method: str) -> Series:
-    """Run the pure AlgebraicEstimator over the bag's encoder and applied_voltage samples.
+    """Run the pure StampedEstimator over the bag's encoder and applied_voltage samples.
 
     Parameters
     ----------
@@ -248,9 +244,9 @@ def offline_estimates(recording: Recording, state_method: str) -> Series:
     Series
         Channels A, B, mu, velocity, acceleration, ready at the accepted samples.
     """
-    from algebraic_estimator import AlgebraicEstimator
+    from algebraic_estimator import StampedEstimator
 
-    estimator = AlgebraicEstimator(_estimator_settings(recording, state_method))
+    estimator = StampedEstimator(_estimator_settings(recording, state_method))
     voltages = recording.applied_voltage
     voltage = voltages.at(recording.encoder.t, 'voltage') if len(voltages) else None
     if voltage is None:
