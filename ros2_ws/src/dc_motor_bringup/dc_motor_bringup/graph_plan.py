@@ -272,10 +272,11 @@ def plan_graph(scenario: Path, duration_s: Optional[float] = None, realtime: boo
     sim = nodes[0].parameters
     sample_time = float(sim.get('sample_time', SimSettings().sample_time))
     estimator_sample_time = float(nodes[1].parameters.get('sample_time', sample_time))
-    if estimator_sample_time != sample_time:
+    if estimator_sample_time not in (0.0, sample_time):  # 0: the estimator takes the stamps'
         raise ValueError(
             f'sample_time of motor_sim ({sample_time!r} s) and estimator '
-            f'({estimator_sample_time!r} s) differ: set both (a /** section does)')
+            f'({estimator_sample_time!r} s) differ: set both (a /** section does), or the '
+            "estimator's to 0 (from the stamps)")
     final_sample = SimSettings(sample_time=sample_time, duration=duration_s).final_sample
     assert final_sample is not None
     return GraphPlan(
