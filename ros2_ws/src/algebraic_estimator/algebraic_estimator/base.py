@@ -127,6 +127,7 @@ class EstimatorBase:
         self._mismatched = s.misfit_policy == 'scale'
         self._mismatch = ''
         self._clear_archive()
+        self._noise = NoiseMonitor()
         self._restart_windows()
         # The output-error stage follows the record from this sample, the motor at rest.
         self._stage: Optional[OutputErrorStage] = (
@@ -139,7 +140,7 @@ class EstimatorBase:
         self._last_t: Optional[float] = None
         self._observer.reset()
         self._numerical.reset()
-        self._noise = NoiseMonitor()
+        # The sensor's noise goes on across a gap (its differences restart with the samples).
         self._last_measured: Optional[float] = None
         # Recent samples for the delayed identifier: (theta, voltage, omega2), oldest first.
         size = 2 * self._settings.sign_window + 1

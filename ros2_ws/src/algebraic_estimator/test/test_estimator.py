@@ -458,3 +458,27 @@ def test_numerical_method_is_much_noisier() -> None:
     err_a = np.sqrt(np.mean((np.array([e.velocity for e in algebraic[300:]]) - true_v) ** 2))
     err_n = np.sqrt(np.mean((np.array([e.velocity for e in numerical[300:]]) - true_v) ** 2))
     assert err_a * 10.0 < err_n
+
+
+@pytest.mark.parametrize('lost', [0.01, 0.1], ids=['1%', '10%'])
+def test_lost_samples_restart_the_windows_and_never_give_garbage(lost: float) -> None:
+    """Samples lost at random (a depth-1 subscription under load): each run of them is a gap.
+
+    The windows restart after it, the sensor noise estimate goes on, and every estimate stays
+    within six of its predicted deviations of the truth (the worst is about 4 of them): the
+    gapped samples are never integrated as if consecutive. With 1 % lost the estimator is
+    ready with A within 2 %.
+    """
+    times, pos, volt, vel = simulate(PAPER, exciting, 2000, noise=1e-3, seed=1)
+    keep = np.random.default_rng(2).random(times.size) > lost
+    keep[0] = True
+    est = AlgebraicEstimator(sample_time=H)
+    results = run_estimator(est, (times[keep], pos[keep], volt[keep], vel[keep]))
+    runs = int(np.count_nonzero(np.diff(keep.astype(int)) == -1))
+    assert est.counters['gaps'] == runs > 0
+    for estimate, velocity in zip(results, vel[keep]):
+        assert abs(estimate.velocity - velocity) <= 6.0 * estimate.velocity_std, estimate.t
+        assert abs(estimate.A - PAPER.A) <= 6.0 * estimate.A_std, estimate.t
+    if lost == 0.01:
+        assert results[-1].ready
+        assert results[-1].A == pytest.approx(PAPER.A, rel=0.02)

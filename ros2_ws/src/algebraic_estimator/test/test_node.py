@@ -599,3 +599,17 @@ def test_a_contradicting_sample_time_is_an_error_at_once(injected, spin_until, c
     level, message, report = diagnostics()
     assert level == 2 and message.startswith(report['period_problem'])
     assert capfd.readouterr().err.count('not sample_time = 0.001 s') == 1  # logged once
+
+
+def test_a_gap_restarts_the_windows_counted_and_logged_once(injected, capfd) -> None:
+    """Two runs of lost samples: two gaps on /diagnostics, one log line, the core's estimates."""
+    estimator, recorder, send, diagnostics = injected()
+    samples = open_loop_samples(80)
+    kept = [sample for k, sample in enumerate(samples) if k not in (30, 31, 50)]
+    for stamp, position, voltage in kept:
+        send(stamp, [position], [voltage])
+    assert recorder.published() == core_run(kept)
+    level, message, report = diagnostics()
+    assert report['gaps'] == '2'
+    assert level == 1 and 'gaps +2' in message  # WARN: new problems
+    assert capfd.readouterr().err.count('a gap; the identification windows restart') == 1
