@@ -30,6 +30,7 @@ from algebraic_estimator.node import EstimatorNode
 from ament_index_python.packages import get_package_prefix
 from dc_motor_common.parameter_files import node_parameters
 from dc_motor_common.ros_common import DIAGNOSTICS_QOS, EVENTS_QOS, SAMPLE_QOS
+from dc_motor_sim import MotorParameters
 from dc_motor_sim.node import MotorSimNode
 from dc_motor_testing import stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray
@@ -699,3 +700,59 @@ def test_a_safety_fault_stops_reports_restarts_the_estimator_and_clears(
     assert controller._controller.fault is None
     level, message, _ = diagnostics_of(controller, probe, spin_until)
     assert level != 2 or not message.startswith('safety fault')
+
+
+def run_loop(ros_context, add_node, wait_until, spin_until, samples: int,
+             sim_parameters: Sequence[Parameter] = (),
+             controller_parameters: Sequence[Parameter] = (),
+             period_ns: int = PERIOD_NS) -> Tuple[Probe, ControllerNode]:
+    """Run motor_sim, the estimator (defaults) and the controller in lock step; record all."""
+    namespace = unique_namespace('loop')
+    final_stamp = samples * period_ns
+    sim = add_node(MotorSimNode(context=ros_context, namespace=namespace, parameter_overrides=[
+        Parameter('sample_time', value=period_ns / NS_PER_S),
+        Parameter('duration', value=final_stamp / NS_PER_S),
+        Parameter('lockstep.wait_for_subscribers', value=3),
+        Parameter('lockstep.resend_period', value=60.0), *sim_parameters]))
+    estimator = add_node(EstimatorNode(context=ros_context, namespace=namespace))
+    controller = add_node(ControllerNode(
+        context=ros_context, namespace=namespace, parameter_overrides=[
+            Parameter('estimate_timeout', value=60.0), *controller_parameters]))
+    probe = add_node(Probe(controller.get_fully_qualified_name(), context=ros_context,
+                           namespace=namespace))
+    last = probe.expect_command(final_stamp)
+    wait_until(lambda: (publisher_of(controller, 'voltage_command').get_subscription_count() >= 2
+                        and publisher_of(controller, '~/events').get_subscription_count() >= 1
+                        and publisher_of(estimator, '~/estimate').get_subscription_count() >= 1
+                        and publisher_of(sim, 'encoder').get_subscription_count() >= 2),
+               'the loop to match')
+    probe.record_loop()
+    spin_until(last, 'the command answering the final sample')
+    wait_until(lambda: final_stamp in probe.estimates, "the probe's final estimate")
+    return probe, controller
+
+
+def test_a_200_hz_driver_with_the_defaults_identifies_and_switches(
+        ros_context, add_node, wait_until, spin_until) -> None:
+    """motor_sim at 5 ms, the estimator and controller at their defaults (period unset)."""
+    probe, controller = run_loop(ros_context, add_node, wait_until, spin_until, 150,
+                                 period_ns=5_000_000)
+    assert probe.voltages() == replay(probe)  # the pure law, bit for bit
+    switched = [event for event in probe.events if 'mode=identified' in event]
+    assert len(switched) == 1, probe.events
+    final = estimate_from_message(probe.estimates[150 * 5_000_000])
+    assert final.ready and final.A == pytest.approx(MotorParameters().A, rel=0.02)
+
+
+def test_reversed_wiring_with_the_adapt_policy_learns_the_sign_and_switches(
+        ros_context, add_node, wait_until, spin_until) -> None:
+    """sign_policy 'adapt': the node runs the pure law (whose tracking tests/ checks)."""
+    adapt = [Parameter('sign_policy', value='adapt')]
+    probe, controller = run_loop(ros_context, add_node, wait_until, spin_until, 300,
+                                 sim_parameters=[Parameter('fault.reversed_wiring', value=True)],
+                                 controller_parameters=adapt)
+    settings = ControllerSettings.from_parameters({'sign_policy': 'adapt'})
+    assert probe.voltages() == replay(probe, settings)  # the pure law, bit for bit
+    assert not [event for event in probe.events if 'fault=' in event], probe.events
+    state = controller._controller.state
+    assert state.plant_sign == -1.0 and state.switched and state.model_A < 0.0
