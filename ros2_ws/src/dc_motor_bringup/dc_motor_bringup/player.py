@@ -8,8 +8,9 @@ and publishes each sample as motor_sim does: ``applied_voltage``, ``/clock``, th
 the sample's time t_k (sim time; start the receivers with ``use_sim_time:=true`` if they read
 their clock), with motor_sim's message types, joint name and QoS. Topic names are relative:
 ``--ros-args -r __ns:=/bench`` or remappings place them. It takes motor_sim's place: do not
-run both on one ROS domain (``/clock`` is global). Start the estimator with the record's
-sample time (the player prints it; ``config/emps.yaml`` of algebraic_estimator for EMPS).
+run both on one ROS domain (``/clock`` is global). The estimator takes the record's sample
+time from the stamps (the player prints it); a ``sample_time`` set for the estimator must
+agree with it (``/diagnostics`` says ERROR otherwise).
 
 Pacing:
 
