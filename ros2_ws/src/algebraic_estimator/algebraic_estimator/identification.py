@@ -342,11 +342,13 @@ class WindowIdentification(EstimatorBase):
             return  # model error: refined as each window closes (_pool_window)
         if not confident:
             return
-        candidate = self._candidate(sol, (a_std, b_std, rel_a, rel_b))
+        deviations = (a_std, b_std, rel_a, rel_b)
         if pub is None:
-            self._publish(candidate)
-        elif candidate.var < pub.var and not self._differs(pub, sol.A, sol.B, a_std, b_std):
-            self._refine(candidate)
+            self._publish(self._candidate(sol, deviations))
+        elif (rel_a ** 2 + rel_b ** 2 < pub.var
+              and not self._differs(pub, sol.A, sol.B, a_std, b_std)):
+            # The candidate's var (see _candidate), before its friction is worked out.
+            self._refine(self._candidate(sol, deviations))
 
     def _parameter_change(self) -> None:
         """Handle a change of the motor: forget all but the current window, and re-identify."""

@@ -565,7 +565,7 @@ def gamma_moments(terms: Tuple[float, ...], b_val: float) -> Tuple[FloatArray, f
 
 def gamma_from_moments(moments: FloatArray, weight: float, a_val: float, b_val: float) -> float:
     """Inverse-variance mean of Gamma (rad/s^2) over the windows pooled in ``moments``."""
-    w_v, d1_t, d1_c2, d1_c3, d2_t, d2_c2, d2_c3 = (float(m) for m in moments)
+    w_v, d1_t, d1_c2, d1_c3, d2_t, d2_c2, d2_c3 = moments.tolist()
     m_d1 = d1_t + a_val * (d1_c2 - b_val * d1_c3)
     m_d2 = d2_t + a_val * (d2_c2 - b_val * d2_c3)
     return float((a_val * w_v + b_val * m_d1 - m_d2) / weight)
