@@ -16,7 +16,7 @@ from collections import deque
 from dataclasses import dataclass
 import math
 import operator
-from typing import Deque, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple, Type, TypeVar
 
 import numpy as np
 
@@ -472,9 +472,9 @@ class ParameterIdentifier:
                        self._g_int_w * t ** (GAMMA_ROW + 3),
                        h * g11 * t ** (2 * deg1 + 1), h * g12 * t ** (2 * deg1),
                        h * g22 * t ** (2 * deg1 - 1))
-        return WindowInformation(
-            normal=np.array(((n_aa, n_ab), (n_ab, n_bb))), moment=np.array((m_a, m_b)),
-            chi2=chi2, dof=count - 2, duration=t, gamma_terms=gamma_terms)
+        return _filled(WindowInformation, normal=np.array(((n_aa, n_ab), (n_ab, n_bb))),
+                       moment=np.array((m_a, m_b)), chi2=chi2, dof=count - 2, duration=t,
+                       gamma_terms=gamma_terms)
 
     def solve(self, b_guess: float, iterations: int = 1) -> Optional[IdentifierSolution]:
         """Solve the rows for (A, B) by generalized least squares, then Gamma.
@@ -614,6 +614,20 @@ def solve_normal(normal: FloatArray, moment: FloatArray, chi2: float, dof: int,
     cond = (trace / 2.0 + disc) / low if low > 0.0 else float('inf')
     a_val, b_val = c00 * m0 + c01 * m1, c10 * m0 + c11 * m1
     gamma, gamma_var = gamma_from_terms(gamma_terms, a_val, b_val)
-    return IdentifierSolution(A=a_val, B=b_val, gamma=gamma, cov_unit=cov,
-                              gamma_var_unit=gamma_var, duration=duration, condition=float(cond),
-                              chi2_unit=chi2, dof=dof)
+    return _filled(IdentifierSolution, A=a_val, B=b_val, gamma=gamma, cov_unit=cov,
+                   gamma_var_unit=gamma_var, duration=duration, condition=float(cond),
+                   chi2_unit=chi2, dof=dof)
+
+
+_T = TypeVar('_T')
+
+
+def _filled(cls: Type[_T], **values: Any) -> _T:
+    """Return ``cls(**values)`` for a frozen dataclass given every field, without __init__.
+
+    A frozen dataclass's __init__ sets each field through object.__setattr__, which costs
+    more than the 2x2 solve; the instance's __dict__ filled directly is the same object.
+    """
+    instance = object.__new__(cls)
+    instance.__dict__.update(values)
+    return instance
