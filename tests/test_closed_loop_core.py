@@ -64,6 +64,24 @@ def test_paper_noise_identifies_in_closed_loop_and_switches(seed: int,
     assert np.all(np.abs(log['voltage'][log['t'] > t_switch]) < 10.0)
 
 
+@pytest.mark.parametrize('seed', [1, 3])
+def test_paper_noise_velocity_after_the_switch_is_the_filters(seed: int) -> None:
+    """Once identified, the velocity is the window filters' (or the model's near rest).
+
+    The filters over ``state_window`` (50 samples) have a deviation of 0.036 rad/s at 1e-3
+    rad of noise; the RMS error after the switch stays within that (bias near rest
+    included, below 1.4 times it). Cut to the D = 10 samples since the direction
+    classifier last saw the motion, their deviation is 0.39 rad/s: a slow approach to the
+    target, whose slope the classifier leaves undecided, then puts errors of up to 0.9
+    rad/s into the velocity (RMS 0.087 rad/s on seed 1, 0.052 on seed 3).
+    """
+    run = closed_loop(2.5, noise=1e-3, seed=seed)
+    t_switch, _ = run['at_switch']
+    log = run['log']
+    after = log['t'] >= t_switch
+    assert math.sqrt(np.mean(np.square(log['velocity_error'][after]))) < 0.05
+
+
 @pytest.mark.parametrize('seed', range(2))
 def test_paper_noise_tracking_error_settles_within_the_noise(seed: int) -> None:
     """After the move the true error settles inside the noise, not at the dead zone's edge.

@@ -149,8 +149,9 @@ class EstimatorBase:
         self._omega2 = 0.0
         self._since_origin = 0
         # Intervals since the first sample of the current motion in one direction, as the
-        # delayed identifier classified it (None: at rest, or not known yet), and the
-        # direction of the last classified sample.
+        # delayed identifier classified it before identification (None: at rest, not known
+        # yet, or a motion that began once identified), and the direction of the last
+        # classified sample.
         self._segment_age: Optional[int] = None
         self._center_direction = 0
         # From rest (see _from_rest): the model's velocity and the samples since the last

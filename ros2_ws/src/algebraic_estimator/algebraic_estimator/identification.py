@@ -89,13 +89,20 @@ class WindowIdentification(EstimatorBase):
             earlier, _ = self._slope(max(0, center - d), center)
             if later * direction <= 0.0 or earlier * direction <= 0.0:
                 direction = 0
+        # The motion the window filters may not reach back before (see _states): only one
+        # that began before identification, where the model tracked no rest. Once identified,
+        # the model itself decides rests, stops and starts (the standstill decision, the
+        # motion from rest, the velocity envelope); there a classification of 0 is only a
+        # slope within five of its deviations, a slow motion as often as a rest, and cutting
+        # the filters' window to it multiplied their noise by (state_window / (D h))^1.5.
         if direction != self._center_direction:
-            self._segment_age = None
+            if not self._identified:
+                self._segment_age = None
             # A reversal or a stop is an event of its own: violations in a row are counted
             # within one motion.
             self._violations_in_row = 0
         self._center_direction = direction
-        if (direction != 0 and self._segment_age is None
+        if (direction != 0 and self._segment_age is None and not self._identified
                 and self._moving_before(center, direction)):
             self._segment_age = d
         theta, volt, _, measured = self._recent[center]
