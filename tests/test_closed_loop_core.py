@@ -254,6 +254,28 @@ def test_a_high_friction_motor_settles_behind_an_encoder(perturbation: float) ->
     assert math.sqrt(np.mean(np.square(log['velocity_error'][after]))) < 0.01
 
 
+@pytest.mark.parametrize(('index', 'perturbation'), [(5, 0.0), (17, 0.0), (5, LAST_BITS)],
+                         ids=['motor-5', 'motor-17', 'motor-5-perturbed'])
+def test_the_chatter_of_a_high_friction_motor_is_no_model_mismatch(
+        index: int, perturbation: float) -> None:
+    """Motors 5 and 17 of the sweep's first 20 (seed 1): mu/A = 2.9 and 3.5 V, 2000 counts.
+
+    Before the switch the command chatters between the rails, and against this much friction
+    the motor stops or reverses every few samples, within the centered slope's resolution:
+    windows that violate the model, two in a row within what the slope takes for one motion.
+    The voltage took both signs over each of them, so the drive opposed the motion there:
+    events, not the model's error. The identification stays out of the model-mismatch state
+    and switches with A and B right, as with misfit_policy 'reject'.
+    """
+    params, seeds = sweep.motors(20, 1)[index]
+    params = MotorParameters(A=params.A * (1.0 + perturbation), B=params.B, mu=params.mu)
+    run = closed_loop(1.0, seed=seeds[2], params=params, counts_per_revolution=2000)
+    assert run['at_switch'] is not None, 'no switch within 1 s'
+    _, estimate = run['at_switch']
+    assert relative(estimate.A, params.A) < 0.01 and relative(estimate.B, params.B) < 0.01
+    assert not any('model mismatch' in status for status in run['log']['status'])
+
+
 def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> None:
     """A = 21.9, B = 5.72, mu = 71.31, 1e-3 rad noise: B is judged against the pole a = 10.
 

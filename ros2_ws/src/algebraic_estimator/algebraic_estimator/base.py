@@ -75,6 +75,10 @@ class EstimatorBase:
         # Identification state (set by reset()).
         self._window_info: Optional[WindowInformation] = None
         self._window_solution: Optional[IdentifierSolution] = None
+        # The sign of the current window's first non-zero voltage, and whether a voltage of
+        # the other sign has followed (the drive then opposed the motion inside the window).
+        self._window_voltage_sign = 0.0
+        self._window_turned = False
         # rad/s: disagreement of the window filters with the positions near standstill.
         self._model_doubt = 0.0
         # The current window's own error covariance under model error (see _solve).

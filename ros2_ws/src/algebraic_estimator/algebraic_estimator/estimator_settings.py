@@ -112,10 +112,12 @@ class EstimatorSettings:
         own misfit as its error variance, and the windows are pooled with the empirical
         covariance of their estimates (``docs/derivation.md``, section 9); a changed motor is
         not detected (restart identification instead). 'auto' (the default): 'reject' until
-        two windows in a row within one motion (no reversal or stop between them) are
-        restarted as model violations with no window that fits between them (one event
-        explains one violation: the restarted window begins after it), then 'scale' until the
-        identification restarts, with the status saying 'model mismatch'.
+        two windows in a row within one motion (no reversal or stop between them, and the
+        voltage of one sign over each: one that took both signs let the motor stop or
+        reverse unseen inside the window) are restarted as model violations with no window
+        that fits between them (one event explains one violation: the restarted window
+        begins after it), then 'scale' until the identification restarts, with the status
+        saying 'model mismatch'.
     output_error : bool
         Follow the algebraic start with the output-error stage (``output_error.py``):
         Gauss-Newton passes that fit (theta(0), A, B, mu) to the whole record from the first
