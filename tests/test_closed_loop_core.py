@@ -276,6 +276,27 @@ def test_the_chatter_of_a_high_friction_motor_is_no_model_mismatch(
     assert not any('model mismatch' in status for status in run['log']['status'])
 
 
+def test_the_creep_at_rest_on_exact_data_is_no_model_mismatch() -> None:
+    """Motor 2 of the off-model benchmark (A = 35.5, B = 15.0, mu = 58.2), exact, a = 20.
+
+    At rest under compensation the drive A V stays within the friction, and the motor creeps
+    and sticks below anything the slope resolves on exact data: windows that violate the
+    model by events, two in a row within what the slope takes for one motion. Taken for model
+    error, they put the estimator in the model-mismatch state after the switch, and the first
+    window pooled there (a creep under a constant voltage, where A is not identifiable)
+    replaced the published A by 0.03. The identified drive within the friction marks such a
+    window, and the estimate stays exact.
+    """
+    params = sweep.motors(2, 1)[1][0]
+    run = closed_loop(2.0, params=params, a=20.0)
+    assert run['at_switch'] is not None
+    log = run['log']
+    ready = log['ready'].astype(bool)
+    assert np.all(np.abs(log['A'][ready] / params.A - 1.0) < 1e-3)
+    assert np.all(np.abs(log['B'][ready] / params.B - 1.0) < 1e-3)
+    assert not any('model mismatch' in status for status in log['status'])
+
+
 def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> None:
     """A = 21.9, B = 5.72, mu = 71.31, 1e-3 rad noise: B is judged against the pole a = 10.
 

@@ -75,8 +75,9 @@ class EstimatorBase:
         # Identification state (set by reset()).
         self._window_info: Optional[WindowInformation] = None
         self._window_solution: Optional[IdentifierSolution] = None
-        # The sign of the current window's first non-zero voltage, and whether a voltage of
-        # the other sign has followed (the drive then opposed the motion inside the window).
+        # The sign of the current window's first non-zero voltage, and whether the drive may
+        # have let the motor stop inside the window (a voltage of the other sign has followed,
+        # or the identified drive was within the friction).
         self._window_voltage_sign = 0.0
         self._window_turned = False
         # rad/s: disagreement of the window filters with the positions near standstill.

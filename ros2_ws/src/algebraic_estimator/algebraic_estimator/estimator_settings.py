@@ -112,9 +112,10 @@ class EstimatorSettings:
         own misfit as its error variance, and the windows are pooled with the empirical
         covariance of their estimates (``docs/derivation.md``, section 9); a changed motor is
         not detected (restart identification instead). 'auto' (the default): 'reject' until
-        two windows in a row within one motion (no reversal or stop between them, and the
-        voltage of one sign over each: one that took both signs let the motor stop or
-        reverse unseen inside the window) are restarted as model violations with no window
+        two windows in a row within one motion (no reversal or stop between them, and a
+        drive that kept the motor moving over each: a voltage of one sign, and once
+        identified a drive beyond the friction; otherwise the motor may have stopped or
+        reversed unseen inside the window) are restarted as model violations with no window
         that fits between them (one event explains one violation: the restarted window
         begins after it), then 'scale' until the identification restarts, with the status
         saying 'model mismatch'.

@@ -118,12 +118,17 @@ class WindowIdentification(EstimatorBase):
             if direction != self._window_sign or too_long:
                 self._close_window(archive=True)
             else:
+                # Whether the drive may have let the motor stop inside the window (see
+                # _solve): a voltage of both signs (whatever A), or, once identified, a drive
+                # that does not exceed the friction in the direction of the motion.
                 if volt != 0.0:
-                    # Whether the window's voltage has taken both signs (see _solve).
                     if self._window_voltage_sign == 0.0:
                         self._window_voltage_sign = math.copysign(1.0, volt)
                     elif volt * self._window_voltage_sign < 0.0:
                         self._window_turned = True
+                pub = self._published
+                if pub is not None and self._window_sign * (pub.A * volt - pub.c) <= pub.mu:
+                    self._window_turned = True
                 self._identifier.add(theta, volt)
                 self._solve()
                 return
@@ -166,12 +171,14 @@ class WindowIdentification(EstimatorBase):
             # change of the motor): everything it would say from now on is biased, and so
             # is its information. Drop it. The restarted window begins after that event: a
             # second violation within the same motion with no window that fits in between is
-            # the model's own. Not where the voltage took both signs over the window: then
-            # the drive A V opposed the motion over part of it, whatever the sign of A, the
-            # motor decelerated by more than mu there, and it may have stopped or reversed
-            # any number of times within the slope's resolution (the rail-to-rail command
-            # before the switch on a motor with much friction does this every few samples):
-            # events, as many as the window holds, not evidence against the model.
+            # the model's own. Not where the drive let the motor stop inside the window: a
+            # voltage of both signs (the drive A V opposed the motion over part of it,
+            # whatever the sign of A; the rail-to-rail command before the switch on a motor
+            # with much friction stops or reverses it every few samples), or, once
+            # identified, a drive s (A V - c) within the friction mu (the compensated command
+            # at rest, where the motor creeps and sticks). It may then have stopped or
+            # reversed any number of times within the slope's resolution: events, as many as
+            # the window holds, not evidence against the model.
             self.counters['model_violations'] += 1
             self._violations_in_row = 0 if self._window_turned else self._violations_in_row + 1
             if s.misfit_policy == 'auto' and self._violations_in_row >= 2:
