@@ -114,19 +114,19 @@ class AdaptivePDParameters:
     damps the loop enough where it is not (kv = 0.5 / 0.5 = 1 V s/rad gives the true loop a
     damping of about 0.5), until the identified gains take over.
 
-    A damping of 0.5 still overshoots: with kp0 alone the noisy loop (1e-3 rad) passed the
-    0.2 rad offset, reversed and stuck for 50 ms before the reference moved on, and every
+    A damping of 0.5 still overshoots: with kp0 alone the noisy loop (1e-3 rad) passes the
+    0.2 rad offset, reverses and sticks for 50 ms before the reference moves on, and every
     reversal or stop closes an identification window (the rows assume one friction sign), so
-    the information of the start was lost. Lowering kp with kv (``kp_budget_power`` 0.5:
+    the information of the start is lost. Lowering kp with kv (``kp_budget_power`` 0.5:
     kp falls like the square root of the kv cut, which keeps the true loop's damping about
     constant, since it goes as A kv / sqrt(A kp)) makes the approach monotonic: the motor
     then follows the reference in one window from about 0.01 s, and on 30 noise seeds the
-    switch came on every one (median 0.74 s, worst 0.78 s, with ``ready_rel_std`` 0.0035;
-    0.66 s and 0.77 s since the estimator's windows open only inside a motion),
-    where kp0 alone never switched within 1.2 s on 10 of 30. Where the velocity is known well
-    (noise-free data) kv is not cut and neither is kp. While the velocity is not known at all
-    (its deviation is infinite or the estimator's 'unknown' 1e9) kv is 0 and kp stays kp0, so
-    that the first samples move the motor as the paper's loop does.
+    switch comes on every one (median 0.66 s, worst 0.77 s, with ``ready_rel_std`` 0.0035;
+    ``scripts/switch_bench.py``), where kp0 alone does not switch within 1.2 s on 10 of 30.
+    Where the velocity is known well (noise-free data) kv is not cut and neither is kp. While
+    the velocity is not known at all (its deviation is infinite or the estimator's 'unknown'
+    1e9) kv is 0 and kp stays kp0, so that the first samples move the motor as the paper's
+    loop does.
 
     Bands, for the paper's motor with a = 10 (kp = 1.64 V/rad, kv = 0.079 V s/rad,
     mu/A = 0.568 V). With stiction the motor at rest stays stuck while :math:`|A V| \le \mu`;
@@ -147,8 +147,7 @@ class AdaptivePDParameters:
     deviations of ``kp`` times the averaged position, and the motor breaks away towards the
     target as soon as that mean says it is off. On the paper's noisy scenario (six seeds,
     pure cores) the steady-state error over the last 0.5 s is 0.05-0.3 mrad, below the 1 mrad
-    noise, against 2.8-3.0 mrad with the measured position (6-7 mrad before the estimator
-    reported its exact 0 velocity at rest). While the motor moves the
+    noise, against 2.8-3.0 mrad with the measured position. While the motor moves the
     estimate's position is the measurement itself, so the law is the paper's there.
 
     ``refine_tolerance`` is a departure too. With a PD and Coulomb compensation the motor at
