@@ -79,11 +79,20 @@ def test_reversed_wiring_stops_at_once(encoder: str) -> None:
     assert fault is not None and fault.check == 'sign'
     assert fault.reason.startswith('the motor turns opposite to the command: A < 0')
     log, k = result['log'], result['fault_index']
-    assert log['t'][k] <= 0.05 and abs(log['theta'][k]) < 0.05
-    assert np.all(log['voltage'][k:] == 0.0)
-    # At 0 V the motor coasts against its friction at least: v^2 / (2 mu) further.
-    coast = log['velocity'][k] ** 2 / (2.0 * PAPER.mu)
-    assert np.all(np.abs(log['theta'][k:]) <= abs(log['theta'][k]) + coast)
+    values = dict(fault.values)
+    # The brake (the opposite of the run's largest command, for as long as the motion
+    # lasted), then 0 V: within 50 ms of the start.
+    braked = log['t'] < log['t'][k] + values['brake_time']
+    assert values['brake_voltage'] == -10.0 and values['brake_time'] <= log['t'][k]
+    assert np.all(log['voltage'][k:][braked[k:]] == -10.0)
+    assert np.all(log['voltage'][~braked] * (log['t'][~braked] >= log['t'][k]) == 0.0)
+    assert log['t'][k] + values['brake_time'] <= 0.05
+    # Decelerating at least as fast as it accelerated, the motor stops within the brake:
+    # it travels at most twice the distance of the detection (plus one sample at its speed
+    # there, the resolution of the motion's start), and never 0.05 rad.
+    assert np.max(np.abs(log['theta'])) <= (2.0 * abs(log['theta'][k])
+                                            + abs(log['velocity'][k]) * H)
+    assert np.max(np.abs(log['theta'])) < 0.05
     assert log['velocity'][-1] == 0.0 and not log['ready'][-1]
 
 

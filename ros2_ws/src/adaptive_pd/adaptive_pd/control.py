@@ -233,6 +233,9 @@ chatter_samples, sign_policy
         The safety monitor starts over too, its fault cleared.
         """
         self._monitor.clear()
+        # The brake of a sign fault: until when [s], and its voltage [V].
+        self._brake_until = -math.inf
+        self._brake_voltage = 0.0
         self._sign = 1.0
         self._sign_source = 'A0'
         self._switched = False
@@ -397,10 +400,16 @@ chatter_samples, sign_policy
         if sign == self._sign:
             return
         if self._parameters.sign_policy == 'stop':
+            brake_voltage, brake_time = (
+                self._monitor.first_motion_brake if source == 'first motion' else (0.0, 0.0))
+            self._brake_until = t + brake_time
+            self._brake_voltage = brake_voltage
             self._monitor.latch(Fault('sign', t, (
                 f'the motor turns opposite to the command: A < 0 ({detail}); swap the motor '
-                "leads or the encoder's direction, or set sign_policy 'adapt'"),
-                (('sign', sign),)))
+                "leads or the encoder's direction, or set sign_policy 'adapt'; braked with "
+                f'{brake_voltage:+.3g} V for {brake_time:.3g} s, then 0 V'),
+                (('sign', sign), ('brake_voltage', brake_voltage),
+                 ('brake_time', brake_time))))
             return
         self._fall_back()
         self._sign = sign
@@ -410,16 +419,27 @@ chatter_samples, sign_policy
             f'{"negated" if sign < 0.0 else "positive"}')
 
     def _stopped(self, t: float, position: float) -> float:
-        """0 V under a latched fault; the state says why."""
+        """0 V under a latched fault (after the brake of a sign fault); the state says why.
+
+        A sign fault found from the first motion brakes first: the opposite of the largest
+        command of that motion, for as long as it lasted
+        (:attr:`~adaptive_pd.safety.SafetyMonitor.first_motion_brake`), which stops the
+        motor at least as fast as it started; at 0 V at once it would coast against its
+        friction alone (70 mrad on the reversed paper motor, against 13 mrad braked).
+        """
         fault = self._monitor.fault
         previous = self._state
+        voltage = self._brake_voltage if math.isfinite(t) and t < self._brake_until else 0.0
+        limit = self._parameters.voltage_limit
+        voltage = min(max(voltage, -limit), limit)
         self._state = replace(
             previous, t=t if math.isfinite(t) else previous.t,
             measured_position=position if math.isfinite(position) else
             previous.measured_position, pd_voltage=0.0, compensation_voltage=0.0,
-            voltage_unsaturated=0.0, voltage=0.0, saturated=False, held=False, hold_reason='',
+            voltage_unsaturated=voltage, voltage=voltage, saturated=False, held=False,
+            hold_reason='braking' if voltage != 0.0 else '',
             fault=fault.reason if fault is not None else '')
-        return 0.0
+        return voltage
 
     def _watch_rails(self, voltage: float, limit: float) -> None:
         """Cut the initial gains after ``chatter_samples`` commands swinging rail to rail.

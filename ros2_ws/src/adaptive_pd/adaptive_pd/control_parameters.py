@@ -233,7 +233,8 @@ class AdaptivePDParameters:
     sign_policy: str = parameter(
         'stop', 'A motor that turns opposite to the command (A < 0: the motor or the encoder '
         "wired the other way round), seen in its first motion or in a ready estimate: 'stop', "
-        "a latched fault and 0 V; 'adapt', the gains are negated and the loop goes on",
+        'a latched fault, the first motion braked (the opposite command for as long as it '
+        "lasted), then 0 V; 'adapt', the gains are negated and the loop goes on",
         constraints="'stop' or 'adapt'")
     breakaway_ramp_time: float = parameter(
         0.0, 'Once switched, while the motor is stuck away from the target the compensation '

@@ -322,7 +322,12 @@ class SafetyMonitor:
     not moved that far a voltage of the other sign starts the count of s again (the motor
     is still at rest, to within the distance). It assumes no external force stronger than
     the drive (a hanging load that falls against a weak command). Exposed as
-    :attr:`first_motion_sign`; the controller's ``sign_policy`` acts on it.
+    :attr:`first_motion_sign`; the controller's ``sign_policy`` acts on it, and
+    :attr:`first_motion_brake` gives what stops that motion soonest without the model: the
+    opposite of the largest command of the run, for as long as the motion lasted (from the
+    last sample still at the origin, to the noise: 3 deviations of a difference). Friction
+    opposes the motion in both phases, so under that voltage the motor decelerates at least
+    as fast as it accelerated, and stops within that time.
 
     **Inputs.** :meth:`check` takes the voltage applied over the interval that ends at the
     sample (the previous command, held), and never raises: non-finite inputs skip the
@@ -354,6 +359,11 @@ class SafetyMonitor:
         return self._first_sign
 
     @property
+    def first_motion_brake(self) -> tuple[float, float]:
+        """Voltage [V] and duration [s] that stop the first motion (0, 0 while undecided)."""
+        return self._brake
+
+    @property
     def first_motion_reason(self) -> str:
         """How the first motion went, for a person ('' while undecided)."""
         return self._first_reason
@@ -377,6 +387,11 @@ class SafetyMonitor:
         self._run_sign = 0.0
         self._first_sign = 0
         self._first_reason = ''
+        # The largest |command| of the run [V], the last time still at the origin [s], and
+        # the brake (voltage [V], duration [s]) once the first motion is decided.
+        self._run_peak = 0.0
+        self._still_t = math.nan
+        self._brake = (0.0, 0.0)
         # Stall check: where the encoder last moved, and the time under a strong command.
         self._stall_anchor = math.nan
         self._driven_time = 0.0
@@ -596,6 +611,7 @@ class SafetyMonitor:
             return None
         if not math.isfinite(self._origin):
             self._origin = position
+            self._still_t = t
             return None
         if not math.isfinite(voltage):
             return None
@@ -604,14 +620,23 @@ class SafetyMonitor:
         sign = math.copysign(1.0, voltage) if voltage != 0.0 else 0.0
         if abs(moved) <= distance:
             if sign != 0.0:
+                if sign != self._run_sign:
+                    self._run_peak = 0.0
                 self._run_sign = sign
+                self._run_peak = max(self._run_peak, abs(voltage))
+            if abs(moved) <= 3.0 * math.sqrt(2.0) * noise:
+                self._still_t = t
             return None
         if self._run_sign == 0.0 or sign == -self._run_sign:
             # Moved with no voltage yet (pushed, or a motion from before), or under voltages
             # of both signs: nothing to tell the sign from; count from here.
             self._origin = position
+            self._still_t = t
             self._run_sign = sign
+            self._run_peak = abs(voltage)
             return None
+        self._run_peak = max(self._run_peak, abs(voltage))
+        self._brake = (-self._run_sign * self._run_peak, t - self._still_t)
         self._first_sign = 1 if moved * self._run_sign > 0.0 else -1
         self._first_reason = (
             f'the position moved {moved:+.3g} rad from {self._origin:.6g} rad under a '

@@ -686,8 +686,12 @@ def test_a_safety_fault_stops_reports_restarts_the_estimator_and_clears(
     assert len(faults) == 1, probe.events
     assert reason in faults[0]
     fault_stamp = int(round(float(faults[0].split()[0].split('=')[1]) * NS_PER_S))
+    # 0 V from the fault on, after the brake of a sign fault.
+    brake_ns = round(dict(controller._controller.fault.values).get('brake_time', 0.0) * NS_PER_S)
     voltages = probe.voltages()
-    assert all(voltages[stamp] == 0.0 for stamp in voltages if stamp >= fault_stamp)
+    assert all(voltages[stamp] == 0.0 for stamp in voltages if stamp >= fault_stamp + brake_ns)
+    if check == 'sign':
+        assert fault_stamp + brake_ns <= 50 * PERIOD_NS  # within 50 ms of the start
     # The estimator was restarted: it is not ready at the end.
     assert estimate_from_message(probe.estimates[final_stamp]).ready is False
     level, message, values = diagnostics_of(controller, probe, spin_until)

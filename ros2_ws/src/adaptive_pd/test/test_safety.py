@@ -261,7 +261,13 @@ def test_stop_faults_on_a_motor_turning_opposite_to_the_command() -> None:
     fault = controller.fault
     assert fault is not None and fault.check == 'sign' and fault.t == 0.006
     assert fault.reason.startswith('the motor turns opposite to the command: A < 0')
-    assert controller.state.voltage == 0.0
+    # The brake: the opposite of the run's +10 V for as long as the motion lasted (from the
+    # last sample at the origin, t = 0, to the fault), then 0 V.
+    assert dict(fault.values)['brake_time'] == 0.006
+    assert controller.state.voltage == -10.0 and controller.state.hold_reason == 'braking'
+    assert controller.update(0.0115, -0.007, None) == -10.0
+    assert controller.update(0.012, -0.007, None) == 0.0
+    assert controller.update(0.5, -0.007, None) == 0.0
 
 
 def test_adapt_negates_the_gains_and_a_ready_negative_a_switches() -> None:
