@@ -62,6 +62,10 @@ class StampedEstimator:
             maxlen=_MAX_WAITING if self._core is None else PERIOD_INTERVALS + 1)
         # Counters of the cores replaced after a change of rate.
         self._retired: Dict[str, int] = dict.fromkeys(COUNTERS, 0)
+        # Samples taken since the last reset (None: no reset yet). A core built after a reset
+        # is fed only these: identification starts over at the reset, whether the period was
+        # known then or not.
+        self._since_reset: Optional[int] = None
         self.period_changes = 0
         self._problem = ''
         #: What the last sample decided about the period ('' or as ``SamplePeriod.push``).
@@ -100,9 +104,14 @@ class StampedEstimator:
         return self._core.last_rejection if self._core is not None else ''
 
     def reset(self) -> None:
-        """Restart identification from scratch (A0, B0 again); the period and counters stay."""
+        """Restart identification from scratch (A0, B0 again); the period and counters stay.
+
+        The samples kept for the period still count towards it, but no core is fed a sample
+        taken before the reset.
+        """
         if self._core is not None:
             self._core.reset()
+        self._since_reset = 0
 
     def update(self, t: float, position: float, voltage: float) -> Estimate:
         """Take one sample and return the estimate at its time (``AlgebraicEstimator.update``).
@@ -124,6 +133,8 @@ class StampedEstimator:
         """
         self.last_event = event = self._period.push(t) if math.isfinite(t) else ''
         self._recent.append((t, position, voltage))
+        if self._since_reset is not None:
+            self._since_reset += 1
         if event == 'inferred' or event == 'changed':
             return self._rebuild()
         if self._core is None:
@@ -131,13 +142,24 @@ class StampedEstimator:
         return self._core.update(t, position, voltage)
 
     def _rebuild(self) -> Estimate:
-        """Build the core for the period in effect and feed it the samples kept."""
+        """Build the core for the period in effect and feed it the samples kept.
+
+        The kept samples since the last reset, if there was one: identification starts over
+        at a reset.
+        """
+        kept = list(self._recent)
+        fed = kept if self._since_reset is None else kept[-self._since_reset:]
         if self._core is not None:
             self.period_changes += 1
             for key, value in self._core.counters.items():
                 self._retired[key] += value
-            # The samples of the new rate are the new core's.
-            self._retired['samples'] -= len(self._recent) - 1
+            # The new core counts the samples it is fed again (this call's one is new).
+            self._retired['samples'] -= len(fed) - 1
+        else:
+            # Samples taken while the period was unknown and before a reset: taken, counted,
+            # and fed to no core.
+            self._retired['samples'] += sum(1 for sample in kept[:len(kept) - len(fed)]
+                                            if _finite(sample))
         try:
             settings = replace(self._settings, sample_time=self._period.period)
         except ValueError as error:
@@ -147,10 +169,9 @@ class StampedEstimator:
             return self._waiting(*self._recent[-1])
         self._problem = ''
         self._core = core = AlgebraicEstimator(settings)
-        samples = list(self._recent)
-        self._recent = deque(samples[-(PERIOD_INTERVALS + 1):], maxlen=PERIOD_INTERVALS + 1)
+        self._recent = deque(kept[-(PERIOD_INTERVALS + 1):], maxlen=PERIOD_INTERVALS + 1)
         estimate = None
-        for sample in samples:
+        for sample in fed:
             estimate = core.update(*sample)
         assert estimate is not None  # noqa: S101 - the sample of this call is the last one
         return estimate

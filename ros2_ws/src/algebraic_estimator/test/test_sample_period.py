@@ -113,6 +113,29 @@ def test_the_stamped_estimator_is_the_core_once_the_period_is_known(h: float) ->
     assert stamped[-1].A == pytest.approx(PAPER.A, rel=1e-6)
 
 
+@pytest.mark.parametrize('reset_after', [0, 4, PERIOD_INTERVALS - 1])
+def test_a_reset_before_the_period_is_known_starts_identification_after_it(
+        reset_after: int) -> None:
+    """The samples kept for the period before a reset are fed to no core.
+
+    From the reset on, the estimates are those of a set-period core started at the sample
+    after it, bit for bit; every sample is still counted.
+    """
+    h = 1e-3
+    rows = open_loop(h, 300)
+    estimator = StampedEstimator()
+    stamped = []
+    for k, row in enumerate(rows):
+        stamped.append(estimator.update(*row))
+        if k == reset_after:
+            estimator.reset()
+    core = AlgebraicEstimator(sample_time=h)
+    reference = [core.update(*row) for row in rows[reset_after + 1:]]
+    assert stamped[PERIOD_INTERVALS:] == reference[PERIOD_INTERVALS - reset_after - 1:]
+    assert estimator.counters['samples'] == len(rows)
+    assert stamped[-1].ready
+
+
 def test_the_stamped_estimator_restarts_on_a_rate_change() -> None:
     """1 kHz then the same motor at 200 Hz: rebuilt once, identified again at the new rate."""
     first, second = open_loop(1e-3, 200), open_loop(5e-3, 60)
