@@ -35,13 +35,8 @@ class StateFilters:
     velocity_noise_gain: float
 
 
-def _zoh_responses(a_gain: float, b_visc: float, h: float,
-                   n: int) -> Tuple[FloatArray, FloatArray, FloatArray]:
-    """Position samples, end velocity and end acceleration for each basis input.
-
-    Basis columns: theta(0), theta'(0), Gamma, then V_1..V_n. Returns (X, v_end, a_end) with
-    X of shape (n + 1, 3 + n).
-    """
+def _zoh_gains(b_visc: float, h: float) -> Tuple[float, float, float]:
+    """Return exp(-B h), the velocity's and the position's gains of a held input over h."""
     if b_visc * h > 1e-9:
         decay = math.exp(-b_visc * h)
         gain_v = -math.expm1(-b_visc * h) / b_visc
@@ -50,6 +45,18 @@ def _zoh_responses(a_gain: float, b_visc: float, h: float,
         decay = 1.0 - b_visc * h
         gain_v = h - b_visc * h * h / 2.0
         gain_x = h * h / 2.0 - b_visc * h ** 3 / 6.0
+    return decay, gain_v, gain_x
+
+
+def _zoh_responses(a_gain: float, b_visc: float, h: float,
+                   n: int) -> Tuple[FloatArray, FloatArray, FloatArray]:
+    """Position samples, end velocity and end acceleration for each basis input.
+
+    Basis columns: theta(0), theta'(0), Gamma, then V_1..V_n. Returns (X, v_end, a_end) with
+    X of shape (n + 1, 3 + n). The recursion one interval at a time; see
+    :func:`_zoh_responses_closed` for the same responses in a few array operations.
+    """
+    decay, gain_v, gain_x = _zoh_gains(b_visc, h)
     cols = 3 + n
     pos = np.zeros((n + 1, cols))
     vel = np.zeros(cols)
@@ -69,7 +76,43 @@ def _zoh_responses(a_gain: float, b_visc: float, h: float,
     return pos, vel, acc
 
 
-def design_filters(a_gain: float, b_visc: float, sample_time: float, n: int) -> StateFilters:
+def _zoh_responses_closed(a_gain: float, b_visc: float, h: float,
+                          n: int) -> Tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`_zoh_responses` from the recursion's solution instead of n steps of it.
+
+    Over interval k the recursion is v_k = d v_(k-1) + g_v u_k, x_k = x_(k-1) + g_v
+    v_(k-1) + g_x u_k (d = exp(-B h)), so v_k = d^k v_0 + g_v sum_(m<=k) d^(k-m) u_m and x_k
+    = x_0 + g_v sum_(j<k) v_j + g_x sum_(m<=k) u_m. The inputs are -1 on every interval
+    (Gamma) and A on interval m alone (V_m), so the sums over m are those of the powers
+    d^(k-m): a lower-triangular matrix.
+    """
+    decay, gain_v, gain_x = _zoh_gains(b_visc, h)
+    cols = 3 + n
+    steps = np.arange(n + 1, dtype=float)
+    lags = np.subtract.outer(steps[1:], steps[1:])  # k - m for interval k, input m
+    lower = lags >= 0.0
+    powers = np.where(lower, decay ** np.where(lower, lags, 0.0), 0.0)  # d^(k-m), m <= k
+    # Velocities at samples 0..n per basis column.
+    vel = np.zeros((n + 1, cols))
+    vel[:, 1] = decay ** steps
+    vel[1:, 2] = -gain_v * powers.sum(axis=1)
+    vel[1:, 3:] = (gain_v * a_gain) * powers
+    # Cumulative inputs at samples 1..n: -k for Gamma, A once interval m is past for V_m.
+    pos = np.zeros((n + 1, cols))
+    pos[:, 0] = 1.0
+    pos[1:] += gain_v * np.cumsum(vel[:-1], axis=0)
+    pos[1:, 2] -= gain_x * steps[1:]
+    pos[1:, 3:] += (gain_x * a_gain) * lower
+    end_input = np.zeros(cols)
+    end_input[2] = -1.0
+    if n > 0:
+        end_input[2 + n] = a_gain
+    acc = -b_visc * vel[n] + end_input if n > 0 else np.zeros(cols)
+    return pos, vel[n].copy(), acc
+
+
+def design_filters(a_gain: float, b_visc: float, sample_time: float, n: int,
+                   reference: bool = False) -> StateFilters:
     """Design the exact minimum-variance window estimates for a window of n intervals.
 
     Parameters
@@ -82,6 +125,9 @@ def design_filters(a_gain: float, b_visc: float, sample_time: float, n: int) -> 
         h, s.
     n : int
         Window length in intervals (n + 1 position samples), n >= 2.
+    reference : bool
+        Step the sampled motion interval by interval instead of from its solution (the same
+        filters to rounding; slower).
 
     Returns
     -------
@@ -90,7 +136,8 @@ def design_filters(a_gain: float, b_visc: float, sample_time: float, n: int) -> 
     """
     if n < 2:
         raise ValueError(f'window must have at least 2 intervals, got {n}')
-    pos, vel_end, acc_end = _zoh_responses(a_gain, b_visc, sample_time, n)
+    responses = _zoh_responses if reference else _zoh_responses_closed
+    pos, vel_end, acc_end = responses(a_gain, b_visc, sample_time, n)
     nuisance = pos[:, :3]
     gram = nuisance.T @ nuisance
     # The nuisance columns are badly scaled (1, h, h^2): solve in scaled coordinates.
@@ -202,7 +249,8 @@ class StateObserver:
         assert self._model is not None
         filters = self._filters[n]
         if filters is None:
-            filters = design_filters(self._model[0], self._model[1], self._h, n)
+            filters = design_filters(self._model[0], self._model[1], self._h, n,
+                                     reference=self._reference)
             self._filters[n] = filters
         return filters
 
