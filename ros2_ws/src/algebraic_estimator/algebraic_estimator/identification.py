@@ -17,11 +17,15 @@ from .base import EstimatorBase
 from .estimates import DirectionEstimates, Published
 from .identifier import gamma_from_moments, gamma_moments, IdentifierSolution, solve_normal
 from .kernels import FloatArray
-from .noise import MISFIT_FLOOR
+from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR
 from .pooling import pool_windows
 
 #: Readiness: the rows' misfit may be at most this many times the noise variance (per degree
-#: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted.
+#: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted. Under the
+#: model the misfit is chi-square with the window's redundant rows as degrees of freedom (two
+#: with the four default rows): beyond 9 per degree it has the probability exp(-9) = 1.2e-4,
+#: a window that fits the noise alone is not held back; beyond 100 exp(-100) = 4e-44, nothing
+#: the noise does (docs/derivation.md, section 9).
 CHI2_READY = 9.0
 MODEL_VIOLATION = 100.0
 
@@ -70,8 +74,8 @@ class WindowIdentification(EstimatorBase):
         center = count - 1 - d
         slope, gain = self._centered_slope(center)
         noise = self.noise_std()
-        threshold = max(s.speed_threshold, 5.0 * noise * gain) if math.isfinite(noise) \
-            else math.inf
+        threshold = max(s.speed_threshold, DIRECTION_DEVIATIONS * noise * gain) \
+            if math.isfinite(noise) else math.inf
         direction = 0
         if slope > threshold:
             direction = 1

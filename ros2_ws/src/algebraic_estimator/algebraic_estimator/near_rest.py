@@ -13,7 +13,7 @@ from typing import Optional, Tuple
 
 from .base import EstimatorBase
 from .hybrid import acceleration_at, hybrid_step, VelocityEnvelope
-from .noise import MISFIT_FLOOR
+from .noise import MISFIT_FLOOR, MOTION_DEVIATIONS
 from .states import model_free_states, StateObserver
 
 #: Standstill is possible while |A V - c| <= mu (1 + STANDSTILL_MARGIN), dimensionless. At
@@ -103,7 +103,7 @@ class NearRestStates(EstimatorBase):
                 # The model's standstill: 0 whatever the noise, hence no noise gain.
                 last = self._last
                 if self._launch is None and last is not None and (
-                        abs(last.velocity) > 4.0 * last.velocity_std):
+                        abs(last.velocity) > MOTION_DEVIATIONS * last.velocity_std):
                     # Right after a motion the filters saw clearly (four deviations) this may
                     # be a slow coast that passed the slope test: no rest to start a motion
                     # from rest with (it would say 0 while the motor coasts on). A real stop
@@ -258,7 +258,7 @@ class NearRestStates(EstimatorBase):
         if len(values) < 3:
             return True
         trend, gain = self._least_squares_slope(values, self._h)
-        allowed = 4.0 * max(noise, MISFIT_FLOOR) * gain + envelope.half_width
+        allowed = MOTION_DEVIATIONS * max(noise, MISFIT_FLOOR) * gain + envelope.half_width
         return abs(trend) <= max(self._settings.speed_threshold, allowed)
 
     def _follow_envelope(self, voltage: float,
@@ -319,7 +319,7 @@ class NearRestStates(EstimatorBase):
         if len(values) < 3:
             return True
         trend, gain = self._least_squares_slope(values, self._h)
-        allowed = (4.0 * max(noise, MISFIT_FLOOR) * gain
+        allowed = (MOTION_DEVIATIONS * max(noise, MISFIT_FLOOR) * gain
                    + ENVELOPE_DEVIATIONS * self._model_doubt)
         return abs(trend) <= max(self._settings.speed_threshold, allowed)
 
@@ -344,13 +344,13 @@ class NearRestStates(EstimatorBase):
         newest = len(self._recent) - 1
         slope, gain = self._slope(newest - count + 1, newest)
         floor = self._settings.speed_threshold
-        stuck = abs(slope) <= max(floor, 4.0 * noise * gain)
-        if stuck and self._launch is None and 4.0 * noise * gain > floor:
+        stuck = abs(slope) <= max(floor, MOTION_DEVIATIONS * noise * gain)
+        if stuck and self._launch is None and MOTION_DEVIATIONS * noise * gain > floor:
             # A new rest (not one that goes on), where the noise decides, must also hold over
             # all the recent samples, 2 sign_window + 1: the short slope passes a coast of up
             # to four of its deviations (0.4 rad/s at 1e-3 rad, 11 samples), the long one of
             # 0.14 rad/s. On exact data the short one is exact to speed_threshold, and the
             # long one would only delay the stop by the samples of motion it still holds.
             long_slope, long_gain = self._slope(0, newest)
-            stuck = abs(long_slope) <= max(floor, 4.0 * noise * long_gain)
+            stuck = abs(long_slope) <= max(floor, MOTION_DEVIATIONS * noise * long_gain)
         return stuck, slope

@@ -16,6 +16,19 @@ import numpy as np
 #: The misfit test never assumes less position error than this, rad: on exact data the rows
 #: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
 MISFIT_FLOOR = 1e-8
+#: A slope (or a trend) of positions shows a motion beyond this many of its deviations
+#: (dimensionless): a two-sided test on a Gaussian slope that white position noise alone fails
+#: with probability 2 (1 - Phi(4)) = 6.3e-5 per decision, once per 16 s of samples at 1 kHz
+#: (one decision per sample). The standstill decision, the motion from rest, the model's
+#: velocity since the filters' last estimate and a motion the filters saw clearly are judged
+#: by it (``near_rest.py``, ``docs/derivation.md`` section 8).
+MOTION_DEVIATIONS = 4.0
+#: The centered slope gives a sample's direction of motion beyond this many of its deviations:
+#: 2 (1 - Phi(5)) = 5.7e-7 per sample, once per 29 min at 1 kHz. Stricter than
+#: MOTION_DEVIATIONS, because a false direction opens an identification window inside a rest,
+#: where the stuck samples are exactly the response of another motor (section 5), while a
+#: false rest only closes a window early.
+DIRECTION_DEVIATIONS = 5.0
 #: Robust scale of the fourth difference of white noise: sqrt(1 + 16 + 36 + 16 + 1).
 _DIFF4_GAIN = math.sqrt(70.0)
 #: Median of |N(0, 1)|.
