@@ -31,7 +31,8 @@ def run(noise: float, counts: int, ramp_time: float, seed: int = 0,
                                         counts_per_revolution=counts))
     estimator = AlgebraicEstimator(sample_time=H)
     controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0, breakaway_ramp_time=ramp_time)
-    log: Dict[str, List[float]] = {'t': [], 'error': [], 'voltage': [], 'boost': []}
+    log: Dict[str, List[float]] = {'t': [], 'error': [], 'voltage': [], 'boost': [],
+                                   'velocity': []}
     applied = 0.0
     for k in range(int(round(DURATION / H)) + 1):
         t = k * H
@@ -44,6 +45,7 @@ def run(noise: float, counts: int, ramp_time: float, seed: int = 0,
         log['voltage'].append(voltage)
         log['boost'].append(state.breakaway_voltage)
         applied = motor.step(voltage, H)
+        log['velocity'].append(motor.velocity)  # over the interval that follows t
     return log
 
 
@@ -60,9 +62,18 @@ def test_breakaway_friction_the_loop_rests_at_the_target(noise: float, counts: i
                                                          tolerance: float) -> None:
     with_boost = rest_error(run(noise, counts, ramp_time=0.1))
     assert with_boost <= tolerance
-    # The contrast: the PD and the Coulomb compensation alone stop inside the dead zone,
-    # outside the tolerance (this is what the test would see without the mechanism).
-    assert rest_error(run(noise, counts, ramp_time=0.0)) > tolerance
+    # The contrast: without the mechanism the PD and the Coulomb compensation hold the motor
+    # wherever it first sticks inside the dead zone: at rest over the whole rest window with
+    # a drive A V - mu sign below the breakaway margin. Where in the zone it sticks depends on
+    # the trajectory (the last bits of the noise), so its error is not asserted; that the
+    # drive cannot move it is.
+    plain = run(noise, counts, ramp_time=0.0)
+    t = np.array(plain['t'])
+    rest = t > t[-1] - REST_WINDOW
+    params = MotorParameters()
+    assert np.all(np.array(plain['velocity'])[rest] == 0.0)
+    assert np.all(np.abs(params.A * np.array(plain['voltage'])[rest])
+                  <= 1.3 * params.mu * (1.0 + 1e-9))
 
 
 def test_paper_model_behind_the_encoder_holds_at_the_target() -> None:
