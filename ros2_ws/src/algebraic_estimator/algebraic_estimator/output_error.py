@@ -15,13 +15,14 @@ approximates the inverse Fisher information of the record, the Cramer-Rao bound,
 readiness of the estimator is judged from it.
 
 One step costs the same whatever the record's length: the exact step and its 2x5 Jacobian in
-plain floats, then a few 5x5 products.
+plain floats, the sensitivities, and the 4x4 normal equations' update; reading the fit solves
+them (a 4x4 Cholesky factorization).
 """
 
 from array import array
 from dataclasses import dataclass
 import math
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 from dc_motor_common.hybrid_motion import time_to_stop
 
@@ -228,9 +229,18 @@ class OutputErrorFilter:
     The model is simulated from (theta(0) = the measured origin, theta'(0) = 0) at the nominal
     values, with the sensitivities S_k = d(theta_k, theta'_k) / d(theta(0), A, B, mu) carried
     by the chain rule through :func:`exact_step`. The correction d of the unknowns is the
-    least-squares solution of theta_meas,k - theta_k = S_k[0] d + noise with the prior, updated
-    recursively (recursive least squares is exactly the batch solution): the first sample
-    measures theta(0), so d starts at (0, prior - nominal) with variances (noise^2, prior_std^2).
+    least-squares solution of theta_meas,k - theta_k = S_k[0] d + noise with the prior: the
+    first sample measures theta(0), so the prior is d ~ (0, prior - nominal) with variances
+    (noise^2, prior_std^2). The fit is kept in information form, the normal equations
+    M d = b with M = P0^-1 + sum S_k[0]^T S_k[0] / sigma_k^2 accumulated sample by sample and
+    solved (4 x 4 Cholesky) when the fit is read. Recursive least squares gives the same
+    solution, but its covariance update P - K S P subtracts nearly equal numbers: on exact
+    data (sigma at the noise floor, 1e-8 rad) the posterior variances fall 1e16 and more
+    below the prior's, beyond what that subtraction resolves in double precision, and the
+    covariance reaches 0 with the fit still 2e-9 off. M only accumulates positive terms, and
+    the solve loses only the digits of the unknowns' correlation. The minimized cost J =
+    sum (y_k - S_k[0] d)^2 / sigma_k^2 + prior term, which equals the sum of the squared
+    normalized innovations, is sum y_k^2 / sigma_k^2 + d0' P0^-1 d0 - b' d.
     """
 
     def __init__(self, sample_time: float, position: float,
@@ -242,10 +252,14 @@ class OutputErrorFilter:
         # Sensitivities of the nominal position and velocity to (theta(0), A, B, mu).
         self._sx = [1.0, 0.0, 0.0, 0.0]
         self._sv = [0.0, 0.0, 0.0, 0.0]
-        self._d = [0.0, prior[0] - nominal[0], prior[1] - nominal[1], prior[2] - nominal[2]]
-        deviations = (noise_std, *prior_std)
-        self._p = [[deviations[i] ** 2 if i == j else 0.0 for j in range(4)] for i in range(4)]
-        self._chi2_sum = 0.0
+        start = (0.0, prior[0] - nominal[0], prior[1] - nominal[1], prior[2] - nominal[2])
+        weights = [1.0 / deviation ** 2 for deviation in (noise_std, *prior_std)]
+        # The normal equations M d = b (lower triangle of M), and sum y^2 / sigma^2 + the
+        # prior's d0' P0^-1 d0 for the cost.
+        self._m = [[weights[i] if i == j else 0.0 for j in range(i + 1)] for i in range(4)]
+        self._b = [w * d for w, d in zip(weights, start)]
+        self._cost = sum(w * d * d for w, d in zip(weights, start))
+        self._solved: Optional[Tuple[List[float], List[float]]] = None
         self._samples = 0
         self.t = 0.0
 
@@ -276,26 +290,55 @@ class OutputErrorFilter:
         if position is None:
             return
         row = self._sx
-        d = self._d
-        p = self._p
-        residual = position - end_x - (row[0] * d[0] + row[1] * d[1] + row[2] * d[2]
-                                       + row[3] * d[3])
-        pj = [r[0] * row[0] + r[1] * row[1] + r[2] * row[2] + r[3] * row[3] for r in p]
-        total = pj[0] * row[0] + pj[1] * row[1] + pj[2] * row[2] + pj[3] * row[3] \
-            + noise_std * noise_std
-        k = [value / total for value in pj]
+        weight = 1.0 / (noise_std * noise_std)
+        residual = position - end_x
+        m = self._m
         for i in range(4):
-            d[i] += k[i] * residual
-            ki = k[i]
-            p[i] = [value - ki * c for value, c in zip(p[i], pj)]
-        self._chi2_sum += residual * residual / total
+            wi = weight * row[i]
+            mi = m[i]
+            for j in range(i + 1):
+                mi[j] += wi * row[j]
+            self._b[i] += wi * residual
+        self._cost += weight * residual * residual
         self._samples += 1
+        self._solved = None
+
+    def _solve(self) -> Tuple[List[float], List[float]]:
+        """Return the correction d and the diagonal of M^-1 (nan if M is not definite)."""
+        if self._solved is not None:
+            return self._solved
+        m = self._m
+        low = [[0.0] * 4 for _ in range(4)]
+        for i in range(4):
+            for j in range(i + 1):
+                total = m[i][j] - sum(low[i][k] * low[j][k] for k in range(j))
+                if i == j:
+                    if not total > 0.0:
+                        nan = [math.nan] * 4
+                        self._solved = (nan, nan)
+                        return self._solved
+                    low[i][i] = math.sqrt(total)
+                else:
+                    low[i][j] = total / low[j][j]
+        # L^-1 (lower triangular), then d = L^-T L^-1 b and diag(M^-1) = column sums of squares.
+        inv = [[0.0] * 4 for _ in range(4)]
+        for i in range(4):
+            inv[i][i] = 1.0 / low[i][i]
+            for j in range(i):
+                inv[i][j] = -sum(low[i][k] * inv[k][j] for k in range(j, i)) / low[i][i]
+        forward = [sum(inv[i][k] * self._b[k] for k in range(i + 1)) for i in range(4)]
+        d = [sum(inv[k][i] * forward[k] for k in range(i, 4)) for i in range(4)]
+        variances = [sum(inv[k][i] ** 2 for k in range(i, 4)) for i in range(4)]
+        self._solved = (d, variances)
+        return self._solved
 
     def state(self) -> OutputErrorState:
         """Return the current fit: the nominal values plus the correction."""
-        d, row, vel = self._d, self._sx, self._sv
-        std = [math.sqrt(max(self._p[i][i], 0.0)) for i in range(4)]
-        chi2 = self._chi2_sum / self._samples if self._samples else 0.0
+        d, variances = self._solve()
+        row, vel = self._sx, self._sv
+        std = [math.sqrt(v) for v in variances]
+        cost = self._cost - sum(b * c for b, c in zip(self._b, d))
+        chi2 = max(cost, 0.0) / self._samples if self._samples else 0.0
         gain, viscous, friction = self.nominal
         return OutputErrorState(
             t=self.t, A=gain + d[1], B=viscous + d[2], mu=friction + d[3], A_std=std[1],
@@ -327,13 +370,14 @@ class OutputErrorStage:
     starts at once, linearized at that fit, and is judged at the same sample. A converged pass
     goes on through the rest of the record and then follows each new sample as it comes; its
     fit is reported. New samples move the fit away from the linearization; where any of A, B,
-    mu moves by more than ``RELINEARIZE`` of its prior deviation, a new pass is begun (judged
-    at the newest sample), and the old one goes on following the new samples, and is reported,
-    until the new one has converged and caught up: one more step a sample meanwhile. After
-    ``MAX_PASSES`` passes in a row without convergence the model does not explain the record,
-    and the stage gives up (:attr:`failed`). The record (two
-    floats a sample) is kept up to ``MAX_RECORD`` samples; beyond, the current pass follows the
-    samples on its linearization and no new pass starts.
+    mu moves by more than ``RELINEARIZE`` of its prior deviation, or so far that the
+    second-order error of the move exceeds ``CONVERGED`` of its own deviation, a new pass is
+    begun (judged at the newest sample), and the old one goes on following the new samples,
+    and is reported, until the new one has converged and caught up: one more step a sample
+    meanwhile. After ``MAX_PASSES`` passes in a row without convergence the model does not
+    explain the record, and the stage gives up (:attr:`failed`). The record (two floats a
+    sample) is kept up to ``MAX_RECORD`` samples; beyond, the current pass follows the samples
+    on its linearization and no new pass starts.
     """
 
     #: A pass has converged when its fit of A, B and mu is each within this many of their
@@ -341,9 +385,12 @@ class OutputErrorStage:
     #: from: the neglected second-order terms are then a fraction of that.
     CONVERGED = 0.5
     #: Relinearize once the fit moves by this fraction of the prior deviations (with the
-    #: estimator's 30 % priors: 1 % of A, B, mu). The output is linear in A and mu for a given
-    #: pattern of stops and reversals and nearly so in B; a 1 % correction leaves a second-order
-    #: error of about 1e-4, a few hundredths of the deviations a switch needs (0.5 %).
+    #: estimator's 30 % priors: 1 % of A, B, mu), or sooner once the second-order error of
+    #: the move exceeds ``CONVERGED`` of the fit's own deviation (:meth:`_drifted`: on exact
+    #: data, where the deviations are 1e-9 of the values). The output is linear in A and mu
+    #: for a given pattern of stops and reversals and nearly so in B; a 1 % correction leaves
+    #: a second-order error of about 1e-4, a few hundredths of the deviations a switch needs
+    #: (0.5 %).
     RELINEARIZE = 1.0 / 30.0
     #: Passes in a row without convergence before the stage gives up: Gauss-Newton from a
     #: start within the prior converges in one to three on the motor's records.
@@ -481,16 +528,33 @@ class OutputErrorStage:
         if self._next < len(self._voltages):
             return None
         state = filt.state()
-        drift = max(abs(value - nominal) / std if std > 0.0 else math.inf
-                    for value, nominal, std in zip((state.A, state.B, state.mu), filt.nominal,
-                                                   self._prior_std))
-        if drift > self.RELINEARIZE and len(self._voltages) < self.MAX_RECORD:
+        if self._drifted(state, filt.nominal) and len(self._voltages) < self.MAX_RECORD:
             self._unconverged = 0
             self._follower, self._follower_next = filt, len(self._voltages)
             self._begin_pass((state.A, state.B, max(state.mu, 0.0)), len(self._voltages),
                              noise_std)
             return None
         return state
+
+    def _drifted(self, state: OutputErrorState, nominal: Tuple[float, float, float]) -> bool:
+        """Whether the fit has moved so far from its linearization that it needs a new one.
+
+        A move of u prior deviations (u = |fit - nominal| / prior_std) leaves a second-order
+        error of about prior_std u^2 (the output is linear in A and mu for a given pattern
+        of stops and reversals; in B the relative curvature is of order one, and the prior
+        deviation is 30 % of the value). The fit is reported as the solution of the
+        record only while that error is within ``CONVERGED`` of its own deviation, and while
+        u is within ``RELINEARIZE``.
+        """
+        for value, start, prior, std in zip(
+                (state.A, state.B, state.mu), nominal, self._prior_std,
+                (state.A_std, state.B_std, state.mu_std)):
+            if not prior > 0.0:
+                return True
+            moved = abs(value - start) / prior
+            if moved > self.RELINEARIZE or prior * moved * moved > self.CONVERGED * std:
+                return True
+        return False
 
     @staticmethod
     def _moved(state: OutputErrorState, nominal: Tuple[float, float, float]) -> float:

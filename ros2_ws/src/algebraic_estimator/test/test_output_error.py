@@ -153,6 +153,34 @@ def test_exact_data_from_five_percent_off_within_the_linearization_error() -> No
     assert_allclose([state.A, state.B, state.mu], [PAPER.A, PAPER.B, PAPER.mu], rtol=1e-4)
 
 
+def test_exact_data_the_fit_stays_within_its_own_deviations() -> None:
+    """On exact data the deviations shrink by 1e8 from the prior's and stay positive.
+
+    The noise is the estimator's floor on exact data (MISFIT_FLOOR, 1e-8 rad), so each
+    deviation falls more than 1e7 below its prior's (30 % priors: 18, 4.5, 10 in their
+    units), a variance 1e14 and more below, at the end of what a covariance update by
+    subtraction resolves in double precision. The deviations
+    must stay positive, and the fit within two of them of the truth: the data carry only
+    rounding (1e-15 rad), so a fit that is further off than its deviations is the
+    arithmetic's error, not the data's.
+    """
+    positions, voltages = record(1500)
+    truth = np.array([PAPER.A, PAPER.B, PAPER.mu])
+    stage = OutputErrorStage(H)
+    prior_std = (0.3 * PAPER.A, 0.3 * PAPER.B, 0.3 * PAPER.mu)
+    for k, (position, voltage) in enumerate(zip(positions, voltages)):
+        stage.push(float(position), float(voltage))
+        if k == 0:
+            assert stage.start(tuple(1.01 * truth), prior_std, 1e-8)
+        stage.advance(1e-8)
+    state = fit(stage, 1e-8)
+    deviations = np.array([state.A_std, state.B_std, state.mu_std])
+    assert np.all(deviations > 0.0)
+    assert np.all(deviations < 1e-7 * np.array(prior_std))
+    errors = np.abs(np.array([state.A, state.B, state.mu]) - truth)
+    assert np.all(errors <= 2.0 * deviations)
+
+
 def test_noisy_data_errors_agree_with_the_predicted_deviations() -> None:
     """Over seeds the errors of A, B, mu divided by their deviations have about unit spread.
 
