@@ -133,9 +133,15 @@ def test_a_stronger_motor_stops_the_rail_to_rail_chatter_and_switches_early() ->
     assert relative(estimate.A, fast.A) < 1e-3 and relative(estimate.B, fast.B) < 1e-3
     # Without the cut the rails' chatter leaves the windows to events the slope misses
     # (five violations in a row within one motion): late, or, once the estimator takes them
-    # for model error, not within the second at all.
-    paper = closed_loop(1.0, params=fast, a=25.0, chatter_samples=0)['at_switch']
+    # for model error, not within the second at all. The output-error stage follows the
+    # record through the chatter's reversals and is ready at once with A and B exact.
+    windows = {'output_error': False}
+    paper = closed_loop(1.0, params=fast, a=25.0, chatter_samples=0,
+                        estimator_settings=windows)['at_switch']
     assert paper is None or paper[0] > 0.3
+    t_stage, at_stage = closed_loop(1.0, params=fast, a=25.0, chatter_samples=0)['at_switch']
+    assert t_stage < 0.15  # 0.024 s
+    assert relative(at_stage.A, fast.A) < 1e-3 and relative(at_stage.B, fast.B) < 1e-3
     log = run['log']
     assert np.all(np.abs(log['voltage'][log['t'] > t_switch + 0.05]) < 10.0)
 
@@ -306,7 +312,9 @@ def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> Non
     (viscous_scale 0.1) it never gets to 0.35 %, and the loop stays where it stopped;
     relative to a it is 0.24 %, and the loop switches and settles. (The stalled
     identification's readiness, ``stall_time``, would switch it too, later: it is off for the
-    contrast.)
+    contrast.) That is the windows' readiness (``output_error`` off); the output-error
+    stage, whose readiness takes B relative to max(|B|, 1/t), does not depend on
+    ``viscous_scale`` and switches at 0.58 s with A and B within 0.5 %.
     """
     motor = MotorParameters(A=21.9, B=5.72, mu=71.31)
     noise = 1e-3
@@ -318,10 +326,16 @@ def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> Non
     log = run['log']
     last = log['t'] > 2.5
     assert math.sqrt(np.mean(np.square(log['error'][last]))) < noise
+    contrast = {'viscous_scale': 0.1, 'stall_time': 0.0}
     stalled = closed_loop(3.0, noise=noise, seed=0, params=motor,
-                          estimator_settings={'viscous_scale': 0.1, 'stall_time': 0.0})
+                          estimator_settings={**contrast, 'output_error': False})
     assert stalled['at_switch'] is None
     assert abs(stalled['log']['error'][-1]) > 0.05
+    staged = closed_loop(3.0, noise=noise, seed=0, params=motor, estimator_settings=contrast)
+    assert staged['at_switch'] is not None
+    t_stage, at_stage = staged['at_switch']
+    assert t_stage < 1.0  # 0.58 s
+    assert relative(at_stage.A, motor.A) < 0.01 and relative(at_stage.B, motor.B) < 0.01
 
 
 @pytest.mark.parametrize('perturbation', [0.0, LAST_BITS], ids=['as-is', 'perturbed'])
@@ -332,11 +346,21 @@ def test_a_stalled_identification_is_ready_within_stall_rel_std(perturbation: fl
     move ends, with A and B known to 0.23 % and 0.42 %: nothing more comes, and with
     readiness at ``ready_rel_std`` only it never switched. After ``stall_time`` without
     improvement the estimator is ready within ``stall_rel_std``, the loop switches, and the
-    compensation brings the motor to the target.
+    compensation brings the motor to the target. That is the windows' readiness
+    (``output_error`` off): the output-error stage keeps the information of the reversals
+    and stops before the move ends and is ready at 0.57 s with A and B within 0.7 %.
     """
     motor = MotorParameters(A=56.27, B=17.5, mu=174.37)
     noise = 1e-3 * (1.0 + perturbation)
-    run = closed_loop(3.0, noise=noise, seed=157, params=motor)
+    staged = closed_loop(3.0, noise=noise, seed=157, params=motor)
+    assert staged['at_switch'] is not None
+    t_stage, at_stage = staged['at_switch']
+    assert t_stage < 1.0 and at_stage.status == 'ready'  # 0.573 s
+    assert relative(at_stage.A, motor.A) < 0.01 and relative(at_stage.B, motor.B) < 0.01
+    log = staged['log']
+    assert math.sqrt(np.mean(np.square(log['error'][log['t'] > 2.5]))) < noise
+    windows = {'output_error': False}
+    run = closed_loop(3.0, noise=noise, seed=157, params=motor, estimator_settings=windows)
     assert run['at_switch'] is not None
     t_switch, estimate = run['at_switch']
     assert estimate.status == 'ready (information stalled)'
@@ -346,7 +370,7 @@ def test_a_stalled_identification_is_ready_within_stall_rel_std(perturbation: fl
     assert math.sqrt(np.mean(np.square(log['error'][log['t'] > 2.5]))) < noise
     assert np.all(np.abs(log['voltage'][log['t'] > t_switch]) < 10.0)
     never = closed_loop(3.0, noise=noise, seed=157, params=motor,
-                        estimator_settings={'stall_time': 0.0})
+                        estimator_settings={**windows, 'stall_time': 0.0})
     assert never['at_switch'] is None
     assert abs(never['log']['error'][-1]) > 0.05
 

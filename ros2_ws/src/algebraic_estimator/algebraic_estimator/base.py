@@ -136,7 +136,7 @@ class EstimatorBase:
         self._restart_windows()
         # The output-error stage follows the record from this sample, the motor at rest.
         self._stage: Optional[OutputErrorStage] = (
-            OutputErrorStage(self._h) if s.output_error else None)
+            OutputErrorStage(self._h) if s.uses_output_error else None)
 
     def _restart_windows(self) -> None:
         """Forget the samples (after a reset, a gap or a time reversal), not the results."""

@@ -126,14 +126,17 @@ class EstimatorSettings:
         (``docs/derivation.md``, section 10). It assumes the motor at rest at the first sample
         (and after a reset), and is dropped after a gap or a detected change of the motor.
         Its own deviations decide readiness (``output_error_ready_rel_std``), and its
-        estimate is reported whenever its predicted variance is below the reported one's.
-        Needs ``misfit_policy`` 'reject' or 'auto' (it is dropped when 'auto' finds a model
-        mismatch) and no ``friction_offset``.
+        estimate is reported whenever its predicted variance is below the reported one's
+        and it does not differ from it (``change_tolerance``). Not used with
+        ``friction_offset`` (its model has no offset) nor with ``misfit_policy`` 'scale' (a
+        model error is not white noise); dropped when 'auto' finds a model mismatch.
     output_error_ready_rel_std : float
         Readiness from the output-error stage: its predicted deviations of A and B, relative
-        as for ``ready_rel_std``, must both be within this (dimensionless). 0.005 puts 1 % at
-        two deviations, the calibration's criterion of the benchmark
-        (``scripts/switch_bench.py``).
+        to |A| and to max(|B|, 1/t) (t the length of the record, s), must both be within this
+        (dimensionless). 0.005 puts 1 % at two deviations, the calibration's criterion of the
+        benchmark (``scripts/switch_bench.py``). B shows in a record of length t through
+        exp(-B t): for B t < 1 what the record determines is B t, so B's deviation is taken
+        relative to 1/t there.
     output_error_prior_rel_std : float
         The stage starts once the algebraic relative deviation of A is within a third of this
         and that of B within this, from the algebraic estimates with prior deviations of this
@@ -233,18 +236,23 @@ class EstimatorSettings:
         "motion violate the model, then 'scale', status 'model mismatch')",
         constraints="one of 'auto', 'reject', 'scale'")
     output_error: bool = parameter(
-        False, 'Follow the algebraic start with the output-error stage, a Gauss-Newton fit of '
-        '(theta(0), A, B, mu) to the whole record; the motor at rest at the first sample',
-        constraints="true or false; true needs misfit_policy 'reject' or 'auto' and no "
-        'friction_offset')
+        True, 'Follow the algebraic start with the output-error stage, a Gauss-Newton fit of '
+        '(theta(0), A, B, mu) to the whole record; the motor at rest at the first sample; '
+        "not used with friction_offset or misfit_policy 'scale'",
+        constraints='true or false')
     output_error_ready_rel_std: float = parameter(
-        0.005, 'Readiness from the output-error stage: its relative deviations of A and B '
-        'must both be within this', 'dimensionless', lower=0.0, upper=math.inf,
-        constraints='> 0')
+        0.005, 'Readiness from the output-error stage: its deviations of A and B relative to '
+        '|A| and max(|B|, 1/t), t the record length, must both be within this',
+        'dimensionless', lower=0.0, upper=math.inf, constraints='> 0')
     output_error_prior_rel_std: float = parameter(
         0.3, 'The output-error stage starts from the algebraic estimates with prior relative '
         'deviations of this, once A is within a third of it and B within it', 'dimensionless',
         lower=0.0, upper=math.inf, constraints='> 0')
+
+    @property
+    def uses_output_error(self) -> bool:
+        """Whether the output-error stage runs: ``output_error`` where its model applies."""
+        return self.output_error and not self.friction_offset and self.misfit_policy != 'scale'
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
@@ -279,10 +287,6 @@ class EstimatorSettings:
             raise ValueError(f'friction_offset must be a bool, got {self.friction_offset!r}')
         if not isinstance(self.output_error, bool):
             raise ValueError(f'output_error must be a bool, got {self.output_error!r}')
-        if self.output_error and (self.friction_offset or self.misfit_policy == 'scale'):
-            raise ValueError(f'output_error needs misfit_policy {"reject"!r} or {"auto"!r} and '
-                             f'friction_offset false, got {self.misfit_policy!r} and '
-                             f'{self.friction_offset!r}')
         if self.state_method not in STATE_METHODS:
             raise ValueError(
                 f'state_method must be one of {STATE_METHODS}, got {self.state_method!r}')

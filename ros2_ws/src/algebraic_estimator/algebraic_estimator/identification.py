@@ -464,7 +464,9 @@ class WindowIdentification(EstimatorBase):
         inflation = math.sqrt(max(state.innovation_chi2, 1.0))
         a_std, b_std = inflation * state.A_std, inflation * state.B_std
         rel_a = a_std / abs(state.A)
-        rel_b = b_std / max(abs(state.B), s.viscous_scale)
+        # B acts on a record of length t through exp(-B t): for B t < 1 the record
+        # determines B t, and B's deviation is relative to 1/t (output_error_ready_rel_std).
+        rel_b = b_std / max(abs(state.B), 1.0 / state.t)
         ready = s.output_error_ready_rel_std
         if not (rel_a <= ready and rel_b <= ready and math.isfinite(state.B)):
             return
@@ -474,7 +476,10 @@ class WindowIdentification(EstimatorBase):
         pub = self._published
         if pub is None:
             self._publish(candidate)
-        elif candidate.var < pub.var:
+        elif candidate.var < pub.var and not self._differs(pub, state.A, state.B, a_std, b_std):
+            # As for the windows: a better estimate of the same motor refines the reported
+            # one; one that differs from it beyond the change tolerance and five combined
+            # deviations is no refinement of it.
             self._refine(candidate)
 
     def _consistent(self, sol: IdentifierSolution) -> bool:

@@ -293,17 +293,18 @@ def test_the_stage_is_ready_earlier_than_the_windows_on_noisy_data_and_right() -
     for seed in range(3):
         positions, voltages = record(1500, 1e-3, seed)
         with_stage = run_estimator(positions, voltages, output_error=True)
-        without = run_estimator(positions, voltages)
+        without = run_estimator(positions, voltages, output_error=False)
         ready = next(e for e in with_stage if e.ready)
         ready_without = next((e for e in without if e.ready), None)
         assert ready_without is None or ready.t < ready_without.t
         assert abs(ready.A / PAPER.A - 1.0) < 0.01 and abs(ready.B / PAPER.B - 1.0) < 0.01
 
 
-def test_settings_refuse_the_stage_with_an_offset_or_scaled_misfit() -> None:
-    with pytest.raises(ValueError, match='output_error'):
-        AlgebraicEstimator(sample_time=H, output_error=True, friction_offset=True)
-    with pytest.raises(ValueError, match='output_error'):
-        AlgebraicEstimator(sample_time=H, output_error=True, misfit_policy='scale')
+def test_the_stage_is_the_default_and_not_used_with_an_offset_or_scaled_misfit() -> None:
+    assert AlgebraicEstimator(sample_time=H).settings.uses_output_error
+    assert not AlgebraicEstimator(sample_time=H, output_error=False).settings.uses_output_error
+    for settings in ({'friction_offset': True}, {'misfit_policy': 'scale'}):
+        estimator = AlgebraicEstimator(sample_time=H, output_error=True, **settings)
+        assert not estimator.settings.uses_output_error
     with pytest.raises(ValueError, match='output_error must be a bool'):
         AlgebraicEstimator(sample_time=H, output_error=1)
