@@ -466,10 +466,14 @@ class WindowIdentification(EstimatorBase):
         rel_a = a_std / abs(state.A)
         # B acts on a record of length t through exp(-B t): for B t < 1 the record
         # determines B t, and B's deviation is relative to 1/t (output_error_ready_rel_std).
-        rel_b = b_std / max(abs(state.B), 1.0 / state.t)
+        ready_b = b_std / max(abs(state.B), 1.0 / state.t)
         ready = s.output_error_ready_rel_std
-        if not (rel_a <= ready and rel_b <= ready and math.isfinite(state.B)):
+        if not (rel_a <= ready and ready_b <= ready and math.isfinite(state.B)):
             return
+        # Compared with the reported identification in its own measure (the windows': B
+        # relative to max(|B|, viscous_scale)), or a window's estimate would replace a better
+        # one of the stage whenever |B| < viscous_scale.
+        rel_b = b_std / max(abs(state.B), s.viscous_scale)
         candidate = Published(A=state.A, B=state.B, mu=state.mu, c=0.0,
                               var=rel_a ** 2 + rel_b ** 2, A_std=a_std, B_std=b_std,
                               duration=state.t)
