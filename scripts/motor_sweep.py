@@ -118,13 +118,14 @@ def motors(count: int, seed: int) -> List[Tuple[MotorParameters, List[int]]]:
     return out
 
 
-def run_motor(job: Tuple[MotorParameters, List[int], float]) -> List[Dict[str, object]]:
+def run_motor(job: Tuple[MotorParameters, List[int], float, Dict[str, object]]
+              ) -> List[Dict[str, object]]:
     """Run one motor behind each encoder; return one row of figures per encoder."""
-    params, seeds, duration = job
+    params, seeds, duration, settings = job
     rows = []
     for (name, noise, counts, tolerance), seed in zip(ENCODERS, seeds):
         run = closed_loop(duration, noise=noise, seed=seed, params=params,
-                          counts_per_revolution=counts)
+                          counts_per_revolution=counts, estimator_settings=settings)
         log = run['log']
         last = log['t'] > duration - 0.5
         row: Dict[str, object] = {
@@ -197,10 +198,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--duration', type=float, default=3.0, help='s per run (3)')
     parser.add_argument('--jobs', type=int, default=2, help='processes (2)')
     parser.add_argument('--out', type=Path, default=Path('out/motor_sweep'))
+    parser.add_argument('--windows-only', action='store_true',
+                        help='the estimator without its output-error stage (output_error false)')
     args = parser.parse_args(argv)
     if args.motors < 1 or args.jobs < 1 or not args.duration > 0.5:
         parser.error('--motors and --jobs must be >= 1, --duration > 0.5 s')
-    jobs = [(params, seeds, args.duration) for params, seeds in motors(args.motors, args.seed)]
+    settings: Dict[str, object] = {'output_error': False} if args.windows_only else {}
+    jobs = [(params, seeds, args.duration, settings)
+            for params, seeds in motors(args.motors, args.seed)]
     rows: List[Dict[str, object]] = []
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for done, result in enumerate(pool.map(run_motor, jobs), start=1):
