@@ -38,7 +38,8 @@ import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from adaptive_pd import AdaptivePD
-from algebraic_estimator import AlgebraicEstimator
+from algebraic_estimator import AlgebraicEstimator, EstimatorSettings
+from algebraic_estimator.output_error import OutputErrorFilter
 import benchmark_docs
 from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
 from motor_sweep import closed_loop, H
@@ -158,6 +159,51 @@ def record(duration: float, seed: int) -> List[Tuple[float, float, float]]:
     return samples
 
 
+def bound_ready_time(samples: List[Tuple[float, float, float]], until: float) -> float:
+    """When the Cramer-Rao bound of a record meets the stage's readiness, s (inf: never).
+
+    One pass of the stage's fit (:class:`OutputErrorFilter`) linearized at the true motor, with
+    the stage's priors (30 % of A, of max(B, viscous_scale) and of max(mu, A max|V|)): its
+    covariance is the bound of that record with theta'(0) = 0 known, and the time is the first
+    sample at which its deviations of A and B, relative as the stage's readiness takes them,
+    are within ``output_error_ready_rel_std``. The stage's own covariance is that of its
+    linearization, near the truth but not at it; where the model sticks at the truth and
+    slides at the fit (or the reverse) the two differ by up to a tenth (seed 1: 0.544 % on B
+    at the truth, 0.49 % at the stage's fit, at 0.332 s).
+    """
+    settings = EstimatorSettings()
+    prior = settings.output_error_prior_rel_std
+    truth = (TRUE.A, TRUE.B, TRUE.mu)
+    largest = max(abs(v) for t, _, v in samples if t <= until)
+    fit = OutputErrorFilter(H, samples[0][1], truth, truth,
+                            (prior * TRUE.A, prior * max(TRUE.B, settings.viscous_scale),
+                             prior * max(TRUE.mu, TRUE.A * largest)), NOISE)
+    ready = settings.output_error_ready_rel_std
+    for t, measured, applied in samples[1:]:
+        if t > until:
+            break
+        fit.step(applied, measured, NOISE)
+        state = fit.state()
+        if (state.A_std / TRUE.A <= ready
+                and state.B_std / max(TRUE.B, 1.0 / state.t) <= ready):
+            return t
+    return math.inf
+
+
+def late_table(rows: List[Dict[str, object]], duration: float) -> List[str]:
+    """Return the a = 10 output-error seeds beyond the worst target beside their bound."""
+    late = sorted((r for r in rows if r['variant'] == 'output-error' and r['a'] == 10.0
+                   and r['noise'] > 0.0 and r['t_switch'] is not None
+                   and float(r['t_switch']) > WORST_TARGET), key=lambda r: int(r['seed']))
+    if not late:
+        return [f'No seed switches after {WORST_TARGET:g} s.']
+    lines = ['| seed | switch, s | bound of the record meets the readiness, s |', '|---|---|---|']
+    for row in late:
+        bound = bound_ready_time(record(duration, int(row['seed'])), duration)
+        lines.append(f'| {row["seed"]} | {float(row["t_switch"]):.3f} | {bound:.3f} |')
+    return lines
+
+
 def cost_table(duration: float) -> List[str]:
     """Median and 99th percentile of one estimator update, us, with and without the stage."""
     samples = record(duration, 0)
@@ -199,6 +245,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
              f'Pure cores, 1 kHz, {args.duration:g} s per run, A0 = B0 = 1, noise '
              f'{NOISE:g} rad; {len(jobs)} runs in {elapsed:.0f} s on {args.jobs} job(s).', '',
              '## Noisy closed loop: the certified switch', ''] + noisy_table(rows, args.seeds)
+    lines += ['', f'## Output-error seeds after {WORST_TARGET:g} s (a = 10): the information '
+              'in their records', ''] + late_table(rows, args.duration)
     lines += ['', '## Noise-free and behind 2000 counts', ''] + exact_table(rows)
     lines += ['', '## Cost of an estimator update (noisy loop, seed 0)', '']
     lines += cost_table(args.duration)
