@@ -25,7 +25,7 @@ import uuid
 from adaptive_pd.node import STATE_CHANNELS
 from ament_index_python.packages import get_package_share_directory
 from dc_motor_bringup import bringup, graph_plan, review
-from dc_motor_bringup.recorder import reindex
+from dc_motor_bringup.bag_recovery import reindex
 import pytest
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader

@@ -4,7 +4,9 @@
   its plan (:mod:`dc_motor_bringup.graph_plan`, also the launch file's), its node processes
   (:mod:`dc_motor_bringup.processes`) and the checks of the run
   (:mod:`dc_motor_bringup.run_monitor`);
-- :mod:`dc_motor_bringup.recorder`: the rosbag2 recorder (raw CDR, MCAP or sqlite3);
+- :mod:`dc_motor_bringup.recorder`: the rosbag2 recorder (raw CDR, MCAP or sqlite3), with the
+  graph's topics and their QoS (:mod:`dc_motor_bringup.bag_topics`) and the recovery of a
+  killed recorder's bag (:mod:`dc_motor_bringup.bag_recovery`);
 - :mod:`dc_motor_bringup.review`: the paper's figures and the metrics of a bag;
 - :mod:`dc_motor_bringup.recording`: recordings of a real drive (bag, MAT, CSV), and their
   conversion to a bag of the graph's topics;

@@ -72,7 +72,7 @@ if TYPE_CHECKING:
 __all__ = ['STORAGES', 'build_in_process_nodes', 'main', 'make_recorder', 'run',
            'use_discovery_profile']
 
-#: Storage plugins of the recorder (dc_motor_bringup.recorder.STORAGES).
+#: Storage plugins of the recorder (dc_motor_bringup.bag_topics.STORAGES).
 STORAGES = ('mcap', 'sqlite3')
 # The processes --prefix can name: a node's process, or the estimator and controller's.
 PREFIXABLE = ('motor_sim', 'estimator', 'controller', LOOP_EXECUTABLE)

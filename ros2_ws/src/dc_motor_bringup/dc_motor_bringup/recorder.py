@@ -1,10 +1,10 @@
 """Recorder node: every topic of the simulation graph into one rosbag2 bag, nothing lost.
 
 The node subscribes with ``raw=True`` (the CDR bytes go into the bag unchanged) to the known
-topics of the graph (``GRAPH_TOPICS``) and to every other topic that appears in the graph
-(``get_topic_names_and_types``, polled), and writes them with the ``rosbags`` library: MCAP by
-default, sqlite3 on request, type hashes from the Jazzy typestore and the publishers' QoS as
-``offered_qos_profiles``, as ``ros2 bag record`` does.
+topics of the graph (``GRAPH_TOPICS`` of ``dc_motor_bringup.bag_topics``) and to every other
+topic that appears in the graph (``get_topic_names_and_types``, polled), and writes them with
+the ``rosbags`` library: MCAP by default, sqlite3 on request, type hashes from the Jazzy
+typestore and the publishers' QoS as ``offered_qos_profiles``, as ``ros2 bag record`` does.
 
 Timestamps (bag time, ns) are simulated time: the header stamp of a message that has one
 (``std_msgs/Header`` or a ``builtin_interfaces/Time`` first, as ``/clock``), else the latest
@@ -19,44 +19,38 @@ subscribers before sample 0, so once the recorder's encoder subscription exists 
 subscription of the recorder is already matched. The bag is readable after SIGINT or
 SIGTERM (``close`` in a finally), and after a SIGKILL up to the last flush
 (``flush_period``): the pending MCAP chunk is closed and flushed, the sqlite3 transaction
-committed; ``reindex`` (``python -m dc_motor_bringup.recorder reindex BAG``) then rebuilds the
-index and metadata.yaml of such a bag.
+committed; ``reindex`` (``dc_motor_bringup.bag_recovery``; on the command line ``python -m
+dc_motor_bringup.recorder reindex BAG``) then rebuilds the index and metadata.yaml of such a
+bag.
 """
 
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import importlib
 import json
 import os
 from pathlib import Path
-import shutil
 import sqlite3
 import struct
 import sys
 import time
-from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence
 
+from dc_motor_bringup.bag_recovery import reindex
+from dc_motor_bringup.bag_topics import bag_qos, GRAPH_TOPICS, STORAGES, TopicSpec, TYPESTORE
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
-from rosbags.interfaces import (
-    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.metadata import parse_qos
-from rosbags.typesys import get_typestore, Stores
+from rosbags.interfaces import Qos
+from rosbags.rosbag2 import Writer
 from rosbags.typesys.store import Typestore
 
-__all__ = [
-    'GRAPH_TOPICS', 'STORAGES', 'TYPESTORE', 'BagMessage', 'Recorder', 'TopicSpec', 'bag_qos',
-    'main', 'read_partial_bag', 'reindex']
-
-#: Storage plugins by their ``ros2 bag record -s`` name.
-STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+__all__ = ['Recorder', 'main']
 
 _NS_PER_S = 1_000_000_000
 # A header stamp later than the latest /clock by more than this [ns] is not simulated time
@@ -68,7 +62,6 @@ _SIM_TIME_MARGIN_NS = _NS_PER_S
 _GATE_PERIOD = 0.01
 _DISCOVERY_PERIOD = 0.2
 _FLUSH_PERIOD = 0.5
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
 def _quiet_subscription() -> SubscriptionEventCallbacks:
@@ -78,55 +71,6 @@ def _quiet_subscription() -> SubscriptionEventCallbacks:
     waitable that every executor iteration visits (about 20 us per topic per sample).
     """
     return SubscriptionEventCallbacks(use_default_callbacks=False)
-
-
-@dataclass(frozen=True)
-class TopicSpec:
-    """A topic the recorder subscribes to before it is discovered.
-
-    Attributes
-    ----------
-    name : str
-        Topic name, relative (resolved in the recorder's namespace) or absolute.
-    msgtype : str
-        ROS type, e.g. ``'sensor_msgs/msg/JointState'``.
-    latched : bool
-        True if its publishers are TRANSIENT_LOCAL: the recorder then asks for the history.
-    depth : int
-        History depth of its publishers (KEEP_LAST), written to the bag's QoS metadata when
-        discovery does not report it.
-    per_sample : bool
-        True if the graph publishes one message per simulator sample, stamped with it.
-    """
-
-    name: str
-    msgtype: str
-    latched: bool = False
-    depth: int = 100
-    per_sample: bool = False
-
-
-_JOINT_STATE = 'sensor_msgs/msg/JointState'
-
-#: The topics of the closed-loop graph (README, "The node graph"), with their publishers'
-#: QoS: dc_motor_sim.node, algebraic_estimator.node and adaptive_pd.node define the profiles.
-GRAPH_TOPICS: Tuple[TopicSpec, ...] = (
-    TopicSpec('applied_voltage', _JOINT_STATE, per_sample=True),
-    TopicSpec('ground_truth', _JOINT_STATE, per_sample=True),
-    TopicSpec('/clock', 'rosgraph_msgs/msg/Clock', depth=1, per_sample=True),
-    TopicSpec('encoder', _JOINT_STATE, per_sample=True),
-    TopicSpec('ground_truth/parameters', _JOINT_STATE, latched=True, depth=1),
-    TopicSpec('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', depth=10),
-    TopicSpec('estimator/estimate', _JOINT_STATE, per_sample=True),
-    TopicSpec('estimator/ready', 'std_msgs/msg/Bool', latched=True, depth=1),
-    TopicSpec('voltage_command', _JOINT_STATE, per_sample=True),
-    TopicSpec('controller/state', _JOINT_STATE, per_sample=True),
-    TopicSpec('controller/events', 'std_msgs/msg/String', latched=True, depth=20),
-    # rcl's own topics: /rosout is latched with depth 1000 (rcl's rosout QoS), and
-    # /parameter_events uses the parameter-events profile (depth 1000).
-    TopicSpec('/rosout', 'rcl_interfaces/msg/Log', latched=True, depth=1000),
-    TopicSpec('/parameter_events', 'rcl_interfaces/msg/ParameterEvent', depth=1000),
-)
 
 
 def _message_class(msgtype: str) -> Any:
@@ -155,35 +99,6 @@ def _leading_stamp_ns(data: bytes) -> Optional[int]:
     little = data[1] & 1  # encapsulation 0x0001 CDR_LE, 0x0000 CDR_BE
     sec, nanosec = struct.unpack_from('<iI' if little else '>iI', data, 4)
     return int(sec) * _NS_PER_S + int(nanosec)
-
-
-def _qos_time(duration_ns: int) -> QosTime:
-    return QosTime(*divmod(int(duration_ns), _NS_PER_S))
-
-
-def bag_qos(profile: QoSProfile, spec: Optional[TopicSpec]) -> Qos:
-    """Convert the offered QoS of one publisher to what rosbag2 writes in the metadata.
-
-    Discovery does not carry the history (DDS does not announce it): it comes back UNKNOWN
-    with depth 0, and is then taken from ``spec``, the profile the graph's node uses.
-    """
-    history = QosHistory.__members__.get(profile.history.name, QosHistory.UNKNOWN)
-    depth = int(profile.depth)
-    if spec is not None and (history in (QosHistory.UNKNOWN, QosHistory.SYSTEM_DEFAULT)
-                             or depth == 0):
-        history, depth = QosHistory.KEEP_LAST, spec.depth
-    return Qos(
-        history=history, depth=depth,
-        reliability=QosReliability.__members__.get(
-            profile.reliability.name, QosReliability.UNKNOWN),
-        durability=QosDurability.__members__.get(
-            profile.durability.name, QosDurability.UNKNOWN),
-        deadline=_qos_time(profile.deadline.nanoseconds),
-        lifespan=_qos_time(profile.lifespan.nanoseconds),
-        liveliness=QosLiveliness.__members__.get(
-            profile.liveliness.name, QosLiveliness.UNKNOWN),
-        liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration.nanoseconds),
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
 
 def _subscription_qos(latched: bool, reliable: bool = True) -> QoSProfile:
@@ -451,190 +366,6 @@ class Recorder(Node):
         """Close the bag, then destroy the node."""
         self.close()
         super().destroy_node()
-
-
-# Recovery of a killed recorder's bag --------------------------------------------------------
-
-
-@dataclass
-class BagMessage:
-    """One message read back from a partial bag."""
-
-    topic: str
-    timestamp: int
-    data: bytes
-
-
-@dataclass
-class _PartialTopic:
-    name: str
-    msgtype: str
-    qos: List[Qos] = field(default_factory=list)
-    msgdef: str = ''
-
-
-def _mcap_records(data: bytes, start: int) -> Iterator[Tuple[int, bytes]]:
-    """(opcode, body) of the complete records from ``start`` on; stops at a truncation."""
-    offset = start
-    while offset + 9 <= len(data):
-        opcode = data[offset]
-        (length,) = struct.unpack_from('<Q', data, offset + 1)
-        end = offset + 9 + length
-        if end > len(data):
-            return
-        yield opcode, data[offset + 9:end]
-        offset = end
-
-
-def _mcap_string(body: bytes, offset: int) -> Tuple[str, int]:
-    (length,) = struct.unpack_from('<I', body, offset)
-    return body[offset + 4:offset + 4 + length].decode(), offset + 4 + length
-
-
-_RawMessages = List[Tuple[int, int, bytes]]
-
-
-def _read_partial_mcap(path: Path) -> Tuple[Dict[int, _PartialTopic], _RawMessages]:
-    """Read the channels and (channel, log_time, data) of the complete chunks of an MCAP."""
-    from backports import zstd  # rosbags' own dependency on Python 3.11
-
-    data = path.read_bytes()
-    if not data.startswith(b'\x89MCAP0\r\n'):
-        raise ValueError(f'{path} is not an MCAP file')
-    schemas: Dict[int, Tuple[str, str]] = {}
-    channels: Dict[int, _PartialTopic] = {}
-    messages: List[Tuple[int, int, bytes]] = []
-
-    def handle(opcode: int, body: bytes) -> None:
-        if opcode == 0x03:  # Schema: id, name, encoding, data
-            (schema_id,) = struct.unpack_from('<H', body, 0)
-            name, offset = _mcap_string(body, 2)
-            _, offset = _mcap_string(body, offset)
-            definition, _ = _mcap_string(body, offset)
-            schemas[schema_id] = (name, definition)
-        elif opcode == 0x04:  # Channel: id, schema id, topic, encoding, metadata
-            channel_id, schema_id = struct.unpack_from('<HH', body, 0)
-            topic, offset = _mcap_string(body, 4)
-            _, offset = _mcap_string(body, offset)
-            (metadata_length,) = struct.unpack_from('<I', body, offset)
-            offset += 4
-            end = offset + metadata_length
-            qos: List[Qos] = []
-            while offset < end:
-                key, offset = _mcap_string(body, offset)
-                value, offset = _mcap_string(body, offset)
-                if key == 'offered_qos_profiles':
-                    qos = parse_qos(value)
-            msgtype, msgdef = schemas.get(schema_id, ('', ''))
-            channels[channel_id] = _PartialTopic(topic, msgtype, qos, msgdef)
-        elif opcode == 0x05:  # Message: channel, sequence, log time, publish time, data
-            channel_id, _, log_time, _ = struct.unpack_from('<HIQQ', body, 0)
-            messages.append((channel_id, log_time, body[22:]))
-
-    for opcode, body in _mcap_records(data, 8):
-        if opcode == 0x06:  # Chunk: start, end, size, crc, compression, records
-            offset = 28
-            compression, offset = _mcap_string(body, offset)
-            (length,) = struct.unpack_from('<Q', body, offset)
-            records = body[offset + 8:offset + 8 + length]
-            if compression == 'zstd':
-                records = zstd.decompress(records)
-            elif compression:
-                raise ValueError(f'unsupported MCAP chunk compression {compression!r}')
-            for inner, inner_body in _mcap_records(records, 0):
-                handle(inner, inner_body)
-        elif opcode == 0x0F:  # DataEnd: the summary follows
-            break
-        else:
-            handle(opcode, body)
-    return channels, messages
-
-
-def _read_partial_sqlite3(path: Path) -> Tuple[Dict[int, _PartialTopic], _RawMessages]:
-    """Read the topics and (topic id, timestamp, data) committed to a rosbag2 sqlite3 file."""
-    connection = sqlite3.connect(f'file:{path}?mode=ro', uri=True)
-    try:
-        topics = {
-            row[0]: _PartialTopic(row[1], row[2], parse_qos(row[3] or ''))
-            for row in connection.execute(
-                'SELECT id, name, type, offered_qos_profiles FROM topics')}
-        messages = [(row[0], row[1], bytes(row[2])) for row in connection.execute(
-            'SELECT topic_id, timestamp, data FROM messages ORDER BY id')]
-    finally:
-        connection.close()
-    return topics, messages
-
-
-def read_partial_bag(bag: 'str | os.PathLike[str]') -> Tuple[str, List[Tuple[str, str,
-                                                                             List[Qos]]],
-                                                             List[BagMessage]]:
-    """Read what a killed recorder left in ``bag`` (no summary, no metadata.yaml).
-
-    Returns
-    -------
-    tuple
-        The storage (``'mcap'`` or ``'sqlite3'``), the topics as (name, type, offered QoS)
-        and the messages in the order they were written.
-
-    Raises
-    ------
-    ValueError
-        If the directory holds no MCAP or sqlite3 file.
-    """
-    path = Path(bag)
-    files = sorted(path.glob('*.mcap')) + sorted(path.glob('*.db3'))
-    if not files:
-        raise ValueError(f'{path} holds no .mcap or .db3 file')
-    file = files[0]
-    storage = 'mcap' if file.suffix == '.mcap' else 'sqlite3'
-    reader = _read_partial_mcap if storage == 'mcap' else _read_partial_sqlite3
-    topics, raw = reader(file)
-    described = [(topic.name, topic.msgtype, topic.qos) for _, topic in sorted(topics.items())]
-    messages = [BagMessage(topics[channel].name, timestamp, data)
-                for channel, timestamp, data in raw if channel in topics]
-    return storage, described, messages
-
-
-def reindex(bag: 'str | os.PathLike[str]') -> Dict[str, int]:
-    """Rebuild a complete bag (index, summary, metadata.yaml) from a killed recorder's one.
-
-    Parameters
-    ----------
-    bag : path
-        Bag directory without metadata.yaml (a complete bag is left alone).
-
-    Returns
-    -------
-    dict
-        Messages recovered per topic.
-    """
-    path = Path(bag)
-    if (path / 'metadata.yaml').exists():
-        return {}
-    storage, topics, messages = read_partial_bag(path)
-    staging = path.with_name(path.name + '.reindex')
-    if staging.exists():
-        shutil.rmtree(staging)
-    staging.mkdir()
-    target = staging / path.name
-    counts: Dict[str, int] = {}
-    with Writer(target, version=Writer.VERSION_LATEST,
-                storage_plugin=STORAGES[storage]) as writer:
-        writer.set_custom_data('dc_motor_sim.reindexed', 'true')
-        connections = {}
-        for name, msgtype, qos in topics:
-            connections[name] = writer.add_connection(
-                name, msgtype, typestore=TYPESTORE, offered_qos_profiles=qos)
-            counts[name] = 0
-        for message in messages:
-            writer.write(connections[message.topic], message.timestamp, message.data)
-            counts[message.topic] += 1
-    partial = path.with_name(path.name + '.partial')
-    os.replace(path, partial)
-    os.replace(target, path)
-    shutil.rmtree(partial)
-    staging.rmdir()
-    return counts
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -3,7 +3,7 @@
 from pathlib import Path
 
 from dc_motor_bringup import review
-from dc_motor_bringup.recorder import TYPESTORE
+from dc_motor_bringup.bag_topics import TYPESTORE
 import numpy as np
 from rosbags.rosbag2 import Writer
 
