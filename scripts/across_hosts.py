@@ -212,7 +212,7 @@ def run_bringup(command: Sequence[str], env: Dict[str, str], timeout_s: float
 
 def commands_of(bag: Path) -> Dict[int, float]:
     """Return the voltage of each stamp of voltage_command in ``bag`` (ns -> V)."""
-    from dc_motor_bringup.review import load_recording
+    from dc_motor_bringup.bag_reader import load_recording
 
     command = load_recording(bag).command
     return {int(round(t * 1e9)): float(v) for t, v in zip(command.t, command.values['voltage'])}

@@ -25,7 +25,9 @@ import uuid
 from adaptive_pd.node import STATE_CHANNELS
 from ament_index_python.packages import get_package_share_directory
 from dc_motor_bringup import bringup, graph_plan, review
+from dc_motor_bringup.bag_reader import load_recording
 from dc_motor_bringup.bag_recovery import reindex
+from dc_motor_bringup.review_metrics import metrics
 import pytest
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
@@ -190,9 +192,9 @@ def test_in_process_graph_reproduces_the_noise_free_scenario(
         ros_context, add_node, wait_until, tmp_path) -> None:
     bag = tmp_path / 'bag'
     plan, recorder = run_in_process(ros_context, add_node, wait_until, bag)
-    recording = review.load_recording(bag, plan.namespace)
+    recording = load_recording(bag, plan.namespace)
 
-    result = review.metrics(recording, recording.estimate, 'node', recording.estimate)
+    result = metrics(recording, recording.estimate, 'node', recording.estimate)
     assert result['t_switch'] is not None, recording.events
     assert result['t_switch'] < DURATION
     assert result['A_rel_error'] < 0.01, result
@@ -221,8 +223,8 @@ def test_in_process_graph_settles_the_noisy_scenario_within_the_noise(
     bag = tmp_path / 'bag'
     plan, _ = run_in_process(ros_context, add_node, wait_until, bag,
                              scenario_name='paper_noisy', duration=2.0)
-    recording = review.load_recording(bag, plan.namespace)
-    result = review.metrics(recording, recording.estimate, 'node', recording.estimate)
+    recording = load_recording(bag, plan.namespace)
+    result = metrics(recording, recording.estimate, 'node', recording.estimate)
     assert result['t_switch'] is not None and result['saturated_fraction_after_switch'] == 0.0
     assert result['tracking_rms_error'] < 1e-3, result
     # The last 0.1 s: the motor is at rest and the law uses the averaged position.

@@ -7,7 +7,9 @@
 - :mod:`dc_motor_bringup.recorder`: the rosbag2 recorder (raw CDR, MCAP or sqlite3), with the
   graph's topics and their QoS (:mod:`dc_motor_bringup.bag_topics`) and the recovery of a
   killed recorder's bag (:mod:`dc_motor_bringup.bag_recovery`);
-- :mod:`dc_motor_bringup.review`: the paper's figures and the metrics of a bag;
+- :mod:`dc_motor_bringup.review`: the paper's figures and the metrics of a bag, read by
+  :mod:`dc_motor_bringup.bag_reader`, computed by :mod:`dc_motor_bringup.review_metrics` and
+  drawn by :mod:`dc_motor_bringup.review_figures`;
 - :mod:`dc_motor_bringup.recording`: recordings of a real drive (bag, MAT, CSV), and their
   conversion to a bag of the graph's topics;
 - :mod:`dc_motor_bringup.player`: a recording played to a running graph;

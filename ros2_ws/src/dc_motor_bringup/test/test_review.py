@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from dc_motor_bringup import review
+from dc_motor_bringup.bag_reader import load_recording
 from dc_motor_bringup.bag_topics import TYPESTORE
 import numpy as np
 from rosbags.rosbag2 import Writer
@@ -25,6 +25,6 @@ def test_message_counts_list_only_the_topics_with_messages(tmp_path: Path) -> No
                 name=['motor'], position=np.array([0.1 * k]), velocity=empty, effort=empty)
             writer.write(encoder, k * 1_000_000, bytes(
                 TYPESTORE.serialize_cdr(message, 'sensor_msgs/msg/JointState')))
-    recording = review.load_recording(bag)
+    recording = load_recording(bag)
     assert recording.counts == {'/run/encoder': 3}
     assert recording.namespace == '/run'
