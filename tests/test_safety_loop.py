@@ -11,7 +11,7 @@ from typing import Dict, List, Optional
 
 from adaptive_pd import AdaptivePD, SafetySettings
 from algebraic_estimator import AlgebraicEstimator
-from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
+from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters, PlantOptions
 import numpy as np
 import pytest
 
@@ -23,10 +23,11 @@ ENCODERS = {'exact': (0.0, 0, 1e-4), 'noise': (1e-3, 0, 1e-3), 'counts': (0.0, 2
 
 def run(duration: float, encoder: str, params: MotorParameters = PAPER,
         freeze: float = math.inf, sign_policy: str = 'stop', seed: int = 1,
-        safety: Optional[SafetySettings] = None) -> Dict[str, object]:
+        safety: Optional[SafetySettings] = None,
+        options: PlantOptions = PlantOptions()) -> Dict[str, object]:
     """Run the loop; return the log, the controller, the estimator and the fault's sample."""
     noise, counts, _ = ENCODERS[encoder]
-    motor = DCMotor(params)
+    motor = DCMotor(params, options=options)
     sensor = Encoder(EncoderParameters(noise_std=noise, seed=seed,
                                        counts_per_revolution=counts, frozen_from=freeze))
     estimator = AlgebraicEstimator(sample_time=H)
@@ -69,6 +70,16 @@ def test_no_check_fires_on_the_paper_scenarios(encoder: str) -> None:
     unchecked = run(3.0, encoder, safety=SafetySettings(enabled=False))
     # Nothing fired, so nothing changed, to the last bit.
     assert np.array_equal(checked['log']['voltage'], unchecked['log']['voltage'])
+
+
+def test_no_check_fires_on_a_drive_one_sample_late_behind_counts() -> None:
+    """A drive one sample late (scripts/off_model_bench.py) behind 2000 counts: no fault.
+
+    Near the target the encoder steps against a model that barely moves (5e-6 rad in 58 ms,
+    below the noise band): that is no dead encoder.
+    """
+    result = run(2.0, 'counts', options=PlantOptions(command_delay=1))
+    assert result['controller'].fault is None
 
 
 @pytest.mark.parametrize('encoder', list(ENCODERS))

@@ -273,8 +273,9 @@ class SafetyMonitor:
     :math:`B_c = (1 + m)\max(B, 0)`, starting at the anchor with the estimate's velocity
     less three of its deviations (0 if that is not more), and breaking away from rest only
     beyond ``motion_breakaway_ratio`` :math:`\mu_c`. The real motor moves at least as far
-    as this model. When the model's displacement exceeds the encoder's (from the anchor)
-    by more than :math:`D` in the model's direction, the encoder is dead: the noise would
+    as this model. When the model's displacement exceeds :math:`D` and the encoder's (from
+    the anchor) by more than :math:`D` in the model's direction, the encoder is dead (an
+    encoder that moved against a model that itself stays within the band is not): the noise would
     have to hide :math:`D`, 5.7 deviations of the difference of two samples, for a moving
     encoder to look like this. Behind a dead encoder the estimator's noise falls to its
     floor, and :math:`D` with it (faster), while the band that moves the anchor does not
@@ -288,12 +289,12 @@ class SafetyMonitor:
     :math:`x(t) = (n/B_c)(t - (1 - e^{-B_c t})/B_c) \approx n t^2/2` while
     :math:`B_c t \ll 1`, so the fault comes after
 
-    .. math:: T = \sqrt{2 (D + d) / n}
+    .. math:: T = \sqrt{2 (D + \max(d, 0)) / n}
 
     plus at most one sample, where :math:`d \le D` is the frozen reading's offset from the
     anchor in the model's direction (its noise at the freeze); a motor moving at
     :math:`v_0` (the estimate's speed less three deviations) gets there sooner, after at
-    most :math:`(D + d)/v_0`. For the paper's motor (A = 61.13, mu = 34.74, m = 0.02)
+    most :math:`(D + \max(d, 0))/v_0`. For the paper's motor (A = 61.13, mu = 34.74, m = 0.02)
     under the 1.6 V of the issue's dead-encoder run (\|A V\| = 98 rad/s^2,
     n = 60.6 rad/s^2) from rest, at most :math:`\sqrt{4D/n}`: 23 ms with 1e-3 rad of
     noise (D = 8 mrad), 3.1 ms behind 2000 counts at the output (D = 1.45e-4 rad), one
@@ -531,7 +532,9 @@ class SafetyMonitor:
         self._model_travel += travel
         # The motion of the model that the encoder has not shown, in the model's direction.
         unseen = math.copysign(1.0, self._model_travel) * (self._model_travel - moved)
-        if self._model_travel == 0.0 or unseen <= distance:
+        if abs(self._model_travel) <= distance or unseen <= distance:
+            # The model must move the motor beyond the noise band itself: an encoder that
+            # moved against a model at rest (within the band) is no dead encoder.
             return None
         elapsed = t - self._anchor_t
         bound = self._travel_bound(elapsed, abs(A) * self._largest_voltage + abs(offset),
