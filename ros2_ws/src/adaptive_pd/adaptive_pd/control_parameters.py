@@ -99,16 +99,16 @@ class AdaptivePDParameters:
     over the true value) and keeps the command well inside the rails while tracking the
     default reference (about 1.1 V peak with the true A, B). With A0 = B0 = 1 the initial
     gains are kp0 = 100 V/rad and kv0 = 19 V s/rad, so the 0.2 rad initial error saturates
-    the amplifier until the switch; the estimator notes (section 6) measured the switch at
-    0.024 s for a = 10 noise-free, while a = 20 kept the voltage on a rail (a constant
-    voltage identifies nothing) until about 0.17 s.
+    the amplifier until the switch. A larger ``a`` raises kp0 = a^2 and holds the voltage on a
+    rail for longer, and a constant voltage identifies nothing (docs/background.md, sections 5
+    and 6), so the switch comes later.
 
     The velocity noise budget is a departure from the paper. With A0 = 1 the initial design
     believes the motor 61 times weaker than it is, so the real velocity loop runs at
     ``A kv0`` = 1160 rad/s, beyond what a 1 kHz loop can take from any estimate of the velocity
-    from 1e-3 rad noisy positions: the noise of the best model-free estimate (0.2-0.6 rad/s)
-    times kv0 = 19 V s/rad chattered the voltage between the rails and reversed the motor
-    100 times in a second, which breaks the identification's constant-friction assumption
+    from 1e-3 rad noisy positions: the noise of a model-free velocity estimate times kv0 =
+    19 V s/rad chatters the voltage between the rails and reverses the motor again and again,
+    and each reversal breaks the identification's constant-friction assumption
     (docs/background.md, section 6). Limiting kv to the budget over the estimate's own predicted
     deviation keeps the paper's kv0 where the velocity is known well (noise-free data) and
     damps the loop enough where it is not (kv = 0.5 / 0.5 = 1 V s/rad gives the true loop a
@@ -145,9 +145,10 @@ class AdaptivePDParameters:
     the stop (``position_std`` = ``noise_std / sqrt(n)``) and reports its velocity as the
     model's exact 0 (``velocity_std`` 0), so the command band at rest shrinks to three
     deviations of ``kp`` times the averaged position, and the motor breaks away towards the
-    target as soon as that mean says it is off. On the paper's noisy scenario (six seeds,
-    pure cores) the steady-state error over the last 0.5 s is 0.05-0.3 mrad, below the 1 mrad
-    noise, against 2.8-3.0 mrad with the measured position. While the motor moves the
+    target as soon as that mean says it is off. On the paper's noisy scenario the error at
+    rest settles inside the 1 mrad noise, and with the measured position above twice the
+    noise (``tests/test_closed_loop_core.py``,
+    ``test_paper_noise_tracking_error_settles_within_the_noise``). While the motor moves the
     estimate's position is the measurement itself, so the law is the paper's there.
 
     ``refine_tolerance`` is a departure too. With a PD and Coulomb compensation the motor at
@@ -156,35 +157,40 @@ class AdaptivePDParameters:
     target (1 mrad per 0.3 % of the paper's mu with a = 10). The estimator only changes a
     ready estimate for a more precise, consistent one (a changed motor drops ``ready``
     first), so following those refinements is safe; the tolerance keeps a single wild
-    estimate on the topic from retuning the loop. On the quantized scenario the switch
-    latched mu 0.12 % low and the motor stopped 0.32 mrad (five counts) short; following
-    the refinements (mu within 3e-6 by the end) it settles within one or two counts.
+    estimate on the topic from retuning the loop. On the quantized scenario (63 urad a count:
+    2000 counts per motor revolution behind the gear n = 50) a mu latched 0.1 % low leaves a
+    dead zone of 0.35 mrad, five to six counts; following the refinements closes it as mu
+    converges.
 
     ``chatter_samples`` is a departure as well. The initial gains are designed for A0, so
     their sampled velocity loop has the gain A kv0 h: 1.2 for the paper's motor with a = 10
     at 1 kHz, 12 for a motor four times stronger (A = 250, B = 40, which needs a > 20; a =
     25 gives kv0 = 49 V s/rad). There the command swings from rail to rail every sample, the
     motor reverses every sample, and the identification (one friction sign per window)
-    waits: it switched at 0.485 s. A command that swings between the rails (alternate signs,
-    each at least half the limit) for ``chatter_samples`` samples in a row is that
-    instability; halving kv0 (and kp0 with its square root, which keeps the damping) each
-    time it is seen ends it, and the same motor switched at 0.062 s. The paper's scenarios
-    never meet it (noise-free the command sits on +10 V, with noise the velocity budget
-    limits kv first). The cut gains stay until :meth:`reset`, also after a fallback.
+    waits. A command that swings between the rails (alternate signs, each at least half the
+    limit) for ``chatter_samples`` samples in a row is that instability; halving kv0 (and kp0
+    with its square root, which keeps the damping) each time it is seen ends it: the same
+    motor then switches within 0.15 s, and without the cut after 0.3 s or not within the
+    second (``tests/test_closed_loop_core.py``,
+    ``test_a_stronger_motor_stops_the_rail_to_rail_chatter_and_switches_early``). The
+    paper's scenarios never meet it (noise-free the command sits on +10 V, with noise the
+    velocity budget limits kv first). The cut gains stay until :meth:`reset`, also after a
+    fallback.
 
     ``sign_policy`` goes beyond the paper, which assumes A > 0. With A < 0 the initial
     loop is positive feedback: on the paper's motor it holds +10 V while the motor
     accelerates backwards at about 576 rad/s^2 (12 turns in 2 s). The estimator cannot
     give the sign in time: a constant voltage leaves A unidentifiable (only A V - mu is
-    seen), and on the reversed paper motor its running A still swung between -1e3 and
-    +1.7e3 at 60 ms with deviations of 1e6. The direction of the first motion can:
-    friction only opposes motion, so from rest under voltages of one sign the motor moves
-    in the direction of sign(A V) (:class:`~adaptive_pd.safety.SafetyMonitor`). It is
-    decided once the position has moved by ``first_motion_distance`` (5 mrad by default)
-    or eight noise deviations, whichever is larger: about 5 ms into the reversed paper
-    run. In the plant's mirrored voltage u = sign(A) V the model is the paper's with
-    \|A\|, so the law is computed for u with \|A\| and the command is sign(A) u: the
-    gains, the Coulomb compensation mu/\|A\| and the offset c/\|A\| follow the sign.
+    seen), so on the reversed paper motor its running A takes either sign, with deviations
+    far larger than itself, for as long as the loop holds the rail. The direction of the
+    first motion can: friction only opposes motion, so from rest under voltages of one sign
+    the motor moves in the direction of sign(A V)
+    (:class:`~adaptive_pd.safety.SafetyMonitor`). It is decided once the position has moved
+    by ``first_motion_distance`` (5 mrad by default) or eight noise deviations, whichever is
+    larger: about 5 ms into the reversed paper run. In the plant's mirrored voltage u =
+    sign(A) V the model is the paper's with \|A\|, so the law is computed for u with \|A\|
+    and the command is sign(A) u: the gains, the Coulomb compensation mu/\|A\| and the offset
+    c/\|A\| follow the sign.
     """
 
     a: float = parameter(

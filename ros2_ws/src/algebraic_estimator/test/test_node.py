@@ -49,7 +49,7 @@ Sample = Tuple[int, float, float]  # stamp [ns], position [rad], applied voltage
 
 
 def paper_voltage(t_s: float) -> float:
-    """5 + 2 sin(20 t) V, the open-loop input of the estimator notes."""
+    """5 + 2 sin(20 t) V, the open-loop input of docs/background.md."""
     return 5.0 + 2.0 * math.sin(20.0 * t_s)
 
 

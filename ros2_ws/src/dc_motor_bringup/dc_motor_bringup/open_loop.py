@@ -42,7 +42,7 @@ _CHILD_CHECK_PERIOD = 0.1
 
 
 def paper_voltage(t_s: float) -> float:
-    """Open-loop input of the estimator notes, 5 + 2 sin(20 t) [V] at t [s]."""
+    """Open-loop input of docs/background.md, 5 + 2 sin(20 t) [V] at t [s]."""
     return 5.0 + 2.0 * math.sin(20.0 * t_s)
 
 

@@ -52,7 +52,7 @@ Sample = Tuple[int, Tuple[str, ...], Tuple[float, ...], Tuple[float, ...], Tuple
 
 
 def paper_voltage(k: int) -> Effort:
-    """5 + 2 sin(20 t) V at t = k ms, the open-loop input of the estimator notes."""
+    """5 + 2 sin(20 t) V at t = k ms, the open-loop input of docs/background.md."""
     return [5.0 + 2.0 * math.sin(20.0 * k * 1e-3)]
 
 
