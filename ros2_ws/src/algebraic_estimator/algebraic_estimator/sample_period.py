@@ -25,11 +25,15 @@ PERIOD_INTERVALS = 9
 #: h_true / h: 1e-3 of the period biases A by 0.2 %, below the 0.35 % deviation at which the
 #: default readiness (``ready_rel_std``) certifies it.
 PERIOD_TOLERANCE = 1e-3
-#: Relative difference of the median of the last ``PERIOD_INTERVALS`` steps from the period
-#: beyond which the driver's rate has changed: half the margin of the estimator's own sample
-#: check, which takes a step within (0.5, 1.5) periods as one period; stamps late by less than
-#: a quarter period never make such a step. A smaller change shows in the mean step since the
-#: period was decided (see :class:`SamplePeriod`).
+#: Relative distance of a step from the nearest whole number of periods beyond which it is
+#: off the driver's grid; most of the last ``PERIOD_INTERVALS`` steps off it is a change of
+#: the driver's rate. Half the margin of the estimator's own sample check, which takes a step
+#: within (0.5, 1.5) periods as one period; stamps late by less than a quarter period never
+#: make such a step. A step of a whole number of periods is lost samples (a subscriber that
+#: keeps only the newest sample and fell behind), not a new rate: the estimator counts it as
+#: a gap. So a driver that slows to a whole fraction of its rate shows as lost samples, which
+#: ``/diagnostics`` counts as gaps. A smaller change shows in the mean step since the period
+#: was decided (see :class:`SamplePeriod`).
 RATE_CHANGE = 0.25
 #: Resolution of ROS stamps, s: the periods are rounded to it.
 STAMP_RESOLUTION = 1e-9
@@ -83,8 +87,9 @@ class SamplePeriod:
     difference of a step from its periods, do not: the period is decided once that over the
     count of periods is within half ``PERIOD_TOLERANCE`` (after ``PERIOD_INTERVALS`` steps on
     a simulator's exact stamps, later on jittery ones). Unset, that is the period from then
-    on. Then every step is checked, in two ways. The median of the last ``PERIOD_INTERVALS``
-    steps more than ``RATE_CHANGE`` away from the period is a change of the driver's rate.
+    on. Then every step is checked, in two ways. Most of the last ``PERIOD_INTERVALS`` steps
+    more than ``RATE_CHANGE`` periods away from every whole number of periods is a change of
+    the driver's rate (a step of whole periods is lost samples).
     The mean step of the block since the period was decided differing from the period by
     more than ``PERIOD_TOLERANCE`` plus twice the largest lateness over the block's count of
     periods is a smaller change: jitter alone does not exceed that bound, and the bound falls
@@ -107,12 +112,12 @@ class SamplePeriod:
         self._problem = ''
         self._last: Optional[float] = None
         self._steps: Deque[float] = deque(maxlen=PERIOD_INTERVALS)
-        self._off = 0  # steps in self._steps more than RATE_CHANGE away from self._measured
+        self._off = 0  # steps in self._steps off the grid of whole self._measured
         # The block of steps the period is decided on, or since it was decided: its first
         # stamp [s], its count of periods and the largest difference of a step from its
         # periods [s] (a bound on the stamps' lateness, which moves the block's mean).
         self._block_start = math.nan
-        self._block_periods = 0
+        self._block_periods: float = 0
         self._lateness = 0.0
 
     @property
@@ -171,16 +176,22 @@ class SamplePeriod:
         if len(steps) == PERIOD_INTERVALS and self._is_off(steps[0], measured):
             self._off -= 1
         steps.append(step)
-        if self._is_off(step, measured):
+        off = self._is_off(step, measured)
+        if off:
             self._off += 1
         if 2 * self._off > PERIOD_INTERVALS:
-            # Most of the last steps are off, so is their median: the rate changed. The block
-            # starts anew at the new rate.
+            # Most of the last steps are off the grid, so is their median: the rate changed. The
+            # block starts anew at the new rate.
             self._block_start, self._block_periods, self._lateness = t, 0, 0.0
             return self._decide(t, period_of_steps(list(steps)), 'changed', restart=True)
-        periods = max(1, round(step / measured))
-        self._block_periods += periods
-        self._lateness = max(self._lateness, abs(step - periods * measured))
+        if off:
+            # A step off the grid is the median's to judge: in the mean it counts as the
+            # periods it spans, which leaves the mean where it is.
+            self._block_periods += step / measured
+        else:
+            periods = max(1, round(step / measured))
+            self._block_periods += periods
+            self._lateness = max(self._lateness, abs(step - periods * measured))
         mean = (t - self._block_start) / self._block_periods
         if self._set == 0.0 and abs(mean - measured) > self._bound(measured):
             return self._decide(t, _to_stamp(mean), 'changed')
@@ -214,7 +225,9 @@ class SamplePeriod:
 
     @staticmethod
     def _is_off(step: float, period: float) -> bool:
-        return abs(step - period) > RATE_CHANGE * period
+        """Whether ``step`` is off the grid of whole numbers of periods (lost samples)."""
+        periods = max(1, round(step / period))
+        return abs(step - periods * period) > RATE_CHANGE * period
 
     def _bound(self, reference: float) -> float:
         """Largest difference of the block's mean step from ``reference`` that is no change, s.

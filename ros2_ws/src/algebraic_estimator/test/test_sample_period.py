@@ -52,14 +52,35 @@ def test_jitter_below_half_a_period_is_no_change() -> None:
     assert unset.period == pytest.approx(1e-3, rel=PERIOD_TOLERANCE)
 
 
-def test_a_rate_change_is_detected_and_taken() -> None:
-    """1 kHz, then 500 Hz: taken once most of the last nine steps are 2 ms."""
-    stamps = grid(1e-3, 100) + grid(2e-3, 100, start=0.101)
+@pytest.mark.parametrize('new', [2.5e-3, 0.5e-3, 1e-3 / 1.5], ids=['400Hz', '2kHz', '1500Hz'])
+def test_a_rate_change_is_detected_and_taken(new: float) -> None:
+    """1 kHz, then a rate off its grid: taken once most of the last nine steps are new."""
+    stamps = grid(1e-3, 100) + grid(new, 100, start=0.099 + new)
     period = SamplePeriod()
     events = pushes(period, stamps)
     changed = [k for k, event in enumerate(events) if event == 'changed']
-    assert changed == [100 + PERIOD_INTERVALS // 2]  # the fifth step of 2 ms
-    assert period.period == pytest.approx(2e-3, abs=1e-9)
+    assert changed == [100 + PERIOD_INTERVALS // 2]  # the fifth step of the new rate
+    assert period.period == pytest.approx(new, abs=1e-9)
+
+
+def test_lost_samples_are_no_rate_change() -> None:
+    """A subscriber that keeps only the newest sample and falls behind: whole periods.
+
+    Steps of 1 to 40 periods, most of them more than one (a loaded process), with stamps on
+    the driver's grid: never a change, the period stays. A driver that slows to half its rate
+    looks the same (every other sample lost) and is taken as lost samples too.
+    """
+    rng = random.Random(3)
+    stamps, k = [], 0
+    for _ in range(3000):
+        stamps.append(k * 1e-3)
+        k += 1 if len(stamps) <= 2 * PERIOD_INTERVALS else rng.choice([1, 2, 2, 3, 5, 17, 40])
+    period = SamplePeriod()
+    assert set(pushes(period, stamps)) == {'', 'inferred'}
+    assert period.period == pytest.approx(1e-3, abs=1e-9)
+    halved = SamplePeriod()
+    assert set(pushes(halved, grid(1e-3, 100) + grid(2e-3, 100, start=0.101))) == {
+        '', 'inferred'}
 
 
 def test_a_contradicting_sample_time_is_reported_with_both_values() -> None:
@@ -137,8 +158,8 @@ def test_a_reset_before_the_period_is_known_starts_identification_after_it(
 
 
 def test_the_stamped_estimator_restarts_on_a_rate_change() -> None:
-    """1 kHz then the same motor at 200 Hz: rebuilt once, identified again at the new rate."""
-    first, second = open_loop(1e-3, 200), open_loop(5e-3, 60)
+    """1 kHz then the same motor at 400 Hz: rebuilt once, identified again at the new rate."""
+    first, second = open_loop(1e-3, 200), open_loop(2.5e-3, 120)
     offset = first[-1][0] + 1.0
     estimator = StampedEstimator()
     for row in first:
@@ -146,7 +167,7 @@ def test_the_stamped_estimator_restarts_on_a_rate_change() -> None:
     assert estimator.core is not None and estimator.core.settings.sample_time == 1e-3
     estimates = [estimator.update(t + offset, p, v) for t, p, v in second]
     assert estimator.period_changes == 1
-    assert estimator.core.settings.sample_time == pytest.approx(5e-3, abs=1e-9)
+    assert estimator.core.settings.sample_time == pytest.approx(2.5e-3, abs=1e-9)
     assert estimates[-1].ready and estimates[-1].A == pytest.approx(PAPER.A, rel=1e-3)
 
 
