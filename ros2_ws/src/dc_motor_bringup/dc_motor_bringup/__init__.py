@@ -11,7 +11,9 @@
   :mod:`dc_motor_bringup.bag_reader`, computed by :mod:`dc_motor_bringup.review_metrics` and
   drawn by :mod:`dc_motor_bringup.review_figures`;
 - :mod:`dc_motor_bringup.recording`: recordings of a real drive (bag, MAT, CSV), and their
-  conversion to a bag of the graph's topics;
+  conversion to a bag of the graph's topics; the validated record and its conventions
+  (:mod:`dc_motor_bringup.record`) and the MAT and CSV readers
+  (:mod:`dc_motor_bringup.recording_files`);
 - :mod:`dc_motor_bringup.player`: a recording played to a running graph;
 - :mod:`dc_motor_bringup.identify`: the estimator core run offline over a recording;
 - :mod:`dc_motor_bringup.open_loop`: the simulator answered by a scripted voltage.

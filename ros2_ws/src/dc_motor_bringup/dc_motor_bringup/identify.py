@@ -5,7 +5,7 @@ recording with ``dc_motor_bringup.recording`` (a MAT or CSV file whose variables
 ``--time``, ``--position``, ``--voltage``, or a bag of our ``encoder`` and ``applied_voltage``
 topics), runs the streaming ``AlgebraicEstimator`` over it exactly as the estimator node does
 (same settings, same (t, position, voltage) per sample: t = stamp / 1e9, the voltage held over
-the interval that ends at t; see the recording module for what that means for a file), and
+the interval that ends at t; ``dc_motor_bringup.record`` says what that means for a file), and
 writes into DIR:
 
 - ``identification.json``: the final A, B, mu and c (and the whole final estimate), their
@@ -59,7 +59,8 @@ import sys
 import time
 from typing import Any, Dict, IO, List, Optional, Sequence, Tuple
 
-from dc_motor_bringup.recording import add_source_arguments, load_from_options, Record
+from dc_motor_bringup.record import Record
+from dc_motor_bringup.recording import add_source_arguments, load_from_options
 import numpy as np
 from numpy.typing import NDArray
 

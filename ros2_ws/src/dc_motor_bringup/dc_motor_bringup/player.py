@@ -42,7 +42,8 @@ import sys
 import time
 from typing import Any, IO, List, Optional, Sequence
 
-from dc_motor_bringup.recording import add_source_arguments, load_from_options, Record
+from dc_motor_bringup.record import Record
+from dc_motor_bringup.recording import add_source_arguments, load_from_options
 from dc_motor_common.node_parts import publisher, wall_timer
 from dc_motor_common.ros_common import NS_PER_S, time_msg
 from dc_motor_common.ros_main import EXIT_INVALID_PARAMETER, EXIT_OK, run_node
@@ -147,7 +148,7 @@ class PlayerNode(Node):
     Parameters
     ----------
     record : Record
-        The samples (``dc_motor_bringup.recording``).
+        The samples (``dc_motor_bringup.record``).
     settings : PlayerSettings
         Pacing and names.
     progress : file, optional

@@ -32,8 +32,8 @@ from dc_motor_bringup import identify, recording
 from dc_motor_bringup.bag_topics import TopicSpec, TYPESTORE
 from dc_motor_bringup.open_loop import paper_voltage
 from dc_motor_bringup.player import PlayerNode, PlayerSettings
+from dc_motor_bringup.record import Record, RecordError
 from dc_motor_bringup.recorder import Recorder
-from dc_motor_bringup.recording import Record, RecordError
 from dc_motor_sim import DCMotor, MotorParameters
 from dc_motor_sim.node import SAMPLE_QOS
 import numpy as np
