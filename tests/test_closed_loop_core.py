@@ -139,7 +139,8 @@ def test_a_stronger_motor_stops_the_rail_to_rail_chatter_and_switches_early() ->
     paper = closed_loop(1.0, params=fast, a=25.0, chatter_samples=0,
                         estimator_settings=windows)['at_switch']
     assert paper is None or paper[0] > 0.3
-    t_stage, at_stage = closed_loop(1.0, params=fast, a=25.0, chatter_samples=0)['at_switch']
+    t_stage, at_stage = closed_loop(1.0, params=fast, a=25.0, chatter_samples=0,
+                                    estimator_settings={'output_error': True})['at_switch']
     assert t_stage < 0.15  # 0.024 s
     assert relative(at_stage.A, fast.A) < 1e-3 and relative(at_stage.B, fast.B) < 1e-3
     log = run['log']
@@ -331,7 +332,8 @@ def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> Non
                           estimator_settings={**contrast, 'output_error': False})
     assert stalled['at_switch'] is None
     assert abs(stalled['log']['error'][-1]) > 0.05
-    staged = closed_loop(3.0, noise=noise, seed=0, params=motor, estimator_settings=contrast)
+    staged = closed_loop(3.0, noise=noise, seed=0, params=motor,
+                         estimator_settings={**contrast, 'output_error': True})
     assert staged['at_switch'] is not None
     t_stage, at_stage = staged['at_switch']
     assert t_stage < 1.0  # 0.58 s
@@ -352,7 +354,8 @@ def test_a_stalled_identification_is_ready_within_stall_rel_std(perturbation: fl
     """
     motor = MotorParameters(A=56.27, B=17.5, mu=174.37)
     noise = 1e-3 * (1.0 + perturbation)
-    staged = closed_loop(3.0, noise=noise, seed=157, params=motor)
+    staged = closed_loop(3.0, noise=noise, seed=157, params=motor,
+                         estimator_settings={'output_error': True})
     assert staged['at_switch'] is not None
     t_stage, at_stage = staged['at_switch']
     assert t_stage < 1.0 and at_stage.status == 'ready'  # 0.573 s

@@ -236,7 +236,7 @@ class EstimatorSettings:
         "motion violate the model, then 'scale', status 'model mismatch')",
         constraints="one of 'auto', 'reject', 'scale'")
     output_error: bool = parameter(
-        True, 'Follow the algebraic start with the output-error stage, a Gauss-Newton fit of '
+        False, 'Follow the algebraic start with the output-error stage, a Gauss-Newton fit of '
         '(theta(0), A, B, mu) to the whole record; the motor at rest at the first sample; '
         "not used with friction_offset or misfit_policy 'scale'",
         constraints='true or false')
