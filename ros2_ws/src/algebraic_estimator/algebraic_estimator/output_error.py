@@ -493,7 +493,14 @@ class OutputErrorStage:
             self._follower = None
             return state
         follower = self._follower  # a relinearization may have begun just now
-        return follower.state() if follower is not None else None
+        if follower is None:
+            return None
+        # The old pass is a Gauss-Newton step from its own nominal values: its fit is the
+        # record's only while the second-order error of that step is within CONVERGED of its
+        # deviations. A pass that converged early (judged where its deviations were wide)
+        # and then moved far (on a plant off the model: 26 % of B) is not reported.
+        state = follower.state()
+        return state if self._linearized_closely(state, follower.nominal) else None
 
     def _sample(self, index: int) -> Tuple[float, Optional[float]]:
         position = self._positions[index]
@@ -546,15 +553,27 @@ class OutputErrorStage:
         record only while that error is within ``CONVERGED`` of its own deviation, and while
         u is within ``RELINEARIZE``.
         """
+        for value, start, prior in zip((state.A, state.B, state.mu), nominal, self._prior_std):
+            if not (prior > 0.0 and abs(value - start) <= self.RELINEARIZE * prior):
+                return True
+        return not self._linearized_closely(state, nominal)
+
+    def _linearized_closely(self, state: OutputErrorState,
+                            nominal: Tuple[float, float, float]) -> bool:
+        """Whether the fit's move leaves a second-order error within its deviations.
+
+        prior_std u^2 within ``CONVERGED`` of the fit's deviation, for each of A, B and mu
+        (see :meth:`_drifted`).
+        """
         for value, start, prior, std in zip(
                 (state.A, state.B, state.mu), nominal, self._prior_std,
                 (state.A_std, state.B_std, state.mu_std)):
             if not prior > 0.0:
-                return True
+                return False
             moved = abs(value - start) / prior
-            if moved > self.RELINEARIZE or prior * moved * moved > self.CONVERGED * std:
-                return True
-        return False
+            if not prior * moved * moved <= self.CONVERGED * std:
+                return False
+        return True
 
     @staticmethod
     def _moved(state: OutputErrorState, nominal: Tuple[float, float, float]) -> float:
