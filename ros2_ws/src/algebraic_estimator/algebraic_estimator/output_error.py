@@ -496,11 +496,12 @@ class OutputErrorStage:
         if follower is None:
             return None
         # The old pass is a Gauss-Newton step from its own nominal values: its fit is the
-        # record's only while the second-order error of that step is within CONVERGED of its
-        # deviations. A pass that converged early (judged where its deviations were wide)
-        # and then moved far (on a plant off the model: 26 % of B) is not reported.
+        # record's only while the second-order error of that step is within its deviations
+        # (a new pass begins at half of them, so that it is there before the old one is
+        # off). A pass that converged early (judged where its deviations were wide) and then
+        # moved far (on a plant off the model: 26 % of B) is not reported.
         state = follower.state()
-        return state if self._linearized_closely(state, follower.nominal) else None
+        return state if self._linearized_closely(state, follower.nominal, 1.0) else None
 
     def _sample(self, index: int) -> Tuple[float, Optional[float]]:
         position = self._positions[index]
@@ -556,14 +557,14 @@ class OutputErrorStage:
         for value, start, prior in zip((state.A, state.B, state.mu), nominal, self._prior_std):
             if not (prior > 0.0 and abs(value - start) <= self.RELINEARIZE * prior):
                 return True
-        return not self._linearized_closely(state, nominal)
+        return not self._linearized_closely(state, nominal, self.CONVERGED)
 
-    def _linearized_closely(self, state: OutputErrorState,
-                            nominal: Tuple[float, float, float]) -> bool:
+    def _linearized_closely(self, state: OutputErrorState, nominal: Tuple[float, float, float],
+                            share: float) -> bool:
         """Whether the fit's move leaves a second-order error within its deviations.
 
-        prior_std u^2 within ``CONVERGED`` of the fit's deviation, for each of A, B and mu
-        (see :meth:`_drifted`).
+        prior_std u^2 within ``share`` of the fit's deviation, for each of A, B and mu (see
+        :meth:`_drifted`).
         """
         for value, start, prior, std in zip(
                 (state.A, state.B, state.mu), nominal, self._prior_std,
@@ -571,7 +572,7 @@ class OutputErrorStage:
             if not prior > 0.0:
                 return False
             moved = abs(value - start) / prior
-            if not prior * moved * moved <= self.CONVERGED * std:
+            if not prior * moved * moved <= share * std:
                 return False
         return True
 
