@@ -8,11 +8,12 @@ node lives in :mod:`algebraic_estimator.node` and is not imported here.
 from .estimator import (
     AlgebraicEstimator, Estimate, EstimatorSettings, INITIAL_STATE_MODELS, STATE_METHODS,
     UNKNOWN_STD)
-from .identifier import IdentifierSolution, ParameterIdentifier
+from .identifier import ParameterIdentifier
 from .numerical import NumericalDifferentiator
 from .sample_period import SamplePeriod
 from .stamped import StampedEstimator
 from .states import design_filters, StateObserver
+from .window_solution import IdentifierSolution
 
 __all__ = [
     'AlgebraicEstimator',

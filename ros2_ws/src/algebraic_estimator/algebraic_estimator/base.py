@@ -16,12 +16,13 @@ import numpy as np
 from .estimates import Estimate, Published
 from .estimator_settings import EstimatorSettings
 from .hybrid import VelocityEnvelope
-from .identifier import IdentifierSolution, ParameterIdentifier, WindowInformation
+from .identifier import ParameterIdentifier
 from .kernels import FloatArray
 from .noise import least_squares_slope, least_squares_slope_reference, NoiseMonitor
 from .numerical import NumericalDifferentiator
 from .output_error import OutputErrorStage
 from .states import StateObserver
+from .window_solution import IdentifierSolution, WindowInformation
 
 #: Windows kept for pooling under model error (misfit_policy 'scale', or 'auto' once the model
 #: is found not to fit): a memory bound; beyond it the oldest windows are forgotten (256

@@ -15,10 +15,10 @@ import numpy as np
 
 from .base import EstimatorBase
 from .estimates import DirectionEstimates, Published
-from .identifier import gamma_from_moments, gamma_moments, IdentifierSolution, solve_normal
 from .kernels import FloatArray
 from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR
 from .pooling import pool_windows
+from .window_solution import gamma_from_moments, gamma_moments, IdentifierSolution, solve_normal
 
 #: Readiness: the rows' misfit may be at most this many times the noise variance (per degree
 #: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted. Under the
