@@ -26,7 +26,8 @@ TYPED_CORES = [
           'output_error', 'pooling', 'settings', 'sample_period', 'stamped', 'window_solution',
           '__init__')),
         ('adaptive_pd', ('control', 'control_parameters', 'law', 'noise_bands', 'signals',
-                         'breakaway', 'reference', 'safety', 'settings', '__init__')),
+                         'breakaway', 'reference', 'safety', 'safety_settings', 'settings',
+                         '__init__')),
         ('dc_motor_sim', ('motor', 'plant_parameters', 'encoder', 'lag', 'settings', '__init__')),
         ('dc_motor_common', ('parameters', 'hybrid_motion')),
     )

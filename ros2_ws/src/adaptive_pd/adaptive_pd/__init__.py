@@ -8,7 +8,8 @@ from .control import AdaptivePD
 from .control_parameters import AdaptivePDParameters
 from .law import compensation_sign, pole_placement_gains
 from .reference import BezierReference
-from .safety import Fault, SafetyMonitor, SafetySettings
+from .safety import Fault, SafetyMonitor
+from .safety_settings import SafetySettings
 from .signals import ControllerState, EstimateLike, ReferenceLike
 
 __all__ = [

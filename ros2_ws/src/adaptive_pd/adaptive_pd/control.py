@@ -26,7 +26,8 @@ from .law import compensation_sign, pole_placement_gains
 from .noise_bands import (
     breakaway_position_band, budget_gains, compensation_bands, error_position)
 from .reference import BezierReference
-from .safety import Fault, SafetyMonitor, SafetySettings
+from .safety import Fault, SafetyMonitor
+from .safety_settings import SafetySettings
 from .signals import ControllerState, EstimateLike, ReferenceLike
 
 __all__ = ['AdaptivePD']

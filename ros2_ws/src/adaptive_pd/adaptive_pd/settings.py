@@ -18,7 +18,7 @@ from dc_motor_common.parameters import group, parameter, ParameterSet, Parameter
 from .control import AdaptivePD
 from .control_parameters import AdaptivePDParameters
 from .reference import BezierReference
-from .safety import SafetySettings
+from .safety_settings import SafetySettings
 
 __all__ = ['COMMAND_TYPES', 'PARAMETERS', 'ControllerSettings']
 
