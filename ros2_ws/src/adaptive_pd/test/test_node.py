@@ -23,8 +23,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, TypeVar
 import uuid
 
 from adaptive_pd import AdaptivePD, AdaptivePDParameters
-from adaptive_pd.node import (
-    ControllerNode, estimate_from_message, EstimateSample, STATE_CHANNELS)
+from adaptive_pd.estimate_message import estimate_from_message, EstimateSample
+from adaptive_pd.node import ControllerNode, STATE_CHANNELS
 from adaptive_pd.settings import ControllerSettings, PARAMETERS
 from algebraic_estimator.node import EstimatorNode
 from ament_index_python.packages import get_package_prefix
