@@ -61,6 +61,7 @@ import sys
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
+from benchmark_docs import update_block
 from graph_report import (
     deployment_table, measurement_key, render, SCALE_RATE_HZ, sections_from_raw)
 from graph_runs import ceiling, graph_config, GraphConfig, rate_scenario, realtime_ping, run_graph
@@ -186,6 +187,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--out', type=Path, default=Path('out/bench'), help='output folder')
     parser.add_argument('--deployment', type=float, default=None, metavar='SECONDS',
                         help='only the real-time deployment table, runs of this long')
+    parser.add_argument('--no-docs', action='store_true',
+                        help='--deployment: leave docs/benchmarks.md as it is')
     parser.add_argument('--worker', nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
@@ -208,6 +211,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(report)
         (args.out / 'deployment.md').write_text(report + '\n')
         (args.out / 'deployment.json').write_text(json.dumps(rows, indent=1))
+        if not args.no_docs:
+            update_block('deployment', '\n'.join(
+                ['# Real time in the recommended deployment', '',
+                 f'{args.deployment:g} s per run, paper_noisy, EventsExecutor, no priority. The '
+                 'ping rows are the raw rclpy loop of the same layout in real time, run just '
+                 'before each graph row: the baseline on a shared machine.', ''] +
+                deployment_table(rows)), ['python', 'scripts/graph_bench.py',
+                                          *(argv if argv is not None else sys.argv[1:])])
         return 0
     result = run_benchmarks(args.quick, args.out)
     report = render(result.raw)
