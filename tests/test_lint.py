@@ -24,7 +24,7 @@ TYPED_CORES = [
          ('estimator', 'base', 'estimator_settings', 'estimates', 'noise', 'identification',
           'near_rest', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
           'output_error', 'pooling', 'settings', 'sample_period', 'stamped', 'window_solution',
-          '__init__')),
+          'estimate_channels', '__init__')),
         ('adaptive_pd', ('control', 'control_parameters', 'law', 'noise_bands', 'signals',
                          'breakaway', 'reference', 'safety', 'safety_settings', 'settings',
                          '__init__')),

@@ -24,7 +24,8 @@ import uuid
 
 from adaptive_pd.node import ControllerNode
 from algebraic_estimator import EstimatorSettings, StampedEstimator
-from algebraic_estimator.node import ESTIMATE_CHANNELS, estimate_values, EstimatorNode
+from algebraic_estimator.estimate_channels import ESTIMATE_CHANNELS, estimate_values
+from algebraic_estimator.node import EstimatorNode
 from dc_motor_common.ros_common import NS_PER_S, SAMPLE_QOS, time_msg
 from dc_motor_sim import DCMotor, MotorParameters
 from dc_motor_sim.node import MotorSimNode

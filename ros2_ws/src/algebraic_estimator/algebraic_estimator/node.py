@@ -50,52 +50,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
+from .estimate_channels import ESTIMATE_CHANNELS, estimate_diagnostics, estimate_values
 from .estimator import Estimate, EstimatorSettings, UNKNOWN_STD
 from .settings import NodeSettings, PARAMETERS, VOLTAGE_SOURCES
 from .stamped import StampedEstimator
 
 __all__ = [
-    'DIAGNOSTICS_QOS', 'ESTIMATE_CHANNELS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD',
-    'VOLTAGE_SOURCES', 'EstimatorNode', 'NodeSettings', 'estimate_values', 'main']
+    'DIAGNOSTICS_QOS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD', 'VOLTAGE_SOURCES',
+    'EstimatorNode', 'NodeSettings', 'main']
 
 
-#: Channels of ~/estimate, in order (name[i] labels position[i]); ready as 1.0 / 0.0.
-#: Units: rad/(s^2 V), 1/s, rad/s^2, rad/s, rad/s^2, -, rad/(s^2 V), 1/s, rad, rad/s, rad/s^2,
-#: rad, rad. ``velocity_std`` (the predicted deviation of ``velocity``), ``position`` (the
-#: measured position, averaged at rest) and ``position_std`` are read by the controller; ``c``
-#: is the friction offset (0 unless the ``friction_offset`` setting is on).
-ESTIMATE_CHANNELS = (
-    'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'A_std', 'B_std', 'noise_std',
-    'velocity_std', 'c', 'position', 'position_std')
 # Bound [entries] of the stamped commands kept for the samples that follow them (command
 # source): more than the depth of SAMPLE_QOS cannot be in flight.
 _MAX_COMMANDS = 100
-
-
-def estimate_values(estimate: Estimate) -> Tuple[float, ...]:
-    """Return the values of ``ESTIMATE_CHANNELS`` that the node publishes for an estimate.
-
-    Parameters
-    ----------
-    estimate : Estimate
-        Output of the core.
-
-    Returns
-    -------
-    tuple of float
-        A, B, mu, velocity, acceleration, ready (1.0 / 0.0), A_std, B_std, noise_std,
-        velocity_std, c, position and position_std, as floats; a deviation that is not finite
-        (or that the core does not give) is the core's ``UNKNOWN_STD``.
-    """
-    def std(value: float) -> float:
-        return float(value) if math.isfinite(value) else UNKNOWN_STD
-
-    return (float(estimate.A), float(estimate.B), float(estimate.mu),
-            float(estimate.velocity), float(estimate.acceleration),
-            1.0 if estimate.ready else 0.0, std(estimate.A_std), std(estimate.B_std),
-            float(estimate.noise_std), std(getattr(estimate, 'velocity_std', UNKNOWN_STD)),
-            float(getattr(estimate, 'c', 0.0)), float(getattr(estimate, 'position', math.nan)),
-            std(getattr(estimate, 'position_std', UNKNOWN_STD)))
 
 
 class EstimatorNode(Node):
@@ -603,20 +570,10 @@ class EstimatorNode(Node):
             level = DiagnosticStatus.WARN
         level, message = with_new_problems(level, message, new)
         values = {key: str(value) for key, value in self.counters.items()}
-
-        def number(name: str) -> str:
-            return 'nan' if estimate is None else repr(float(getattr(estimate, name)))
-
         values.update({
             'ready': str(self._ready),
             'status': message if estimate is None else estimate.status,
-            'A': number('A'),
-            'B': number('B'),
-            'mu': number('mu'),
-            'c': number('c'),
-            'noise_std': number('noise_std'),
-            'identification_time': number('identification_time'),
-            'model_mismatch': '' if estimate is None else estimate.model_mismatch,
+            **estimate_diagnostics(estimate),
             'last_rejection': self._estimator.last_rejection,
             'last_sample_time': 'nan' if self._last_t is None else repr(self._last_t),
             'sample_time': repr(self._core_settings.sample_time),

@@ -20,9 +20,9 @@ import uuid
 
 from algebraic_estimator import (
     AlgebraicEstimator, EstimatorSettings, settings, StampedEstimator)
+from algebraic_estimator.estimate_channels import ESTIMATE_CHANNELS, estimate_values
 from algebraic_estimator.node import (
-    DIAGNOSTICS_QOS, ESTIMATE_CHANNELS, estimate_values, EstimatorNode, LATCHED_QOS,
-    SAMPLE_QOS, UNKNOWN_STD)
+    DIAGNOSTICS_QOS, EstimatorNode, LATCHED_QOS, SAMPLE_QOS, UNKNOWN_STD)
 from algebraic_estimator.settings import CORE_PARAMETERS, PARAMETERS
 from ament_index_python.packages import get_package_prefix
 from dc_motor_common import joint_io

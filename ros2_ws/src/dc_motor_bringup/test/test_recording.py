@@ -26,7 +26,8 @@ from typing import Any, Callable, Dict, List, Sequence, Tuple
 import uuid
 
 from algebraic_estimator import AlgebraicEstimator
-from algebraic_estimator.node import estimate_values, EstimatorNode
+from algebraic_estimator.estimate_channels import estimate_values
+from algebraic_estimator.node import EstimatorNode
 from ament_index_python.packages import get_package_prefix
 from dc_motor_bringup import identify, recording
 from dc_motor_bringup.bag_topics import TopicSpec, TYPESTORE
