@@ -28,7 +28,8 @@ TYPED_CORES = [
         ('adaptive_pd', ('control', 'control_parameters', 'law', 'noise_bands', 'signals',
                          'breakaway', 'reference', 'safety', 'safety_settings', 'settings',
                          '__init__')),
-        ('dc_motor_sim', ('motor', 'plant_parameters', 'encoder', 'lag', 'settings', '__init__')),
+        ('dc_motor_sim', ('motor', 'plant_parameters', 'encoder', 'lag', 'settings',
+                          'command_counters', '__init__')),
         ('dc_motor_common', ('parameters', 'hybrid_motion')),
     )
     for module in modules

@@ -31,6 +31,8 @@ from dc_motor_common.ros_common import (
     CLOCK_QOS, LATCHED_QOS, LATEST_QOS, NS_PER_S, SAMPLE_QOS, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
 from dc_motor_common.ros_parameters import DeclaredSettings
+from dc_motor_sim.command_counters import (
+    CommandCounters, histogram_percentile, LATENCY_BIN_NS, percentile)
 from dc_motor_sim.encoder import Encoder
 from dc_motor_sim.motor import DCMotor
 from dc_motor_sim.settings import LOCKSTEP, PARAMETERS, SimSettings
@@ -52,74 +54,7 @@ _RESEND_CHECKS_PER_PERIOD = 5
 _PUBLISH_TIME_RING = 256
 # Latencies [ns] kept for one diagnostics window (1 s of 1 kHz, with a margin).
 _LATENCY_WINDOW = 10000
-# Bin width [ns] of the histogram of every latency since the start (the run's percentiles):
-# 10 us, a tenth of the finest figure worth reporting at 1 kHz; bounded memory in a long run.
-_LATENCY_BIN_NS = 10_000
 _PARAMETER_NAMES = ('A', 'B', 'mu', 'voltage_limit')
-
-
-def _percentile(ordered: Sequence[int], fraction: float) -> int:
-    """Nearest-rank percentile of a sorted, non-empty sequence."""
-    rank = max(1, math.ceil(fraction * len(ordered)))
-    return ordered[rank - 1]
-
-
-def _histogram_percentile(histogram: Counter[int], total: int, fraction: float) -> int:
-    """Nearest-rank percentile [ns] of a latency histogram: the upper edge of its bin."""
-    rank = max(1, math.ceil(fraction * total))
-    seen = 0
-    for index in sorted(histogram):
-        seen += histogram[index]
-        if seen >= rank:
-            return (index + 1) * _LATENCY_BIN_NS
-    raise ValueError('empty histogram')
-
-
-class _Counters:
-    """Counts of command events since the start, published on /diagnostics.
-
-    A command answers the sample whose stamp it carries. In real time sample k is current
-    from its tick until the tick of k + 1, its deadline (start + (k + 1) sample_time). The
-    command of the current sample is applied: in time before the deadline, late after it
-    (the simulator's own tick is late then). A command of an older sample is stale: it is
-    counted and dropped, never applied. In lock-step the answer of the current sample steps
-    the motor and an answer to an older one is stale.
-    """
-
-    def __init__(self) -> None:
-        self.commands_received = 0
-        self.commands_rejected_nonfinite = 0
-        self.commands_clamped = 0
-        # Real time: first commands of their sample that came before its deadline.
-        self.commands_in_time = 0
-        # Real time: commands of the current sample that came after its deadline (applied).
-        self.late_commands = 0
-        # Commands of a sample older than the current one (dropped).
-        self.commands_stale = 0
-        # Commands whose stamp is no published sample: off the sample grid, ahead of the
-        # current sample, or before sample 0 (dropped).
-        self.commands_unmatched = 0
-        # Real time: samples whose deadline passed, from the first answered sample on, and
-        # those of them without a command in time.
-        self.deadlines = 0
-        self.deadline_misses = 0
-        # Real time: samples the simulator itself stepped more than one period late.
-        self.missed_ticks = 0
-        self.command_timeouts = 0
-        self.resends = 0
-
-    def problems(self) -> dict[str, int]:
-        """Counters whose increase deserves a warning."""
-        return {
-            'commands_rejected_nonfinite': self.commands_rejected_nonfinite,
-            'commands_stale': self.commands_stale,
-            'commands_unmatched': self.commands_unmatched,
-            'late_commands': self.late_commands,
-            'deadline_misses': self.deadline_misses,
-            'missed_ticks': self.missed_ticks,
-            'command_timeouts': self.command_timeouts,
-            'resends': self.resends,
-        }
 
 
 class MotorSimNode(Node):
@@ -178,7 +113,7 @@ class MotorSimNode(Node):
         self._timed_out = False
         self._publish_ns = [0] * _PUBLISH_TIME_RING
         self._latencies_ns: Deque[int] = collections.deque(maxlen=_LATENCY_WINDOW)
-        # Every latency since the start, in bins of _LATENCY_BIN_NS, and the largest [ns].
+        # Every latency since the start, in bins of LATENCY_BIN_NS, and the largest [ns].
         self._latency_histogram: Counter[int] = collections.Counter()
         self._latency_max_ns = 0
         # Per sample index modulo _PUBLISH_TIME_RING: the index of the latest sample that had a
@@ -189,7 +124,7 @@ class MotorSimNode(Node):
         self._in_time_sample = -1  # k of the latest sample whose command came in time
         self._sample_messages: Tuple[JointState, JointState, Optional[JointState],
                                      Optional[ClockMsg]] = (JointState(), JointState(), None, None)
-        self._counters = _Counters()
+        self._counters = CommandCounters()
         self._logged_rejection = False
         self._logged_clamp = False
         self._logged_timeout = False
@@ -271,7 +206,7 @@ class MotorSimNode(Node):
         -----
         In lock-step the answer of sample k steps the motor. In real time the command of the
         current sample is held from now on; a command of an older sample is stale: counted
-        and dropped, never applied (``_Counters`` says what counts as in time and late).
+        and dropped, never applied (``CommandCounters`` says what counts as in time and late).
         """
         counters = self._counters
         counters.commands_received += 1
@@ -311,7 +246,7 @@ class MotorSimNode(Node):
     def _record_latency(self, latency_ns: int) -> None:
         """Keep a sample-to-command latency [ns] for the window and for the whole run."""
         self._latencies_ns.append(latency_ns)
-        self._latency_histogram[latency_ns // _LATENCY_BIN_NS] += 1
+        self._latency_histogram[latency_ns // LATENCY_BIN_NS] += 1
         if latency_ns > self._latency_max_ns:
             self._latency_max_ns = latency_ns
 
@@ -536,7 +471,7 @@ class MotorSimNode(Node):
         ``latency_*``: sample-to-command latency over the window since the previous report;
         ``run_latency_*``: over the whole run (10 us bins; p99 is the upper edge of its bin).
         The latency is that of the first command of each sample, stale ones included.
-        Real time (see ``_Counters``): ``commands_in_time``, ``late_commands`` (applied),
+        Real time (see ``CommandCounters``): ``commands_in_time``, ``late_commands`` (applied),
         ``commands_stale`` (dropped), ``deadlines`` (samples whose deadline passed, from
         ``first_answered_sample`` on) and ``deadline_misses`` (those without a command in
         time), ``missed_ticks`` (samples the simulator stepped more than a period late);
@@ -565,8 +500,8 @@ class MotorSimNode(Node):
         self._latencies_ns.clear()
         if latencies:
             latency = {
-                'latency_median_ms': f'{_percentile(latencies, 0.5) / 1e6:.3f}',
-                'latency_p99_ms': f'{_percentile(latencies, 0.99) / 1e6:.3f}',
+                'latency_median_ms': f'{percentile(latencies, 0.5) / 1e6:.3f}',
+                'latency_p99_ms': f'{percentile(latencies, 0.99) / 1e6:.3f}',
                 'latency_max_ms': f'{latencies[-1] / 1e6:.3f}',
             }
         else:
@@ -576,9 +511,9 @@ class MotorSimNode(Node):
         if total:
             latency.update({
                 'run_latency_median_ms':
-                    f'{_histogram_percentile(self._latency_histogram, total, 0.5) / 1e6:.3f}',
+                    f'{histogram_percentile(self._latency_histogram, total, 0.5) / 1e6:.3f}',
                 'run_latency_p99_ms':
-                    f'{_histogram_percentile(self._latency_histogram, total, 0.99) / 1e6:.3f}',
+                    f'{histogram_percentile(self._latency_histogram, total, 0.99) / 1e6:.3f}',
                 'run_latency_max_ms': f'{self._latency_max_ns / 1e6:.3f}',
             })
         else:
