@@ -299,7 +299,9 @@ def table(lockstep: Dict[str, Any], rows: Dict[str, Any], seconds: float) -> str
     sent, received = lockstep['link_bytes']
     lines.append(f'| lock-step | {lockstep.get("samples", "-")} | {verdict} | '
                  f'{sent} / {received} |')
-    lines += ['', f'Real time, {seconds:g} s at 1 kHz, the recommended deployment:', '',
+    lines += ['', f'Real time, {seconds:g} s at 1 kHz, the recommended deployment, recorded by '
+              'the bring-up; the one-host run uses the same UDPv4-only profile (no shared '
+              'memory), so that only the link differs:', '',
               '| hosts | samples | missed deadlines | latency p50 / p99 / max, ms | stale '
               'commands | load avg |', '|---|---|---|---|---|---|']
     for key, name in (('one_host', 'one host (baseline)'), ('across', 'across the link')):
