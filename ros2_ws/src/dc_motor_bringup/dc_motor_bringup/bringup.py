@@ -311,14 +311,22 @@ def use_discovery_profile() -> Optional[Path]:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Command line of the bring-up; returns the exit code (see the module docstring)."""
+    """Command line of the bring-up; returns the exit code (see the module docstring).
+
+    SIGINT and SIGTERM are taken for the run. With ``argv`` None this is the program (the
+    console script, ``python -m``): the handlers stay after the run, so that a signal that
+    comes while the interpreter exits, the bag already closed, ends nothing early (the
+    default action would kill the process with the signal instead of its exit code). A caller
+    that passes ``argv`` gets its own handlers back.
+    """
     stop = StopRequest()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         return _main(argv, stop)
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        if argv is not None:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
 
 def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
