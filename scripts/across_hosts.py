@@ -228,55 +228,50 @@ def environment(profile: Path, domain: int) -> Dict[str, str]:
     return env
 
 
+def run_both(folder: Path, label: str, duration_s: float, realtime: bool, timeout_s: float,
+             rate_hz: Optional[float] = None, domain: int = 0) -> Dict[str, Any]:
+    """Run the bring-up across the link, then the same on one host, with the same profile.
+
+    Returns a dict: ``across`` and ``one_host`` (run.json of each, in ``folder/label_across``
+    and ``folder/label_one_host``), ``link_bytes`` (sent, received by the driver over the
+    run across the link), ``namespaces_removed``.
+    """
+    domain = domain or 100 + os.getpid() % 100
+    profile = write_profile(folder)
+    with TwoHosts() as hosts:
+        before = hosts.link_bytes()
+        across = run_bringup(
+            hosts.control.prefix() + bringup_command(folder / f'{label}_across', duration_s,
+                                                     realtime, hosts.driver.prefix(),
+                                                     rate_hz=rate_hz),
+            environment(profile, domain), timeout_s)
+        after = hosts.link_bytes()
+    one_host = run_bringup(
+        bringup_command(folder / f'{label}_one_host', duration_s, realtime, rate_hz=rate_hz),
+        environment(profile, domain + 1), timeout_s)
+    return {'across': across, 'one_host': one_host,
+            'link_bytes': [a - b for a, b in zip(after, before)],
+            'namespaces_removed': not hosts.exists()}
+
+
 def lockstep_check(folder: Path, duration_s: float = 0.3, timeout_s: float = 180.0,
                    domain: int = 0) -> Dict[str, Any]:
     """Close the loop in lock-step across the link and on one host; compare the commands.
 
-    Returns a dict: ``across`` and ``one_host`` (run.json of each), ``samples``,
-    ``identical`` (the same voltage at every stamp, bit for bit), ``link_bytes`` (sent,
-    received over the run), ``namespaces_removed``.
+    Returns the dict of :func:`run_both` with ``samples`` and ``identical`` (the same voltage
+    at every stamp, bit for bit) once both runs are done.
     """
-    domain = domain or 100 + os.getpid() % 100
-    profile = write_profile(folder)
-    env = environment(profile, domain)
-    with TwoHosts() as hosts:
-        before = hosts.link_bytes()
-        across = run_bringup(
-            hosts.control.prefix() + bringup_command(folder / 'across', duration_s, False,
-                                                     hosts.driver.prefix()),
-            env, timeout_s)
-        after = hosts.link_bytes()
-    removed = not hosts.exists()
-    one_host = run_bringup(bringup_command(folder / 'one_host', duration_s, False),
-                           environment(profile, domain + 1), timeout_s)
-    result: Dict[str, Any] = {'across': across, 'one_host': one_host,
-                              'link_bytes': [a - b for a, b in zip(after, before)],
-                              'namespaces_removed': removed}
-    if across['exit_code'] == 0 and one_host['exit_code'] == 0:
-        left, right = commands_of(folder / 'across' / 'bag'), commands_of(
-            folder / 'one_host' / 'bag')
+    result = run_both(folder, 'lockstep', duration_s, False, timeout_s, domain=domain)
+    if result['across']['exit_code'] == 0 and result['one_host']['exit_code'] == 0:
+        left = commands_of(folder / 'lockstep_across' / 'bag')
         result['samples'] = len(left)
-        result['identical'] = left == right
+        result['identical'] = left == commands_of(folder / 'lockstep_one_host' / 'bag')
     return result
 
 
 def realtime_rows(folder: Path, seconds: float, rate_hz: float = 1000.0) -> Dict[str, Any]:
-    """paper_noisy in real time across the link and on one host, in this order."""
-    profile = write_profile(folder)
-    domain = 100 + os.getpid() % 100
-    rows: Dict[str, Any] = {}
-    with TwoHosts() as hosts:
-        before = hosts.link_bytes()
-        rows['across'] = run_bringup(
-            hosts.control.prefix() + bringup_command(folder / 'rt_across', seconds, True,
-                                                     hosts.driver.prefix(), rate_hz=rate_hz),
-            environment(profile, domain), 120.0 + 3 * seconds)
-        after = hosts.link_bytes()
-        rows['across']['link_bytes'] = [a - b for a, b in zip(after, before)]
-    rows['one_host'] = run_bringup(
-        bringup_command(folder / 'rt_one_host', seconds, True, rate_hz=rate_hz),
-        environment(profile, domain + 1), 120.0 + 3 * seconds)
-    return rows
+    """paper_noisy in real time across the link and on one host (:func:`run_both`)."""
+    return run_both(folder, 'realtime', seconds, True, 120.0 + 3 * seconds, rate_hz=rate_hz)
 
 
 def _f(value: Any, digits: int = 3) -> str:

@@ -94,6 +94,21 @@ def percentiles(values_ns: Sequence[int]) -> Dict[str, float]:
             'max_ms': float(array.max())}
 
 
+def _ping_result(source: 'subprocess.Popen[bytes]',
+                 relays: List['subprocess.Popen[bytes]']) -> Optional[Dict[str, Any]]:
+    """Wait for the ping source to end, stop the relays; return its JSON result line or None."""
+    try:
+        assert source.stdout is not None
+        output = source.stdout.read().decode()
+        source.wait()
+    finally:
+        stop_all(relays + [source])
+    try:
+        return json.loads(output.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        return None
+
+
 def ceiling(processes: int, config: GraphConfig, logs: Path,
             kind: str = 'single') -> Dict[str, Any]:
     """Run the three-hop ping loop in 1 or 3 processes; return its rate and loop times."""
@@ -107,15 +122,8 @@ def ceiling(processes: int, config: GraphConfig, logs: Path,
                   for role in ('relay1', 'relay2')]
     source = start_process(worker_command('hop', 'source' if processes == 3 else 'all', loops,
                                           warmup, timeout, kind), log, capture=True)
-    try:
-        assert source.stdout is not None
-        output = source.stdout.read().decode()
-        source.wait()
-    finally:
-        stop_all(relays + [source])
-    try:
-        result = json.loads(output.strip().splitlines()[-1])
-    except (IndexError, ValueError):
+    result = _ping_result(source, relays)
+    if result is None:
         return {'status': 'failed', 'processes': processes, 'load_average': load,
                 'reason': f'no result (see {log})'}
     loops_done = int(result['loops'])
@@ -147,15 +155,8 @@ def realtime_ping(processes: int, rate_hz: float, seconds: float, logs: Path,
     time.sleep(2.0)  # discovery before the first sample (the ping has no start gate)
     source = start_process(worker_command('hop', f'rtsource:{rate_hz:g}', str(samples), '0',
                                           timeout, kind), log, capture=True)
-    try:
-        assert source.stdout is not None
-        output = source.stdout.read().decode()
-        source.wait()
-    finally:
-        stop_all(relays + [source])
-    try:
-        result = json.loads(output.strip().splitlines()[-1])
-    except (IndexError, ValueError):
+    result = _ping_result(source, relays)
+    if result is None:
         return {'status': 'failed', 'reason': f'no result (see {log})', 'load_average': load}
     deadlines = int(result['deadlines'])
     return {'status': 'done' if result['ok'] else 'failed', 'processes': processes,
