@@ -45,10 +45,14 @@ def connect(estimator: EstimatorNode, controller: ControllerNode) -> None:
     The estimator's ``encoder`` subscription gives each sample to the controller first (it
     then waits for the estimate), then to the estimator, whose estimate goes on to the
     controller right after it is published. The controller's own subscriptions of ``encoder``
-    and ``estimator/estimate`` are destroyed: both nodes take the same samples (in real time
-    a KEEP_LAST 1 subscription may skip one, and a sample the estimator skipped would wait
-    for its estimate until the timeout), one take per sample instead of two, and no estimate
-    twice. Call before the nodes are added to an executor.
+    and ``estimator/estimate`` are destroyed: both nodes take the same samples, one take per
+    sample instead of two, and no estimate twice. Call before the nodes are added to an
+    executor.
+
+    A process that fell behind finds several samples queued. It takes them all at once:
+    the estimator updates on every one (its windows need every sample), the controller runs
+    its law on every one and answers only the newest (``ControllerNode.take_sample``); the
+    others count as ``superseded`` on its /diagnostics.
 
     Raises
     ------
@@ -67,10 +71,23 @@ def connect(estimator: EstimatorNode, controller: ControllerNode) -> None:
             controller.destroy_subscription(subscription)
     source = sources[0]
     estimator_callback = source.callback
+    limit = max(int(source.qos_profile.depth), 1)
 
     def both(msg: JointState) -> None:
-        controller.take_sample(msg)
-        estimator_callback(msg)
+        # Take what else has arrived: the estimator needs every sample, and the controller
+        # answers only the newest (an older one's command would reach the driver after the
+        # newer sample, stale). Lock-step never queues more than one.
+        batch = [msg]
+        while len(batch) < limit:
+            with source.handle:
+                taken = source.handle.take_message(source.msg_type, source.raw)
+            if taken is None:
+                break
+            batch.append(taken[0])
+        newest = len(batch) - 1
+        for index, sample in enumerate(batch):
+            controller.take_sample(sample, answer=index == newest)
+            estimator_callback(sample)
 
     source.callback = both
     estimator.add_estimate_listener(controller.take_estimate)

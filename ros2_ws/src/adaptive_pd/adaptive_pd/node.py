@@ -97,6 +97,9 @@ class _Counters:
         self.position_out_of_range = 0
         self.missing_joint = 0
         self.duplicates = 0
+        # Samples run through the law but not answered: a newer sample had already arrived
+        # (``take_sample(answer=False)``), so their command could only come stale.
+        self.superseded = 0
         self.out_of_order = 0
         self.time_reversals = 0
         self.core_errors = 0
@@ -107,7 +110,8 @@ class _Counters:
     def problems(self) -> Dict[str, int]:
         """Counters whose increase deserves a warning."""
         return {key: value for key, value in vars(self).items()
-                if key not in ('samples', 'commands', 'estimates', 'duplicates')}
+                if key not in ('samples', 'commands', 'estimates', 'duplicates',
+                               'superseded')}
 
 
 class ControllerNode(Node):
@@ -156,6 +160,8 @@ class ControllerNode(Node):
             collections.OrderedDict())
         # Answers [V] already sent, to repeat for a resent sample.
         self._answered: OrderedDict[int, float] = collections.OrderedDict()
+        # Stamps of samples whose command is not published (``take_sample``), until answered.
+        self._unanswered: set[int] = set()
         self._last_answer_timed_out = False
         # Answers since the last ~/state (state_decimation); the first answer publishes one.
         self._answers_since_state = self._settings.state_decimation - 1
@@ -209,12 +215,27 @@ class ControllerNode(Node):
 
     # Input ------------------------------------------------------------------------------
 
-    def take_sample(self, msg: JointState) -> None:
+    def take_sample(self, msg: JointState, answer: bool = True) -> None:
         """Take an encoder sample as the ``encoder`` subscription would.
 
         For a node of the same process that receives the samples (``adaptive_pd.adaptive_loop``
         hands over the estimator's), so that both nodes take the same samples.
+
+        Parameters
+        ----------
+        msg : JointState
+            The sample.
+        answer : bool
+            False for a sample that a newer one has already followed: the law runs on it
+            (its state and safety checks see every sample) but its command is not published,
+            and it counts as ``superseded``. Its command could only reach the driver after
+            the newer sample, stale.
         """
+        if not answer:
+            unanswered = self._unanswered
+            unanswered.add(stamp_to_ns(msg.header.stamp))
+            if len(unanswered) > _MAX_BUFFERED:  # stamps never answered (never in practice)
+                unanswered.discard(min(unanswered))
         self._on_encoder(msg)
 
     def _on_encoder(self, msg: JointState) -> None:
@@ -365,6 +386,7 @@ class ControllerNode(Node):
         self._controller.reset()
         self._pending.clear()
         self._answered.clear()
+        self._unanswered.clear()
         for old in [key for key in self._estimates if key > newest - threshold_ns]:
             del self._estimates[old]
             self._counters.unmatched_estimates += 1
@@ -444,6 +466,10 @@ class ControllerNode(Node):
         self._answered[stamp] = voltage
         while len(self._answered) > _MAX_BUFFERED:
             self._answered.popitem(last=False)
+        if stamp in self._unanswered:
+            self._unanswered.discard(stamp)
+            self._counters.superseded += 1
+            return
         self._publish_command(stamp, voltage)
 
     # Output -----------------------------------------------------------------------------

@@ -14,7 +14,7 @@ from adaptive_pd.node import ControllerNode
 from algebraic_estimator.node import EstimatorNode
 from dc_motor_common.ros_common import SAMPLE_QOS
 from dc_motor_sim.node import MotorSimNode
-from dc_motor_testing import stamp_ns
+from dc_motor_testing import joint_state, stamp_ns
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -80,3 +80,45 @@ def test_connect_refuses_nodes_on_different_encoders(ros_context, add_node) -> N
     controller = add_node(ControllerNode(context=ros_context, namespace='/b'), spin=False)
     with pytest.raises(ValueError, match='does not subscribe to /b/encoder'):
         connect(estimator, controller)
+
+
+def test_a_queue_of_samples_is_estimated_whole_and_only_its_newest_answered(
+        ros_context, executor, add_node, wait_until, spin_until) -> None:
+    """A loop that fell behind: the estimator takes every queued sample, one command goes out.
+
+    The samples are published before the loop's nodes spin, so all of them wait in the
+    estimator's encoder queue when its first callback runs (Fast DDS hands a sample to a
+    reader of the same process within the publish).
+    """
+    samples = 6
+    probe = add_node(Node('probe', namespace='/queue', context=ros_context))
+    commands: Dict[int, Tuple[float, ...]] = {}
+    done = Future()
+
+    def on_command(msg: JointState) -> None:
+        commands[stamp_ns(msg)] = tuple(msg.effort)
+        if not done.done():
+            done.set_result(True)
+
+    probe.create_subscription(JointState, 'voltage_command', on_command, SAMPLE_QOS)
+    encoder = probe.create_publisher(JointState, 'encoder', SAMPLE_QOS)
+    estimator, controller = build_loop(
+        {'context': ros_context, 'namespace': '/queue', 'parameter_overrides': [
+            Parameter('voltage_source', value='effort')]},
+        {'context': ros_context, 'namespace': '/queue', 'parameter_overrides': [
+            Parameter('estimate_timeout', value=LOCKSTEP_ESTIMATE_TIMEOUT)]})
+    add_node(estimator, spin=False)
+    add_node(controller, spin=False)
+    wait_until(lambda: encoder.get_subscription_count() > 0, 'the estimator matched')
+    for k in range(samples):
+        encoder.publish(joint_state(k * 1_000_000, position=[0.0], effort=[0.0]))
+    executor.add_node(estimator)
+    executor.add_node(controller)
+    spin_until(done, 'a command')
+    wait_until(lambda: controller.counters['samples'] == samples, 'every sample')
+    newest = (samples - 1) * 1_000_000
+    assert sorted(commands) == [newest]
+    counters = controller.counters
+    assert (counters['commands'], counters['superseded'], counters['estimates']) == (
+        1, samples - 1, samples)
+    assert counters['estimate_timeouts'] == 0

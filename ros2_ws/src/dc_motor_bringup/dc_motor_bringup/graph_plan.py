@@ -99,10 +99,12 @@ def node_overrides(node_name: str, duration_s: float, realtime: bool,
 
     Notes
     -----
-    Real time: the estimator's and the controller's encoder subscriptions keep only the
-    newest sample (``qos_overrides.<ns>/encoder.subscription.depth`` 1, latest wins): a
-    process that fell behind answers the newest sample instead of a queue of old ones, whose
-    commands the simulator would drop as stale. The controller's ``~/state`` carries every
+    Real time: the estimator takes every sample (its windows need them all; a process that
+    fell behind takes the queue at once, and in ``adaptive_loop`` the controller answers
+    only the newest of it). A controller in its own process keeps only the newest sample
+    (``qos_overrides.<ns>/encoder.subscription.depth`` 1, latest wins): it answers the
+    newest sample instead of a queue of old ones, whose commands the simulator would drop
+    as stale, and waits for that sample's estimate. The controller's ``~/state`` carries every
     ``REALTIME_STATE_DECIMATION``-th sample (the simulator decimates ground_truth and /clock
     by its own defaults).
     """
@@ -128,11 +130,11 @@ def node_overrides(node_name: str, duration_s: float, realtime: bool,
         values['voltage_source'] = 'effort'
     if node_name == 'controller' and not realtime:
         values['estimate_timeout'] = LOCKSTEP_ESTIMATE_TIMEOUT
-    if realtime:
-        encoder = f'{namespace.rstrip("/")}/encoder'
-        values[f'qos_overrides.{encoder}.subscription.depth'] = 1
-        if node_name == 'controller':
-            values['state_decimation'] = REALTIME_STATE_DECIMATION
+    if realtime and node_name == 'controller':
+        if layout != TWO_PROCESS:
+            encoder = f'{namespace.rstrip("/")}/encoder'
+            values[f'qos_overrides.{encoder}.subscription.depth'] = 1
+        values['state_decimation'] = REALTIME_STATE_DECIMATION
     return values
 
 

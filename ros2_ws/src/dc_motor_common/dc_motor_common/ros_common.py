@@ -36,9 +36,10 @@ LATEST_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # The sample subscriptions of the estimator and the controller take the standard ROS QoS
 # overrides (history, depth, reliability), read-only parameters such as
-# ``qos_overrides./encoder.subscription.depth``: a real-time deployment sets depth 1 (latest
-# wins, as LATEST_QOS), so that a process that fell behind answers the newest sample instead
-# of working through a queue of old ones; lock-step keeps SAMPLE_QOS.
+# ``qos_overrides./encoder.subscription.depth``: a controller in its own process in real time
+# sets depth 1 (latest wins, as LATEST_QOS), so that when it fell behind it answers the newest
+# sample instead of working through a queue of old ones; the estimator keeps SAMPLE_QOS (it
+# needs every sample).
 SAMPLE_QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 # Latched state (ground_truth/parameters, estimator/ready). TRANSIENT_LOCAL depth 1 hands the
 # state in effect to a subscriber that joins late (a recorder, a review tool); it must ask
