@@ -23,14 +23,14 @@ COUNT = EncoderParameters(counts_per_revolution=2000).resolution  # rad at the o
 
 
 def run(noise: float, counts: int, ramp_time: float, seed: int = 0,
-        ratio: float = 1.3) -> Dict[str, List[float]]:
+        ratio: float = 1.3, a: float = 10.0) -> Dict[str, List[float]]:
     """Motor, estimator and controller in lock step (as ``closed_loop`` of motor_sweep)."""
     params = MotorParameters()
     motor = DCMotor(params, options=PlantOptions(breakaway_ratio=ratio))
     encoder = Encoder(EncoderParameters(noise_std=noise, seed=seed,
                                         counts_per_revolution=counts))
     estimator = AlgebraicEstimator(sample_time=H)
-    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0, breakaway_ramp_time=ramp_time)
+    controller = AdaptivePD(a=a, A0=1.0, B0=1.0, breakaway_ramp_time=ramp_time)
     log: Dict[str, List[float]] = {'t': [], 'error': [], 'voltage': [], 'boost': [],
                                    'velocity': []}
     applied = 0.0
@@ -39,6 +39,7 @@ def run(noise: float, counts: int, ramp_time: float, seed: int = 0,
         measured = encoder.measure(motor.position, t)
         voltage = controller.update(t, measured, estimator.update(t, measured, applied))
         assert math.isfinite(voltage) and abs(voltage) <= params.voltage_limit
+        assert controller.fault is None
         state = controller.state
         log['t'].append(t)
         log['error'].append(state.reference_position - motor.position)
@@ -85,3 +86,14 @@ def test_paper_model_behind_the_encoder_holds_at_the_target() -> None:
     # Over the last 50 ms it holds: it moves less than a count.
     last = t > t[-1] - 0.05
     assert np.ptp(np.array(log['error'])[last]) < COUNT
+
+
+def test_an_exact_encoder_at_a_20_rests_at_the_target_through_the_hops() -> None:
+    # The paper's model behind an exact encoder, a = 20 1/s: the compensation's smooth sign
+    # holds the motor at the edge of its command band, 1.6 urad from the target
+    # (command_band / kp), where the breakaway compensation sees it stuck and pushes. A hop
+    # from there is braked with the friction compensation left out: the compensation follows
+    # the sign of the velocity, so adding it to the brake doubled the drive of a hop against
+    # its motion and threw the motor a tenth of a mrad away (1.9e-4 rad over the rest
+    # window). The bench's tolerance for the exact encoder is 0.1 mrad.
+    assert rest_error(run(0.0, 0, ramp_time=0.1, ratio=1.0, a=20.0)) <= 1e-4

@@ -108,7 +108,7 @@ class BreakawayCompensation:
         """Forget the rest, the boost and the learned breakaway voltages."""
         self._learned.clear()
         self._brake_until = -math.inf
-        self._brake_direction = 0
+        self._braking = False
         self._restart()
 
     def _restart(self) -> None:
@@ -143,6 +143,21 @@ class BreakawayCompensation:
         """
         return self._holding
 
+    @property
+    def braking(self) -> bool:
+        """True while a hop that would pass the target is braked by friction (``_hop``).
+
+        The law then leaves out the friction compensation, whatever the sign of the
+        velocity: the compensation follows the motion, so it would cancel the friction that
+        stops the hop.
+        """
+        return self._braking
+
+    @property
+    def withholds_compensation(self) -> bool:
+        """True while the law leaves out its friction compensation: holding or braking."""
+        return self._holding or self._braking
+
     def breakaway_voltage(self, direction: int) -> float:
         """Learned breakaway voltage in a direction (+1, -1), V (NaN until one is seen)."""
         return self._learned.get(_direction(direction), math.nan)
@@ -175,8 +190,8 @@ class BreakawayCompensation:
         -------
         float
             Boost, V: 0, the direction of ``error_voltage`` times a value in
-            (0, (max_ratio - 1) coulomb_voltage], or, braking a hop, minus the hop's
-            direction times ``coulomb_voltage``.
+            (0, (max_ratio - 1) coulomb_voltage]; 0 while braking a hop
+            (:attr:`braking`).
         """
         values = (t, position, noise_std, error_voltage, command_band, coulomb_voltage, gain,
                   bandwidth)
@@ -198,10 +213,12 @@ class BreakawayCompensation:
             self._rest_start = t
         self._count += 1
         self._mean += (position - self._mean) / self._count
-        if t < self._brake_until:
+        self._braking = t < self._brake_until
+        if self._braking:
             # Friction stops the hop by brake_until: from then on the motor is known stuck.
             self._rest_start = -math.inf
-            return -self._brake_direction * coulomb_voltage
+            self._holding = False
+            return 0.0
         direction = _direction(error_voltage) if abs(error_voltage) > command_band else 0
         settled = t - self._rest_start >= 1.0 / bandwidth
         self._holding = direction == 0 and settled
@@ -234,7 +251,6 @@ class BreakawayCompensation:
         speed = math.sqrt(2.0 * gain * (self._boost + error_magnitude) * displacement)
         if speed >= gain * error_magnitude / bandwidth:
             self._brake_until = t + speed / (gain * coulomb_voltage)
-            self._brake_direction = self._push
 
     def _start(self, direction: int, pd_magnitude: float, coulomb_voltage: float) -> float:
         """Boost a new push starts from, V: below the learned breakaway (module docstring)."""

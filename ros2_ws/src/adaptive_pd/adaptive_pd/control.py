@@ -348,7 +348,8 @@ chatter_samples, sign_policy
                     t, measured_position, noise_std, kp * error,
                     breakaway_position_band(kp, noise_std, self._parameters.command_band),
                     self._compensation_scale, self._model_A, self._parameters.a)
-                if self._breakaway.holding:  # at rest at the target: no friction to cancel
+                # At rest at the target, or braking a hop: no friction to cancel.
+                if self._breakaway.withholds_compensation:
                     breakaway_voltage = self._offset_voltage - compensation_voltage
                 compensation_voltage += breakaway_voltage
         # The law is the paper's for the mirrored voltage u = sign(A) V (see sign_policy).

@@ -1,5 +1,6 @@
 """Tests of the breakaway compensation (adaptive_pd.breakaway), alone and in the law."""
 
+from dataclasses import dataclass
 import math
 
 from adaptive_pd import AdaptivePD, AdaptivePDParameters
@@ -82,12 +83,16 @@ def test_a_hop_that_would_pass_the_target_is_braked_by_friction() -> None:
     speed = math.sqrt(2.0 * A_TRUE * (boost + error_voltage) * step)
     assert speed >= A_TRUE * error_voltage / BANDWIDTH  # the linear loop would overshoot
     brake_s = speed / MU_TRUE
-    assert first == pytest.approx(-COULOMB_V)
+    # Braking: no boost, and the law leaves out its friction compensation.
+    assert first == 0.0 and compensation.braking and compensation.withholds_compensation
     samples = int(brake_s / H) + 2
-    after = [compensation.update(t + k * H, 0.2 + step, 0.0, error_voltage, 1e-5,
-                                 COULOMB_V, A_TRUE, BANDWIDTH) for k in range(1, samples)]
-    braked = [b for b in after if b == pytest.approx(-COULOMB_V)]
-    assert len(braked) == math.ceil(brake_s / H) - 1
+    after, braked = [], 0
+    for k in range(1, samples):
+        after.append(compensation.update(t + k * H, 0.2 + step, 0.0, error_voltage, 1e-5,
+                                         COULOMB_V, A_TRUE, BANDWIDTH))
+        braked += compensation.braking
+    assert braked == math.ceil(brake_s / H) - 1
+    assert not compensation.braking
     # Known stuck after the brake: the next push starts at once, from half the learned
     # excess below the learned breakaway voltage.
     learned = compensation.breakaway_voltage(1)
@@ -127,3 +132,33 @@ def test_the_law_refuses_bad_breakaway_parameters(name: str, value: float) -> No
 def test_the_breakaway_compensation_is_off_by_default() -> None:
     assert AdaptivePD().parameters.breakaway_ramp_time == 0.0
     assert AdaptivePD(breakaway_ramp_time=0.1).parameters.breakaway_ramp_time == 0.1
+
+
+@dataclass(frozen=True)
+class StuckEstimate:
+    """A ready estimate of the paper's motor at rest behind an exact encoder."""
+
+    A: float = A_TRUE
+    B: float = 15.15
+    mu: float = MU_TRUE
+    velocity: float = 0.0
+    acceleration: float = 0.0
+    ready: bool = True
+    noise_std: float = 0.0
+
+
+def test_the_law_leaves_out_the_friction_compensation_while_a_hop_is_braked() -> None:
+    # The hop of test_a_hop_that_would_pass_the_target_is_braked_by_friction through the
+    # law: e = 0.6 mrad, stuck, then one count forwards while the estimate says the motor
+    # moves backwards (the compensation's sign follows the velocity, which a brake must
+    # not follow).
+    target = 1.2
+    controller = AdaptivePD(breakaway_ramp_time=RAMP_S, reference=lambda t: (target, 0.0))
+    position = target - 6e-4
+    for k in range(150):
+        controller.update(k * H, position, StuckEstimate())
+    assert controller.state.breakaway_voltage > 0.0
+    controller.update(150 * H, position + 6.3e-5, StuckEstimate(velocity=-0.5))
+    state = controller.state
+    assert state.compensation_voltage == 0.0
+    assert state.voltage == state.pd_voltage
