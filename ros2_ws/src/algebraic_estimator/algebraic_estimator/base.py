@@ -194,6 +194,13 @@ class EstimatorBase:
         self._between = np.zeros((2, 2))
         self._pool_information = np.zeros((2, 2))
         self._pool_moment = np.zeros(2)
+        # Evidence on the model before ready (identification._record_evidence): the summed
+        # misfit and redundancy of every closed window, their estimates with own covariances,
+        # and the between-window covariance of those.
+        self._evidence_chi2 = 0.0
+        self._evidence_dof = 0
+        self._evidence: Deque[Tuple[FloatArray, FloatArray]] = deque(maxlen=POOLED_WINDOWS)
+        self._evidence_between = np.zeros((2, 2))
         self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)
         self._solution = None
         # The stall of the identification (see _check_stall): the best of max(relative

@@ -34,7 +34,8 @@ class Estimate:
         True when A and B are known to be right (see :class:`EstimatorSettings`).
     A_std, B_std : float
         Predicted standard deviations of A and B, same units (``UNKNOWN_STD`` = 1e9 while
-        unknown).
+        unknown). Before ready, the noise's scaled by the rows' misfit and widened by the
+        windows' scatter (``docs/derivation.md`` section 9).
     velocity_std : float
         Predicted standard deviation of ``velocity`` from the position noise, rad/s
         (``UNKNOWN_STD`` while the noise or the window is not known yet; 0 at a standstill
@@ -60,9 +61,12 @@ class Estimate:
         (``UNKNOWN_STD`` while the noise is not known yet).
 
     model_mismatch : str
-        Why the model does not explain the data to the position noise ('' while it does):
-        the identification then pools its windows with the empirical covariance of their
-        estimates (``misfit_policy``), and ``status`` says 'model mismatch'.
+        Why the model does not explain the data to the position noise ('' while it does),
+        and ``status`` says 'model mismatch'. Before ready: the misfit of the windows so far
+        is beyond the noise (``docs/derivation.md`` section 9); the deviations then include
+        the model error the rows and the windows' scatter show. Once the windows are found
+        not to fit (``misfit_policy``): the identification pools them with the empirical
+        covariance of their estimates.
 
     """
 

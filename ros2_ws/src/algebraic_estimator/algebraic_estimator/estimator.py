@@ -184,6 +184,8 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
         if self._stage is not None and math.isfinite(noise):
             self._output_error(noise)
         pub = self._published
+        # Why the model does not explain the data ('' while it does), see below.
+        mismatch = self._mismatch
         if pub is not None:
             a_val, b_val, mu, offset = pub.A, pub.B, pub.mu, pub.c
             a_std, b_std, duration = pub.A_std, pub.B_std, pub.duration
@@ -191,13 +193,12 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
         elif sol is not None:
             a_val, b_val = sol.A, sol.B
             mu, offset = self._friction(sol)
-            finite_noise = math.isfinite(noise)
-            a_std = noise * math.sqrt(max(sol.cov_unit[0, 0], 0.0)) if finite_noise \
-                else math.nan
-            b_std = noise * math.sqrt(max(sol.cov_unit[1, 1], 0.0)) if finite_noise \
-                else math.nan
+            a_std, b_std, misfit = self._identifying_deviations(sol, noise)
             duration = sol.duration
-            status = 'identifying'
+            # Before ready, a misfit of the windows so far beyond the noise is a model
+            # mismatch of its own (the deviations then include the model error the data show).
+            status = f'model mismatch: {misfit}' if misfit and not mismatch else 'identifying'
+            mismatch = mismatch or misfit
         else:
             a_val, b_val = self._model
             mu, offset = 0.0, 0.0
@@ -228,4 +229,4 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
                              B_std=b_std, noise_std=noise if math.isfinite(noise) else 0.0,
                              identification_time=duration, status=status,
                              velocity_std=velocity_std, c=offset, position=position,
-                             position_std=position_std, model_mismatch=self._mismatch)
+                             position_std=position_std, model_mismatch=mismatch)

@@ -18,7 +18,13 @@ from .estimates import DirectionEstimates, Published
 from .kernels import FloatArray
 from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR
 from .pooling import pool_windows
-from .window_solution import gamma_from_moments, gamma_moments, IdentifierSolution, solve_normal
+from .window_solution import (
+    gamma_from_moments,
+    gamma_moments,
+    IdentifierSolution,
+    solve_normal,
+    WindowInformation,
+)
 
 #: Readiness: the rows' misfit may be at most this many times the noise variance (per degree
 #: of freedom); a window whose misfit exceeds MODEL_VIOLATION times it is restarted. Under the
@@ -35,6 +41,8 @@ class WindowIdentification(EstimatorBase):
 
     def _close_window(self, archive: bool = False) -> None:
         """End the current identification window; keep its information if ``archive``."""
+        if not self._identified and self._window_info is not None and self._window_sign != 0:
+            self._record_evidence(self._window_info, self._window_solution)
         if archive and self._window_info is not None and self._window_ok:
             info = self._window_info
             k = direction_index(self._window_sign)
@@ -231,6 +239,65 @@ class WindowIdentification(EstimatorBase):
         self._solution = combined
         self._history.append((combined.A, combined.B))
         self._judge(combined, 0.0, noise, own_noise)
+
+    def _record_evidence(self, info: WindowInformation,
+                         own: Optional[IdentifierSolution]) -> None:
+        """Keep a closing window's misfit and estimate as evidence on the model before ready.
+
+        Every window of the identification counts, archived or not: one whose rows disagree
+        with the model is the evidence. Its estimate joins the between-window covariance
+        (:func:`pool_windows`, with the window's own covariance scaled by its own misfit where
+        that exceeds 1), which :meth:`_identifying_deviations` adds to the published ones.
+        """
+        self._evidence_chi2 += info.chi2
+        self._evidence_dof += info.dof
+        noise = self.noise_std()
+        if (own is None or not (math.isfinite(own.A) and math.isfinite(own.B))
+                or not math.isfinite(noise)):
+            return
+        misfit_noise = max(noise, MISFIT_FLOOR)
+        own_misfit = info.chi2 / (info.dof * misfit_noise ** 2) if info.dof > 0 else 0.0
+        covariance = own.cov_unit * noise ** 2 * max(own_misfit, 1.0)
+        if not (np.all(np.isfinite(covariance)) and np.linalg.det(covariance) > 0.0):
+            return
+        self._evidence.append((np.array([own.A, own.B]), covariance))
+        if len(self._evidence) >= 2:
+            _, _, self._evidence_between = pool_windows([w[0] for w in self._evidence],
+                                                        [w[1] for w in self._evidence])
+
+    def _identifying_deviations(self, sol: IdentifierSolution,
+                                noise: float) -> Tuple[float, float, str]:
+        """Deviations of A and B (same units) reported before ready, and a model mismatch.
+
+        The noise's deviations of ``sol`` hold where the model does (``docs/derivation.md``,
+        section 9): its covariance is scaled by the misfit of the rows per degree of freedom
+        in units of the noise variance, the larger of the current window's and that pooled
+        over every window of this identification, where it exceeds 1, and the between-window
+        covariance of the windows' estimates is added. Where the pooled misfit exceeds
+        ``CHI2_READY`` the model does not fit the data, and the returned reason says so (''
+        otherwise, and under ``misfit_policy`` 'reject', which takes every misfit for an
+        event). Returns NaN deviations while the noise is unknown.
+        """
+        if not math.isfinite(noise):
+            return math.nan, math.nan, ''
+        misfit_noise = max(noise, MISFIT_FLOOR)
+        chi2, dof = self._evidence_chi2, self._evidence_dof
+        current = 0.0
+        info = self._window_info
+        if info is not None and self._window_sign != 0 and info.dof > 0:
+            chi2 += info.chi2
+            dof += info.dof
+            current = info.chi2 / (info.dof * misfit_noise ** 2)
+        pooled = chi2 / (dof * misfit_noise ** 2) if dof > 0 else 0.0
+        covariance = (sol.cov_unit * (noise ** 2 * max(pooled, current, 1.0))
+                      + self._evidence_between)
+        a_std = math.sqrt(max(float(covariance[0, 0]), 0.0))
+        b_std = math.sqrt(max(float(covariance[1, 1]), 0.0))
+        mismatch = ''
+        if pooled > CHI2_READY and self._settings.misfit_policy != 'reject':
+            mismatch = (f'the rows of the windows so far disagree with the model by '
+                        f'{pooled:.3g} times the noise variance')
+        return a_std, b_std, mismatch
 
     def _pool_window(self, estimate: FloatArray, covariance: FloatArray) -> None:
         """Add a closed window to the pool of model error and update its sums."""

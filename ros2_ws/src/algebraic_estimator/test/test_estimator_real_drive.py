@@ -8,9 +8,9 @@ sample exactly), so the identities hold to rounding and quadrature error.
 """
 
 import math
-from typing import Callable, List, Tuple
+from typing import Callable, List, Sequence, Tuple
 
-from algebraic_estimator import AlgebraicEstimator
+from algebraic_estimator import AlgebraicEstimator, Estimate, UNKNOWN_STD
 from algebraic_estimator.estimator import DirectionEstimates
 from dc_motor_sim import DCMotor, MotorParameters
 import numpy as np
@@ -126,7 +126,8 @@ def test_model_error_is_identified_where_the_reject_policy_refuses(policy: str) 
     assert final.ready and final.model_mismatch
     assert 'model mismatch' in final.status and final.model_mismatch in final.status
     if policy == 'auto':  # the model is presumed to fit until the windows say otherwise
-        assert not any(estimate.model_mismatch for estimate in estimates[:50])
+        assert not any(estimate.model_mismatch for estimate in estimates
+                       if estimate.A_std >= UNKNOWN_STD)
     # The lag biases the estimates (by under 2 % here); the deviation is that of the windows'
     # scatter, no longer the zero noise's: far above the 1e-9 of the encoder noise alone.
     for value, truth, std in ((final.A, PAPER.A, final.A_std), (final.B, PAPER.B, final.B_std)):
@@ -141,3 +142,81 @@ def test_noise_free_data_are_identified_exactly_under_either_policy(policy: str)
     assert final.ready
     np.testing.assert_allclose([final.A, final.B, final.mu], [PAPER.A, PAPER.B, PAPER.mu],
                                rtol=1e-5)
+
+
+#: Before ready, a published deviation covers the error within this many of it (issue 13).
+COVER = 3.0
+
+
+def before_ready(estimates: Sequence[Estimate]) -> List[Estimate]:
+    """Return the estimates before the first ready one that publish deviations of A and B."""
+    out = []
+    for estimate in estimates:
+        if estimate.ready:
+            break
+        if estimate.A_std < UNKNOWN_STD and estimate.B_std < UNKNOWN_STD:
+            out.append(estimate)
+    return out
+
+
+def covered(estimate: Estimate) -> bool:
+    return (abs(estimate.A - PAPER.A) <= COVER * estimate.A_std
+            and abs(estimate.B - PAPER.B) <= COVER * estimate.B_std)
+
+
+def noisy(data: List[Tuple[float, float, float]], std: float,
+          seed: int) -> List[Tuple[float, float, float]]:
+    rng = np.random.default_rng(seed)
+    return [(t, p + std * float(rng.standard_normal()), v) for t, p, v in data]
+
+
+def test_a_lag_the_rows_show_is_reported_as_a_model_mismatch_before_ready() -> None:
+    # A 0.5 ms lag, exact samples: the identification's rows disagree with the model by far
+    # more than the noise floor, so the deviations of the noise alone claim 1e-6 of A where
+    # the estimates are 1e-3 off; the windows' misfit says so.
+    data = simulate(back_and_forth, 600, lag=5e-4)
+    estimates = run(AlgebraicEstimator(sample_time=H), data)
+    published = before_ready(estimates)
+    assert len(published) > 20
+    mismatched = [e for e in published if e.model_mismatch]
+    assert mismatched, 'the misfit of the windows shows the lag'
+    for estimate in mismatched:
+        assert estimate.status.startswith('model mismatch: ')
+        assert estimate.model_mismatch in estimate.status
+    assert all(covered(e) or e.model_mismatch for e in published)
+    # Readiness is the current window's own test (section 6); before ready only is the
+    # mismatch its own state: the ready estimate reports it no more.
+    ready = next(e for e in estimates if e.ready)
+    assert ready.status == 'ready' and not ready.model_mismatch
+
+
+@pytest.mark.parametrize('std, seed', [(0.0, 0), (1e-3, 1), (1e-3, 2), (1e-3, 3)],
+                         ids=['exact', 'noise-1', 'noise-2', 'noise-3'])
+def test_on_the_paper_model_the_deviations_cover_and_no_mismatch_is_reported(
+        std: float, seed: int) -> None:
+    data = noisy(simulate(back_and_forth, 1500), std, seed)
+    estimates = run(AlgebraicEstimator(sample_time=H), data)
+    published = before_ready(estimates)
+    assert published
+    # Under the model the pooled misfit is chi-square with many degrees of freedom per
+    # degree, mean 1: beyond CHI2_READY (9) it is not reached by chance.
+    assert not any(e.model_mismatch for e in estimates)
+    assert all(e.status == 'identifying' for e in published)
+    # Calibrated Gaussian deviations leave 0.27 % of each beyond three; the samples of one
+    # window are strongly correlated, so allow one window's worth (issue 13's 5 %).
+    assert sum(not covered(e) for e in published) <= 0.05 * len(published)
+
+
+def test_the_deviations_before_ready_are_at_least_the_noise_ones() -> None:
+    # The misfit scale is at least 1 and the between-window covariance positive
+    # semi-definite: the reported deviations never undercut the noise's prediction.
+    data = noisy(simulate(back_and_forth, 400, lag=2e-4), 1e-4, 4)
+    estimator = AlgebraicEstimator(sample_time=H)
+    for t, position, voltage in data:
+        estimate = estimator.update(t, position, voltage)
+        sol = estimator._solution
+        if estimate.ready or sol is None or estimate.A_std >= UNKNOWN_STD:
+            continue
+        noise = estimator.noise_std()
+        assert estimate.A_std >= noise * np.sqrt(sol.cov_unit[0, 0]) * (1.0 - 1e-12)
+        assert estimate.B_std >= noise * np.sqrt(sol.cov_unit[1, 1]) * (1.0 - 1e-12)
