@@ -199,6 +199,8 @@ class EstimatorBase:
         # and the between-window covariance of those.
         self._evidence_chi2 = 0.0
         self._evidence_dof = 0
+        self._evidence_fit_chi2 = 0.0  # of the windows that held one motion by the model
+        self._evidence_fit_dof = 0
         self._evidence: Deque[Tuple[FloatArray, FloatArray]] = deque(maxlen=POOLED_WINDOWS)
         self._evidence_between = np.zeros((2, 2))
         self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)

@@ -193,11 +193,13 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
         elif sol is not None:
             a_val, b_val = sol.A, sol.B
             mu, offset = self._friction(sol)
-            a_std, b_std, misfit = self._identifying_deviations(sol, noise)
+            a_std, b_std, misfit, unfit = self._identifying_deviations(sol, noise)
             duration = sol.duration
             # Before ready, a misfit of the windows so far beyond the noise is a model
             # mismatch of its own (the deviations then include the model error the data show).
-            status = f'model mismatch: {misfit}' if misfit and not mismatch else 'identifying'
+            status = f'identifying ({unfit})' if unfit else 'identifying'
+            if misfit and not mismatch:
+                status = f'model mismatch: {misfit}'
             mismatch = mismatch or misfit
         else:
             a_val, b_val = self._model

@@ -248,9 +248,16 @@ class WindowIdentification(EstimatorBase):
         with the model is the evidence. Its estimate joins the between-window covariance
         (:func:`pool_windows`, with the window's own covariance scaled by its own misfit where
         that exceeds 1), which :meth:`_identifying_deviations` adds to the published ones.
+        The misfit of a window over which the drive may have let the motor stop (a voltage of
+        both signs, see ``_identify_delayed``) may be events, stops and reversals within the
+        slope's resolution, as much as the model's: it widens the deviations, and only the
+        windows that held one motion by the model as well say that the model does not fit.
         """
         self._evidence_chi2 += info.chi2
         self._evidence_dof += info.dof
+        if not self._window_turned:
+            self._evidence_fit_chi2 += info.chi2
+            self._evidence_fit_dof += info.dof
         noise = self.noise_std()
         if (own is None or not (math.isfinite(own.A) and math.isfinite(own.B))
                 or not math.isfinite(noise)):
@@ -266,38 +273,49 @@ class WindowIdentification(EstimatorBase):
                                                         [w[1] for w in self._evidence])
 
     def _identifying_deviations(self, sol: IdentifierSolution,
-                                noise: float) -> Tuple[float, float, str]:
-        """Deviations of A and B (same units) reported before ready, and a model mismatch.
+                                noise: float) -> Tuple[float, float, str, str]:
+        """Deviations of A and B (same units) reported before ready, and how the model fits.
 
         The noise's deviations of ``sol`` hold where the model does (``docs/derivation.md``,
         section 9): its covariance is scaled by the misfit of the rows per degree of freedom
         in units of the noise variance, the larger of the current window's and that pooled
         over every window of this identification, where it exceeds 1, and the between-window
-        covariance of the windows' estimates is added. Where the pooled misfit exceeds
-        ``CHI2_READY`` the model does not fit the data, and the returned reason says so (''
+        covariance of the windows' estimates is added. Where the misfit pooled over the
+        windows that held one motion (:meth:`_record_evidence`) exceeds ``CHI2_READY`` the
+        model does not fit the data, and the returned reason says so (''
         otherwise, and under ``misfit_policy`` 'reject', which takes every misfit for an
-        event). Returns NaN deviations while the noise is unknown.
+        event). Where only the misfit of all the windows exceeds it, the fourth value says
+        that the windows do not fit the model within the noise, by model error or by stops
+        inside them. Returns NaN deviations while the noise is unknown.
         """
         if not math.isfinite(noise):
-            return math.nan, math.nan, ''
-        misfit_noise = max(noise, MISFIT_FLOOR)
+            return math.nan, math.nan, '', ''
+        unit = max(noise, MISFIT_FLOOR) ** 2
         chi2, dof = self._evidence_chi2, self._evidence_dof
+        fit_chi2, fit_dof = self._evidence_fit_chi2, self._evidence_fit_dof
         current = 0.0
         info = self._window_info
         if info is not None and self._window_sign != 0 and info.dof > 0:
             chi2 += info.chi2
             dof += info.dof
-            current = info.chi2 / (info.dof * misfit_noise ** 2)
-        pooled = chi2 / (dof * misfit_noise ** 2) if dof > 0 else 0.0
+            current = info.chi2 / (info.dof * unit)
+            if not self._window_turned:
+                fit_chi2 += info.chi2
+                fit_dof += info.dof
+        pooled = chi2 / (dof * unit) if dof > 0 else 0.0
         covariance = (sol.cov_unit * (noise ** 2 * max(pooled, current, 1.0))
                       + self._evidence_between)
         a_std = math.sqrt(max(float(covariance[0, 0]), 0.0))
         b_std = math.sqrt(max(float(covariance[1, 1]), 0.0))
-        mismatch = ''
-        if pooled > CHI2_READY and self._settings.misfit_policy != 'reject':
-            mismatch = (f'the rows of the windows so far disagree with the model by '
-                        f'{pooled:.3g} times the noise variance')
-        return a_std, b_std, mismatch
+        misfit = fit_chi2 / (fit_dof * unit) if fit_dof > 0 else 0.0
+        mismatch = unfit = ''
+        if misfit > CHI2_READY and self._settings.misfit_policy != 'reject':
+            mismatch = (f'the rows of the windows of one motion so far disagree with the '
+                        f'model by {misfit:.3g} times the noise variance')
+        elif pooled > CHI2_READY:
+            unfit = (f'the windows so far do not fit the model within the noise, by '
+                     f'{pooled:.3g} times its variance: model error or stops inside them')
+        return a_std, b_std, mismatch, unfit
 
     def _pool_window(self, estimate: FloatArray, covariance: FloatArray) -> None:
         """Add a closed window to the pool of model error and update its sums."""
