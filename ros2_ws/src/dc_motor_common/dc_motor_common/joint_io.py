@@ -15,13 +15,13 @@ from __future__ import annotations
 
 from typing import Any, Optional, Sequence, Tuple, Type
 
-from dc_motor_common.ros_common import stamp_to_ns, time_msg
+from dc_motor_common.ros_common import NS_PER_S, stamp_to_ns, time_msg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 __all__ = [
-    'COMMAND_TYPES', 'FLOAT64_MULTI_ARRAY', 'JOINT_STATE', 'command_message', 'command_type',
-    'joint_index', 'joint_value', 'read_command']
+    'COMMAND_TYPES', 'FLOAT64_MULTI_ARRAY', 'JOINT_STATE', 'CommandMessage', 'command_message',
+    'command_type', 'joint_index', 'joint_value', 'read_command']
 
 #: Names of the two command message types, as the ``command_type`` parameters take them.
 JOINT_STATE = 'JointState'
@@ -107,6 +107,43 @@ def command_message(name: str, joint_name: str, stamp_ns: int, voltage_v: float)
     msg = JointState(name=[joint_name], effort=[voltage_v])
     msg.header.stamp = time_msg(stamp_ns)
     return msg
+
+
+class CommandMessage:
+    """The command message of a controller, refilled for every sample.
+
+    ``fill`` gives the message ``command_message`` would build, without building one: a
+    message's constructor costs several times its publish's conversion in rclpy, and the
+    publish copies the message, so that one instance serves every sample.
+
+    Parameters
+    ----------
+    name : str
+        ``'JointState'`` or ``'Float64MultiArray'``, as for ``command_message``.
+    joint_name : str
+        The joint of a JointState command.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not one of ``COMMAND_TYPES``.
+    """
+
+    def __init__(self, name: str, joint_name: str) -> None:
+        command_type(name)
+        self._stamped = name == JOINT_STATE
+        self._message = command_message(name, joint_name, 0, 0.0)
+
+    def fill(self, stamp_ns: int, voltage_v: float) -> Any:
+        """Return the message with the command ``voltage_v`` [V] of sample ``stamp_ns`` [ns]."""
+        msg = self._message
+        if self._stamped:
+            msg.effort[0] = voltage_v
+            stamp = msg.header.stamp
+            stamp.sec, stamp.nanosec = divmod(stamp_ns, NS_PER_S)
+        else:
+            msg.data[0] = voltage_v
+        return msg
 
 
 def read_command(msg: Any, joint_name: str) -> Tuple[Optional[float], Optional[int]]:

@@ -10,10 +10,8 @@ from __future__ import annotations
 from typing import Dict, Mapping, Tuple
 
 from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.node import Node
-from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
@@ -108,15 +106,3 @@ def with_new_problems(level: int, message: str,
     if level == DiagnosticStatus.OK:
         level = DiagnosticStatus.WARN
     return level, message + '; ' + ', '.join(f'{key} +{value}' for key, value in new.items())
-
-
-def publish_status(node: Node, publisher: Publisher, level: int, message: str,
-                   hardware_id: str, values: Mapping[str, str]) -> None:
-    """Publish the node's one DiagnosticStatus, stamped with the node's clock."""
-    status = DiagnosticStatus(
-        level=level, name=node.get_fully_qualified_name(), message=message,
-        hardware_id=hardware_id,
-        values=[KeyValue(key=key, value=value) for key, value in values.items()])
-    array = DiagnosticArray(status=[status])
-    array.header.stamp = node.get_clock().now().to_msg()
-    publisher.publish(array)

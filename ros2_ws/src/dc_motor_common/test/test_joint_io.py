@@ -3,7 +3,7 @@
 import math
 
 from dc_motor_common.joint_io import (
-    command_message, command_type, joint_index, joint_value, read_command)
+    command_message, command_type, CommandMessage, joint_index, joint_value, read_command)
 from dc_motor_common.ros_common import stamp_to_ns
 import pytest
 from sensor_msgs.msg import JointState
@@ -52,3 +52,12 @@ def test_command_type_names_the_message_class() -> None:
     assert command_type('Float64MultiArray') is Float64MultiArray
     with pytest.raises(ValueError, match='^command_type'):
         command_type('Float64')
+
+
+@pytest.mark.parametrize('name', ['JointState', 'Float64MultiArray'])
+def test_a_refilled_command_message_equals_a_new_one(name) -> None:
+    command = CommandMessage(name, 'motor')
+    for stamp, voltage in ((1_000_000, 3.25), (2_999_999_999, -0.5), (0, 0.0)):
+        assert command.fill(stamp, voltage) == command_message(name, 'motor', stamp, voltage)
+    with pytest.raises(ValueError, match='^command_type'):
+        CommandMessage('Float64', 'motor')
