@@ -7,14 +7,16 @@ hardware driver elsewhere) and this process with the two nodes of the loop, ``es
 classes, their topics and parameters are those of the ``estimator`` and ``controller``
 executables; the sample and the estimate pass from one to the other by direct calls
 (``connect``): the estimator's ``encoder`` subscription hands each sample to
-``ControllerNode.take_sample``, and each estimate goes to ``ControllerNode.take_estimate``
-right after it is published on ``estimator/estimate``, which tools and recorders still see.
+``ControllerNode.take_sample``, and each estimate goes to
+``ControllerNode.take_estimate_sample`` right after the estimator's core, before anything
+else: the command of the sample goes out then, and the estimator's bookkeeping and its
+``estimator/estimate`` message (which tools and recorders still see) follow it.
 
 Why a direct call: handing a 13-channel estimate message from one node to the other through
 DDS in one process (publish, the executor's wake-up, take, conversion) cost 124 us of CPU per
-sample with the EventsExecutor and 455 us with the SingleThreadedExecutor here; the direct
-call after the publish cost 21-43 us, the publish itself (3000 estimates each way, on this
-2-core machine under a load average of 10; the README has the whole loop's figures).
+sample with the EventsExecutor and 455 us with the SingleThreadedExecutor here. Why before
+the estimate's message: building it, publishing it and reading it back cost about 70 us per
+sample between the core and the command (docs/deployment.md has the whole path).
 
 Parameters: both nodes take the process's ``--ros-args``; give each its own with sections
 named after the node in a parameter file (``/**/estimator:``, ``/**/controller:``) and the
@@ -26,17 +28,40 @@ Exit status as the other executables: 0 after SIGINT or SIGTERM, 2 on an invalid
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any, List, Optional, Sequence, Tuple
 
+from algebraic_estimator.estimate_channels import ESTIMATE_CHANNELS
 from algebraic_estimator.node import EstimatorNode
 from dc_motor_common.ros_main import run_nodes
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from .estimate_message import EstimateSample
 from .node import ControllerNode
 
-__all__ = ['build_loop', 'connect', 'main']
+__all__ = ['build_loop', 'connect', 'estimate_sample', 'main']
+
+# Where each field of EstimateSample is among the estimator's channels.
+(_A, _B, _MU, _VELOCITY, _ACCELERATION, _READY, _NOISE_STD, _VELOCITY_STD, _C, _POSITION,
+ _POSITION_STD, _A_STD) = (ESTIMATE_CHANNELS.index(name) for name in (
+     'A', 'B', 'mu', 'velocity', 'acceleration', 'ready', 'noise_std', 'velocity_std', 'c',
+     'position', 'position_std', 'A_std'))
+
+
+def estimate_sample(values: Sequence[float]) -> EstimateSample:
+    """Read the estimator's values of ``ESTIMATE_CHANNELS`` as the controller reads them.
+
+    The same ``EstimateSample`` as ``estimate_from_message`` of the ``~/estimate`` message
+    that carries these values, without the message.
+    """
+    ready = values[_READY]
+    return EstimateSample(
+        A=values[_A], B=values[_B], mu=values[_MU], velocity=values[_VELOCITY],
+        acceleration=values[_ACCELERATION], ready=math.isfinite(ready) and ready >= 0.5,
+        noise_std=values[_NOISE_STD], velocity_std=values[_VELOCITY_STD], c=values[_C],
+        position=values[_POSITION], position_std=values[_POSITION_STD], A_std=values[_A_STD])
 
 
 def connect(estimator: EstimatorNode, controller: ControllerNode) -> None:
@@ -44,10 +69,10 @@ def connect(estimator: EstimatorNode, controller: ControllerNode) -> None:
 
     The estimator's ``encoder`` subscription gives each sample to the controller first (it
     then waits for the estimate), then to the estimator, whose estimate goes on to the
-    controller right after it is published. The controller's own subscriptions of ``encoder``
-    and ``estimator/estimate`` are destroyed: both nodes take the same samples, one take per
-    sample instead of two, and no estimate twice. Call before the nodes are added to an
-    executor.
+    controller right after the core computed it (``estimate_sample``). The controller's own
+    subscriptions of ``encoder`` and ``estimator/estimate`` are destroyed: both nodes take the
+    same samples, one take per sample instead of two, and no estimate twice. Call before the
+    nodes are added to an executor.
 
     A process that fell behind finds several samples queued. It takes them all at once:
     the estimator updates on every one (its windows need every sample), the controller runs
@@ -89,8 +114,11 @@ def connect(estimator: EstimatorNode, controller: ControllerNode) -> None:
             controller.take_sample(sample, answer=index == newest)
             estimator_callback(sample)
 
+    def estimate(stamp_ns: int, values: Tuple[float, ...]) -> None:
+        controller.take_estimate_sample(stamp_ns, estimate_sample(values))
+
     source.callback = both
-    estimator.add_estimate_listener(controller.take_estimate)
+    estimator.add_estimate_listener(estimate)
 
 
 def build_loop(estimator_kwargs: Optional[dict[str, Any]] = None,

@@ -44,7 +44,7 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, OrderedDict, Tuple
 
-from dc_motor_common.joint_io import command_message, command_type, joint_index, joint_value
+from dc_motor_common.joint_io import command_type, CommandMessage, joint_index, joint_value
 from dc_motor_common.node_parts import Diagnostics, publisher, wall_timer, WarnOnce
 from dc_motor_common.ros_common import (
     EVENTS_QOS, NS_PER_S, SAMPLE_QOS, SAMPLE_QOS_OVERRIDES, stamp_text, stamp_to_ns, time_msg,
@@ -168,10 +168,12 @@ class ControllerNode(Node):
 
         self._command_publisher = publisher(
             self, command_type(self._settings.command_type), 'voltage_command', SAMPLE_QOS)
+        self._command = CommandMessage(self._settings.command_type, self._settings.joint_name)
         self._state_publisher = publisher(self, JointState, '~/state', SAMPLE_QOS)
         self._events_publisher = publisher(self, String, '~/events', EVENTS_QOS)
+        # The report goes out right after a command, never between a sample and its answer.
         self._diagnostics = Diagnostics(self, 'adaptive_pd', self._counters.problems,
-                                        self.publish_diagnostics)
+                                        self.publish_diagnostics, wait_for_safe_point=True)
         self._encoder_subscription = self.create_subscription(
             JointState, 'encoder', self._on_encoder, SAMPLE_QOS,
             qos_overriding_options=SAMPLE_QOS_OVERRIDES)
@@ -274,10 +276,11 @@ class ControllerNode(Node):
             self._answer(stamp, self._controller.state.voltage)
             return
         self._newest_encoder_ns = stamp
-        # Estimates of earlier stamps can no longer meet their sample.
-        for old in [key for key in self._estimates if key < stamp]:
-            del self._estimates[old]
-            counters.unmatched_estimates += 1
+        if self._estimates:
+            # Estimates of earlier stamps can no longer meet their sample.
+            for old in [key for key in self._estimates if key < stamp]:
+                del self._estimates[old]
+                counters.unmatched_estimates += 1
 
         position_or_none = joint_value(msg.position, index)
         if position_or_none is None:
@@ -312,19 +315,26 @@ class ControllerNode(Node):
             self._answer_without_estimate(oldest, old_position)
 
     def take_estimate(self, msg: JointState) -> None:
-        """Take an estimate message as the ``estimator/estimate`` subscription would.
+        """Take an estimate message as the ``estimator/estimate`` subscription would."""
+        self._on_estimate(msg)
+
+    def take_estimate_sample(self, stamp: int, estimate: EstimateSample) -> None:
+        """Take the estimate of sample ``stamp`` [ns], read as ``estimate_from_message`` does.
 
         For an estimator in the same process (``adaptive_pd.adaptive_loop``), which hands
-        each estimate over by a direct call.
+        each estimate over by a direct call, without a message.
         """
-        self._on_estimate(msg)
+        self._counters.estimates += 1
+        self._pair_estimate(stamp, estimate)
 
     def _on_estimate(self, msg: JointState) -> None:
         """Answer the sample waiting for this estimate, or keep it for its sample."""
+        self._counters.estimates += 1
+        self._pair_estimate(stamp_to_ns(msg.header.stamp), estimate_from_message(msg))
+
+    def _pair_estimate(self, stamp: int, estimate: EstimateSample) -> None:
+        """Answer the sample waiting for the estimate of ``stamp``, or keep it for its sample."""
         counters = self._counters
-        counters.estimates += 1
-        stamp = stamp_to_ns(msg.header.stamp)
-        estimate = estimate_from_message(msg)
         waiting = self._pending.pop(stamp, None)
         if waiting is not None:
             self._compute(stamp, waiting[0], estimate, used_estimate=True)
@@ -430,6 +440,7 @@ class ControllerNode(Node):
             self._publish_event(stamp, 'change')
         if state.fault and not before.fault:
             self._on_fault(stamp)
+        self._diagnostics.safe_point()
 
     # Safety -----------------------------------------------------------------------------
 
@@ -462,22 +473,23 @@ class ControllerNode(Node):
         return response
 
     def _answer(self, stamp: int, voltage: float) -> None:
-        """Publish the one command of sample ``stamp`` and remember it for a resend."""
-        self._answered[stamp] = voltage
-        while len(self._answered) > _MAX_BUFFERED:
-            self._answered.popitem(last=False)
+        """Publish the one command of sample ``stamp`` and remember it for a resend.
+
+        A superseded sample's command (``take_sample(answer=False)``) is only remembered.
+        """
         if stamp in self._unanswered:
             self._unanswered.discard(stamp)
             self._counters.superseded += 1
-            return
-        self._publish_command(stamp, voltage)
+        else:
+            self._publish_command(stamp, voltage)
+        self._answered[stamp] = voltage
+        while len(self._answered) > _MAX_BUFFERED:
+            self._answered.popitem(last=False)
 
     # Output -----------------------------------------------------------------------------
 
     def _publish_command(self, stamp: int, voltage: float) -> None:
-        settings = self._settings
-        self._command_publisher.publish(
-            command_message(settings.command_type, settings.joint_name, stamp, voltage))
+        self._command_publisher.publish(self._command.fill(stamp, voltage))
         self._counters.commands += 1
 
     def _publish_state(self, stamp: int, state: ControllerState, used_estimate: bool) -> None:

@@ -7,14 +7,19 @@ calls change how the sample and the estimate travel, never what is computed.
 
 from __future__ import annotations
 
+from dataclasses import astuple
+import math
 from typing import Dict, Tuple
 
-from adaptive_pd.adaptive_loop import build_loop, connect
+from adaptive_pd.adaptive_loop import build_loop, connect, estimate_sample
+from adaptive_pd.estimate_message import estimate_from_message
 from adaptive_pd.node import ControllerNode
+from algebraic_estimator.estimate_channels import ESTIMATE_CHANNELS
 from algebraic_estimator.node import EstimatorNode
 from dc_motor_common.ros_common import SAMPLE_QOS
 from dc_motor_sim.node import MotorSimNode
 from dc_motor_testing import joint_state, stamp_ns
+import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -73,6 +78,19 @@ def test_direct_calls_give_the_commands_of_the_topics(
     # Neither the sample nor the estimate reaches the controller through DDS.
     topics_of = {sub.topic_name for sub in controller.subscriptions}
     assert not topics_of & {'/direct/encoder', '/direct/estimator/estimate'}
+
+
+@pytest.mark.parametrize('ready', [1.0, 0.0, 0.5, 0.49, math.nan, math.inf],
+                         ids=['ready', 'not-ready', 'half', 'below-half', 'nan', 'inf'])
+def test_the_direct_estimate_reads_as_the_message(ready) -> None:
+    values = tuple(0.25 * (i + 1) - 1.0 for i in range(len(ESTIMATE_CHANNELS)))
+    values = tuple(ready if name == 'ready' else value
+                   for name, value in zip(ESTIMATE_CHANNELS, values))
+    message = estimate_from_message(
+        JointState(name=list(ESTIMATE_CHANNELS), position=list(values)))
+    direct = estimate_sample(values)
+    assert direct.ready == message.ready
+    np.testing.assert_array_equal(astuple(direct), astuple(message))
 
 
 def test_connect_refuses_nodes_on_different_encoders(ros_context, add_node) -> None:

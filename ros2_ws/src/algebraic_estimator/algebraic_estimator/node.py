@@ -41,7 +41,7 @@ from dc_motor_common.joint_io import (
 from dc_motor_common.node_parts import Diagnostics, publisher, WarnOnce
 from dc_motor_common.ros_common import (
     DIAGNOSTICS_QOS, LATCHED_QOS, NS_PER_S, SAMPLE_QOS, SAMPLE_QOS_OVERRIDES, stamp_text,
-    stamp_to_ns, time_msg, with_new_problems)
+    stamp_to_ns, with_new_problems)
 from dc_motor_common.ros_main import run_node
 from dc_motor_common.ros_parameters import DeclaredSettings
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -102,6 +102,8 @@ class EstimatorNode(Node):
         super().__init__(node_name, **kwargs)
         self._declared = DeclaredSettings(self, PARAMETERS)
         self._estimator = StampedEstimator(self._core_settings)
+        # The core's counters after the latest sample, to tell what the next one changed.
+        self._core_counts = self._estimator.counters
         # ns: the newest step between stamps of the pairing buffer, the pairing horizon's
         # period until the sample period is known.
         self._newest_step_ns = 0
@@ -128,17 +130,20 @@ class EstimatorNode(Node):
         self._log_once = WarnOnce(self)
         self._ready = False
         self._last_estimate: Optional[Estimate] = None
-        # The newest published estimate and its stamp [ns], to answer a re-sent sample again.
-        self._last_message: Optional[JointState] = None
+        # The newest published estimate (its values and the message that carried them) and its
+        # stamp [ns], to answer a re-sent sample again.
+        self._last_values: Optional[Tuple[float, ...]] = None
+        self._estimate_message = JointState(name=list(ESTIMATE_CHANNELS))
         self._last_message_stamp: Optional[int] = None
         self._last_t: Optional[float] = None  # s, time of the newest accepted sample
         self._not_ready_since: Optional[float] = None  # s, sample time
 
-        self._estimate_listeners: List[Callable[[JointState], None]] = []
+        self._estimate_listeners: List[Callable[[int, Tuple[float, ...]], None]] = []
         self._estimate_publisher = publisher(self, JointState, '~/estimate', SAMPLE_QOS)
         self._ready_publisher = publisher(self, Bool, '~/ready', LATCHED_QOS)
+        # The report goes out right after an estimate (or, in adaptive_loop, the command).
         self._diagnostics = Diagnostics(self, 'algebraic_estimator', self._problems,
-                                        self.publish_diagnostics)
+                                        self.publish_diagnostics, wait_for_safe_point=True)
         self._encoder_subscription = self.create_subscription(
             JointState, 'encoder', self._on_encoder, SAMPLE_QOS,
             qos_overriding_options=SAMPLE_QOS_OVERRIDES)
@@ -412,20 +417,46 @@ class EstimatorNode(Node):
         Estimate or None
             The core's output (``accepted`` False for a rejected sample), or None if the core
             raised.
+
+        Notes
+        -----
+        The estimate goes to the listeners (``add_estimate_listener``) right after the core,
+        before anything else: in ``adaptive_loop`` the controller's command of this sample
+        goes out then, and the checks of the counters, the logging, the estimate message and
+        its publish follow it, then a due /diagnostics report.
         """
-        before = self._estimator.counters
-        problem = self._estimator.problem
+        try:
+            return self._process_sample(stamp_ns, position, voltage)
+        finally:
+            self._diagnostics.safe_point()
+
+    def _process_sample(self, stamp_ns: int, position: float,
+                        voltage: float) -> Optional[Estimate]:
+        estimator = self._estimator
+        problem = estimator.problem
         t = stamp_ns / NS_PER_S
         try:
-            estimate = self._estimator.update(t, position, voltage)
+            estimate = estimator.update(t, position, voltage)
         except Exception as error:  # noqa: B902 - a bug in the core must not stop the node
+            self._core_counts = estimator.counters
             self._node_counters['core_errors'] += 1
             self._log_once('core_error', f'the estimator raised {error!r} at '
                            f'{stamp_text(stamp_ns)} s: sample dropped')
             return None
-        counters = self._estimator.counters
-        if self._estimator.last_event or self._estimator.problem != problem:
-            self._period_decided(stamp_ns, self._estimator.last_event, problem)
+        values: Optional[Tuple[float, ...]] = None
+        if estimate.accepted:
+            values = estimate_values(estimate)
+            if all(map(math.isfinite, values)):
+                for listener in self._estimate_listeners:
+                    listener(stamp_ns, values)
+            else:
+                values = None
+        # The counts before this sample are those after the previous one: nothing else
+        # changes them (reset keeps them).
+        before = self._core_counts
+        counters = self._core_counts = estimator.counters
+        if estimator.last_event or estimator.problem != problem:
+            self._period_decided(stamp_ns, estimator.last_event, problem)
         if counters.get('gaps', 0) > before.get('gaps', 0):
             after = '' if self._last_t is None else f' {t - self._last_t:.6g} s after the last'
             self._log_once('gap', (
@@ -433,36 +464,41 @@ class EstimatorNode(Node):
                 'after the one before it: a gap; the identification windows restart after it'))
         if counters.get('bridged', 0) > before.get('bridged', 0):
             self._log_once('bridged', f'encoder sample at {stamp_text(stamp_ns)} s has no '
-                           f'usable position: {self._estimator.last_rejection}')
+                           f'usable position: {estimator.last_rejection}')
         if counters.get('time_reversals', 0) > before.get('time_reversals', 0):
             self._log_once('time_reversal', f'time went back to {stamp_text(stamp_ns)} s: '
                            'identification restarted')
             self._restart_identification(force_ready=True)
         if not estimate.accepted:
-            if (self._last_message is not None
+            if (self._last_values is not None
                     and counters.get('rejected_duplicate', 0) > before.get('rejected_duplicate', 0)
                     and stamp_ns == self._last_message_stamp):
                 # The simulator re-sends a sample whose command did not come, maybe because
-                # this estimate was lost on the way: answer again with the same message, as
+                # this estimate was lost on the way: answer again with the same estimate, as
                 # the controller does with its command, so that lock-step never waits.
-                self._publish_estimate(self._last_message)
+                for listener in self._estimate_listeners:
+                    listener(stamp_ns, self._last_values)
+                self._estimate_publisher.publish(self._estimate_message)
                 self._node_counters['republished'] += 1
             kinds = [key for key, value in counters.items()
                      if key.startswith('rejected') and value > before.get(key, 0)]
             for kind in kinds or ['rejected']:
                 self._log_once(kind, f'sample at {stamp_text(stamp_ns)} s rejected: '
-                               f'{self._estimator.last_rejection}')
+                               f'{estimator.last_rejection}')
             return estimate
-        values = estimate_values(estimate)
-        if not all(math.isfinite(value) for value in values):
+        if values is None:
             self._node_counters['suppressed_non_finite'] += 1
             self._log_once('suppressed', f'the estimator returned a non-finite value at '
-                           f'{stamp_text(stamp_ns)} s: {values}; not published')
+                           f'{stamp_text(stamp_ns)} s: {estimate_values(estimate)}; not '
+                           'published')
             return estimate
-        msg = JointState(name=list(ESTIMATE_CHANNELS), position=list(values))
-        msg.header.stamp = time_msg(stamp_ns)
-        self._publish_estimate(msg)
-        self._last_message = msg
+        # One message, refilled for every estimate: the publish copies it.
+        msg = self._estimate_message
+        msg.position = values
+        stamp = msg.header.stamp
+        stamp.sec, stamp.nanosec = divmod(stamp_ns, NS_PER_S)
+        self._estimate_publisher.publish(msg)
+        self._last_values = values
         self._last_message_stamp = stamp_ns
         self._last_estimate = estimate
         self._last_t = t
@@ -518,18 +554,16 @@ class EstimatorNode(Node):
 
     # Output -----------------------------------------------------------------------------
 
-    def add_estimate_listener(self, listener: Callable[[JointState], None]) -> None:
-        """Hand every ``~/estimate`` message also to ``listener``, in this process.
+    def add_estimate_listener(self, listener: Callable[[int, Tuple[float, ...]], None]) -> None:
+        """Hand every estimate also to ``listener``, in this process, before it is published.
 
-        A node of the same process (the controller of ``adaptive_pd.adaptive_loop``) takes
-        the estimate by a direct call, right after it is published, instead of through DDS.
+        ``listener(stamp_ns, values)`` gets the stamp [ns] and the values of
+        ``ESTIMATE_CHANNELS``, exactly what ``~/estimate`` carries, right after the core
+        (``process_sample``), also for a re-sent sample answered again. A node of the same
+        process (the controller of ``adaptive_pd.adaptive_loop``) takes the estimate so,
+        instead of through DDS.
         """
         self._estimate_listeners.append(listener)
-
-    def _publish_estimate(self, msg: JointState) -> None:
-        self._estimate_publisher.publish(msg)
-        for listener in self._estimate_listeners:
-            listener(msg)
 
     def _publish_ready(self, ready: bool) -> None:
         self._ready = ready
