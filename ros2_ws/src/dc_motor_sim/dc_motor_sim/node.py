@@ -6,9 +6,9 @@ place that steps the motor and publishes a sample.
 
 Topics (relative names; units rad, rad/s, V; every stamp is the sample time t_k):
 
-- publishes ``applied_voltage`` (unless ``publish_applied_voltage`` is false), ``encoder``,
-  ``ground_truth``, ``/clock`` (in that order for each sample: the ones that the estimator
-  and the controller wait for first), ``ground_truth/parameters`` (latched) and
+- publishes ``encoder``, ``applied_voltage`` (unless ``publish_applied_voltage`` is false),
+  ``ground_truth``, ``/clock`` (in that order for each sample: the one the loop answers
+  first), ``ground_truth/parameters`` (latched) and
   ``/diagnostics`` (1 Hz wall time). ``encoder`` is the one sample message of the driver
   contract: ``position`` (the encoder reading at t_k, rad) and ``effort`` (the voltage
   applied over (t_{k-1}, t_k], V) of the joint; ``applied_voltage`` repeats that voltage for
@@ -122,6 +122,13 @@ class MotorSimNode(Node):
         self._latest_step_ns = 0  # monotonic time [ns] of the latest sample's publish
         self._first_answered: Optional[int] = None  # k of the first sample with a command
         self._in_time_sample = -1  # k of the latest sample whose command came in time
+        joint = [settings.joint_name]
+        self._messages = (
+            JointState(name=joint, effort=[0.0]),
+            JointState(name=joint, position=[0.0], effort=[0.0]),
+            JointState(name=joint, position=[0.0], velocity=[0.0], effort=[0.0]),
+            ClockMsg())
+        # The messages of the current sample (applied, encoder, truth, clock; None: not due).
         self._sample_messages: Tuple[JointState, JointState, Optional[JointState],
                                      Optional[ClockMsg]] = (JointState(), JointState(), None, None)
         self._counters = CommandCounters()
@@ -138,8 +145,11 @@ class MotorSimNode(Node):
         self._encoder_publisher = publisher(self, JointState, 'encoder', SAMPLE_QOS)
         self._parameters_publisher = publisher(
             self, JointState, 'ground_truth/parameters', LATCHED_QOS)
+        # Real time: the report goes out right after a tick's publishes, while the loop
+        # computes its answer, never in the way of a tick or a command.
         self._diagnostics = Diagnostics(self, 'dc_motor_sim', self._counters.problems,
-                                        self._publish_diagnostics)
+                                        self._publish_diagnostics,
+                                        wait_for_safe_point=not self._lockstep)
         # Real time: only the latest command may wait (latest wins), so that no backlog of
         # stale commands can form; lock-step needs every answer.
         self._command_subscription = self.create_subscription(
@@ -287,31 +297,39 @@ class MotorSimNode(Node):
             self._finish()
 
     def _publish_sample(self) -> None:
-        """Publish sample k: applied_voltage, encoder (with the same voltage), then the rest.
+        """Publish sample k: encoder (position and the voltage applied), then the rest.
 
-        In real time ground_truth and /clock carry every ``realtime.*_decimation``-th sample
-        and the last one (none for 0): they are for review and tools, and every publish costs
-        the loop's process time before the next sample (0.05-0.2 ms per subscriber in another
-        process here).
+        The encoder message goes first: it is the sample the loop answers, and its publish
+        time starts the latency. applied_voltage (the two-topic form), ground_truth and
+        /clock follow, while the loop computes its answer. In real time ground_truth and
+        /clock carry every ``realtime.*_decimation``-th sample and the last one (none for 0):
+        they are for review and tools, and every publish costs the simulator's process time
+        (0.02-0.2 ms each here).
         """
         k = self._sample
-        stamp = time_msg(k * self._period_ns)
-        joint = [self._settings.joint_name]
-        applied = JointState(name=joint, effort=[self._applied_voltage])
-        applied.header.stamp = stamp
-        reading = self._encoder.measure(self._motor.position, k * self._period_ns / NS_PER_S)
-        encoder = JointState(name=joint, position=[reading], effort=[self._applied_voltage])
-        encoder.header.stamp = stamp
-        truth: Optional[JointState] = None
-        clock: Optional[ClockMsg] = None
+        stamp_ns = k * self._period_ns
+        sec, nanosec = divmod(stamp_ns, NS_PER_S)
+        voltage = self._applied_voltage
+        # One message per topic, refilled for every sample: a message's constructor costs
+        # more than its publish's conversion, and the publish copies the message.
+        applied, encoder, truth, clock = self._messages
+        encoder.position[0] = self._encoder.measure(self._motor.position, stamp_ns / NS_PER_S)
+        encoder.effort[0] = voltage
+        encoder.header.stamp.sec, encoder.header.stamp.nanosec = sec, nanosec
+        applied.effort[0] = voltage
+        applied.header.stamp.sec, applied.header.stamp.nanosec = sec, nanosec
+        truth_due: Optional[JointState] = None
+        clock_due: Optional[ClockMsg] = None
         if self._due(k, self._settings.ground_truth_decimation):
-            truth = JointState(
-                name=joint, position=[self._motor.position], velocity=[self._motor.velocity],
-                effort=[self._applied_voltage])
-            truth.header.stamp = stamp
+            truth.position[0] = self._motor.position
+            truth.velocity[0] = self._motor.velocity
+            truth.effort[0] = voltage
+            truth.header.stamp.sec, truth.header.stamp.nanosec = sec, nanosec
+            truth_due = truth
         if self._clock_publisher is not None and self._due(k, self._settings.clock_decimation):
-            clock = ClockMsg(clock=stamp)
-        self._sample_messages = (applied, encoder, truth, clock)
+            clock.clock.sec, clock.clock.nanosec = sec, nanosec
+            clock_due = clock
+        self._sample_messages = (applied, encoder, truth_due, clock_due)
         now_ns = time.monotonic_ns()
         self._publish_ns[k % _PUBLISH_TIME_RING] = now_ns
         self._latest_step_ns = now_ns
@@ -328,14 +346,14 @@ class MotorSimNode(Node):
     def _publish_cached_sample(self, now_ns: int) -> None:
         """(Re)publish the messages of the current sample, unchanged.
 
-        The two halves of the sample that the estimator pairs, and that the controller's
-        answer waits for, go first; the review-only ground truth and the clock after them
-        (each publish to a subscriber of another process costs 0.05-0.2 ms here).
+        The encoder message, which the loop answers, goes first; applied_voltage (the other
+        half of the sample in the two-topic form), the review-only ground truth and the clock
+        after it.
         """
         applied, encoder, truth, clock = self._sample_messages
+        self._encoder_publisher.publish(encoder)
         if self._applied_publisher is not None:
             self._applied_publisher.publish(applied)
-        self._encoder_publisher.publish(encoder)
         if truth is not None:
             self._truth_publisher.publish(truth)
         if clock is not None and self._clock_publisher is not None:
@@ -431,6 +449,7 @@ class MotorSimNode(Node):
             # The step to k + 1 belongs to the deadline of sample k + 1, however late it runs.
             self._check_command_timeout(self._start_ns + (self._sample + 1) * self._period_ns)
             self._advance(self._held_voltage)
+        self._diagnostics.safe_point()
 
     def _check_command_timeout(self, now_ns: int) -> None:
         """Drop the held voltage to 0 V if no valid command came for command_timeout.
