@@ -34,6 +34,7 @@ from typing import Any, List, Optional, Sequence, Tuple
 
 from algebraic_estimator.estimate_channels import ESTIMATE_CHANNELS
 from algebraic_estimator.node import EstimatorNode
+from dc_motor_common.ros_common import stamp_to_ns
 from dc_motor_common.ros_main import run_nodes
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -41,7 +42,15 @@ from sensor_msgs.msg import JointState
 from .estimate_message import EstimateSample
 from .node import ControllerNode
 
-__all__ = ['build_loop', 'connect', 'estimate_sample', 'main']
+__all__ = ['CATCH_UP_SPAN_NS', 'build_loop', 'connect', 'estimate_sample', 'main']
+
+#: Sample time [ns] a loop that fell behind catches up at most: of a queue, the samples stamped
+#: more than this before its newest are skipped (a gap for the estimator, which restarts its
+#: windows). A loop whose cost per sample is near the period keeps pace but never catches up
+#: a lag: after a stall of 0.25 s (a loaded machine at start-up) every command came 0.25 s
+#: late for the rest of the run. 20 ms absorbs the jitter of a shared machine (a few samples
+#: queued) and is caught up within a few periods.
+CATCH_UP_SPAN_NS = 20_000_000
 
 # Where each field of EstimateSample is among the estimator's channels.
 (_A, _B, _MU, _VELOCITY, _ACCELERATION, _READY, _NOISE_STD, _VELOCITY_STD, _C, _POSITION,
@@ -77,7 +86,8 @@ def connect(estimator: EstimatorNode, controller: ControllerNode) -> None:
     A process that fell behind finds several samples queued. It takes them all at once:
     the estimator updates on every one (its windows need every sample), the controller runs
     its law on every one and answers only the newest (``ControllerNode.take_sample``); the
-    others count as ``superseded`` on its /diagnostics.
+    others count as ``superseded`` on its /diagnostics. Samples stamped more than
+    ``CATCH_UP_SPAN_NS`` before the newest are skipped (``ControllerNode.skip_samples``).
 
     Raises
     ------
@@ -109,6 +119,13 @@ def connect(estimator: EstimatorNode, controller: ControllerNode) -> None:
             if taken is None:
                 break
             batch.append(taken[0])
+        if len(batch) > 1:
+            newest_ns = stamp_to_ns(batch[-1].header.stamp)
+            kept = [sample for sample in batch
+                    if newest_ns - stamp_to_ns(sample.header.stamp) <= CATCH_UP_SPAN_NS]
+            if len(kept) < len(batch):
+                controller.skip_samples(len(batch) - len(kept), newest_ns)
+                batch = kept
         newest = len(batch) - 1
         for index, sample in enumerate(batch):
             controller.take_sample(sample, answer=index == newest)
@@ -156,7 +173,7 @@ class _AnswerWatch:
     def __call__(self, nodes: Sequence[Node]) -> bool:
         controller = nodes[1]
         assert isinstance(controller, ControllerNode)
-        commands = controller.counters['commands']
+        commands = controller.commands
         answered = commands != self._commands
         self._commands = commands
         return answered

@@ -100,6 +100,8 @@ class _Counters:
         # Samples run through the law but not answered: a newer sample had already arrived
         # (``take_sample(answer=False)``), so their command could only come stale.
         self.superseded = 0
+        # Queued samples a process that fell behind skipped (``skip_samples``).
+        self.skipped = 0
         self.out_of_order = 0
         self.time_reversals = 0
         self.core_errors = 0
@@ -215,6 +217,11 @@ class ControllerNode(Node):
         """Copy of the counters published on /diagnostics."""
         return self._counters.as_dict()
 
+    @property
+    def commands(self) -> int:
+        """voltage_command messages published so far (``counters['commands']``, no copy)."""
+        return self._counters.commands
+
     # Input ------------------------------------------------------------------------------
 
     def take_sample(self, msg: JointState, answer: bool = True) -> None:
@@ -239,6 +246,16 @@ class ControllerNode(Node):
             if len(unanswered) > _MAX_BUFFERED:  # stamps never answered (never in practice)
                 unanswered.discard(min(unanswered))
         self._on_encoder(msg)
+
+    def skip_samples(self, count: int, newest: int) -> None:
+        """Count ``count`` samples skipped before the one stamped ``newest`` [ns].
+
+        For a process that fell behind and skips the oldest of a queue of samples
+        (``adaptive_pd.adaptive_loop``): neither the estimator nor the law sees them.
+        """
+        self._counters.skipped += count
+        self._log_once('skipped', f'{count} queued encoder sample(s) before '
+                       f'{stamp_text(newest)} s skipped: the loop fell behind')
 
     def _on_encoder(self, msg: JointState) -> None:
         """Store an encoder sample, or answer it at once if it can be answered now."""

@@ -11,7 +11,7 @@ from dataclasses import astuple
 import math
 from typing import Dict, Tuple
 
-from adaptive_pd.adaptive_loop import build_loop, connect, estimate_sample
+from adaptive_pd.adaptive_loop import build_loop, CATCH_UP_SPAN_NS, connect, estimate_sample
 from adaptive_pd.estimate_message import estimate_from_message
 from adaptive_pd.node import ControllerNode
 from algebraic_estimator.estimate_channels import ESTIMATE_CHANNELS
@@ -100,15 +100,18 @@ def test_connect_refuses_nodes_on_different_encoders(ros_context, add_node) -> N
         connect(estimator, controller)
 
 
+@pytest.mark.parametrize(('samples', 'skipped'), [(6, 0), (30, 9)],
+                         ids=['within-the-span', 'beyond-the-span'])
 def test_a_queue_of_samples_is_estimated_whole_and_only_its_newest_answered(
-        ros_context, executor, add_node, wait_until, spin_until) -> None:
+        ros_context, executor, add_node, wait_until, spin_until, samples, skipped) -> None:
     """A loop that fell behind: the estimator takes every queued sample, one command goes out.
 
     The samples are published before the loop's nodes spin, so all of them wait in the
     estimator's encoder queue when its first callback runs (Fast DDS hands a sample to a
-    reader of the same process within the publish).
+    reader of the same process within the publish). Of 30 samples 1 ms apart, the 9 stamped
+    more than CATCH_UP_SPAN_NS (20 ms) before the newest are skipped.
     """
-    samples = 6
+    assert CATCH_UP_SPAN_NS == 20_000_000
     probe = add_node(Node('probe', namespace='/queue', context=ros_context))
     commands: Dict[int, Tuple[float, ...]] = {}
     done = Future()
@@ -133,10 +136,11 @@ def test_a_queue_of_samples_is_estimated_whole_and_only_its_newest_answered(
     executor.add_node(estimator)
     executor.add_node(controller)
     spin_until(done, 'a command')
-    wait_until(lambda: controller.counters['samples'] == samples, 'every sample')
+    taken = samples - skipped
+    wait_until(lambda: controller.counters['samples'] == taken, 'every sample kept')
     newest = (samples - 1) * 1_000_000
     assert sorted(commands) == [newest]
     counters = controller.counters
-    assert (counters['commands'], counters['superseded'], counters['estimates']) == (
-        1, samples - 1, samples)
+    assert (counters['commands'], counters['superseded'], counters['estimates'],
+            counters['skipped']) == (1, taken - 1, taken, skipped)
     assert counters['estimate_timeouts'] == 0
