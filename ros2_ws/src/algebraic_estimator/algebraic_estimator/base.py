@@ -9,7 +9,7 @@ from collections import deque
 from dataclasses import replace
 from itertools import islice
 import math
-from typing import Any, Deque, Dict, Optional, Tuple
+from typing import Any, Deque, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -195,14 +195,13 @@ class EstimatorBase:
         self._pool_information = np.zeros((2, 2))
         self._pool_moment = np.zeros(2)
         # Evidence on the model before ready (identification._record_evidence): the summed
-        # misfit and redundancy of every closed window, their estimates with own covariances,
-        # and the between-window covariance of those.
+        # misfit and redundancy of every closed window, and their (A, B, V_AA, V_AB, V_BB)
+        # (at most POOLED_WINDOWS, the latest).
         self._evidence_chi2 = 0.0
         self._evidence_dof = 0
         self._evidence_fit_chi2 = 0.0  # of the windows that held one motion by the model
         self._evidence_fit_dof = 0
-        self._evidence: Deque[Tuple[FloatArray, FloatArray]] = deque(maxlen=POOLED_WINDOWS)
-        self._evidence_between = np.zeros((2, 2))
+        self._evidence: List[Tuple[float, float, float, float, float]] = []
         self._history: Deque[Tuple[float, float]] = deque(maxlen=self._consistency_n)
         self._solution = None
         # The stall of the identification (see _check_stall): the best of max(relative

@@ -13,11 +13,11 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from .base import EstimatorBase
+from .base import EstimatorBase, POOLED_WINDOWS
 from .estimates import DirectionEstimates, Published
 from .kernels import FloatArray
 from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR
-from .pooling import pool_windows
+from .pooling import one_step_between, pool_windows
 from .window_solution import (
     gamma_from_moments,
     gamma_moments,
@@ -245,48 +245,65 @@ class WindowIdentification(EstimatorBase):
         """Keep a closing window's misfit and estimate as evidence on the model before ready.
 
         Every window of the identification counts, archived or not: one whose rows disagree
-        with the model is the evidence. Its estimate joins the between-window covariance
-        (:func:`pool_windows`, with the window's own covariance scaled by its own misfit where
-        that exceeds 1), which :meth:`_identifying_deviations` adds to the published ones.
-        The misfit of a window over which the drive may have let the motor stop (a voltage of
-        both signs, see ``_identify_delayed``) may be events, stops and reversals within the
-        slope's resolution, as much as the model's: it widens the deviations, and only the
-        windows that held one motion by the model as well say that the model does not fit.
+        with the model is the evidence. Its estimate (:meth:`_window_evidence`) joins the
+        between-window covariance that :meth:`_identifying_deviations` adds to the published
+        deviations. The misfit of a window over which the drive may have let the motor stop
+        (a voltage of both signs, see ``_identify_delayed``) may be events, stops and
+        reversals within the slope's resolution, as much as the model's: it widens the
+        deviations, and only the windows that held one motion by the model as well say that
+        the model does not fit.
         """
         self._evidence_chi2 += info.chi2
         self._evidence_dof += info.dof
         if not self._window_turned:
             self._evidence_fit_chi2 += info.chi2
             self._evidence_fit_dof += info.dof
-        noise = self.noise_std()
+        estimate = self._window_evidence(info, own, self.noise_std())
+        if estimate is not None:
+            self._evidence.append(estimate)
+            if len(self._evidence) > POOLED_WINDOWS:
+                del self._evidence[0]
+
+    @staticmethod
+    def _window_evidence(info: WindowInformation, own: Optional[IdentifierSolution],
+                         noise: float) -> Optional[Tuple[float, float, float, float, float]]:
+        """Return a window's (A, B, V_AA, V_AB, V_BB) for :func:`one_step_between`, or None.
+
+        V is the noise's covariance scaled by the window's own misfit per degree of freedom
+        where that exceeds 1 (``docs/derivation.md`` section 9, step 2).
+        """
         if (own is None or not (math.isfinite(own.A) and math.isfinite(own.B))
                 or not math.isfinite(noise)):
-            return
+            return None
         misfit_noise = max(noise, MISFIT_FLOOR)
         own_misfit = info.chi2 / (info.dof * misfit_noise ** 2) if info.dof > 0 else 0.0
-        covariance = own.cov_unit * noise ** 2 * max(own_misfit, 1.0)
-        if not (np.all(np.isfinite(covariance)) and np.linalg.det(covariance) > 0.0):
-            return
-        self._evidence.append((np.array([own.A, own.B]), covariance))
-        if len(self._evidence) >= 2:
-            _, _, self._evidence_between = pool_windows([w[0] for w in self._evidence],
-                                                        [w[1] for w in self._evidence])
+        scale = noise * noise * max(own_misfit, 1.0)
+        (c00, c01), (c10, c11) = own.cov_unit.tolist()
+        v00, v01, v11 = c00 * scale, 0.5 * (c01 + c10) * scale, c11 * scale
+        if not (math.isfinite(v00) and math.isfinite(v01) and math.isfinite(v11)
+                and v00 * v11 - v01 * v01 > 0.0):
+            return None
+        return own.A, own.B, v00, v01, v11
 
     def _identifying_deviations(self, sol: IdentifierSolution,
                                 noise: float) -> Tuple[float, float, str, str]:
-        """Deviations of A and B (same units) reported before ready, and how the model fits.
+        """Return the deviations of A and B reported before ready, and how the model fits.
 
         The noise's deviations of ``sol`` hold where the model does (``docs/derivation.md``,
         section 9): its covariance is scaled by the misfit of the rows per degree of freedom
         in units of the noise variance, the larger of the current window's and that pooled
         over every window of this identification, where it exceeds 1, and the between-window
-        covariance of the windows' estimates is added. Where the misfit pooled over the
-        windows that held one motion (:meth:`_record_evidence`) exceeds ``CHI2_READY`` the
-        model does not fit the data, and the returned reason says so (''
-        otherwise, and under ``misfit_policy`` 'reject', which takes every misfit for an
-        event). Where only the misfit of all the windows exceeds it, the fourth value says
-        that the windows do not fit the model within the noise, by model error or by stops
-        inside them. Returns NaN deviations while the noise is unknown.
+        covariance of the windows' estimates (the closed ones and the open one) is added.
+
+        Returns
+        -------
+        (A_std, B_std, mismatch, unfit)
+            The deviations (rad/(s^2 V), 1/s; NaN while the noise is unknown). ``mismatch``:
+            why the model does not fit, where the misfit pooled over the windows that held
+            one motion (:meth:`_record_evidence`) exceeds ``CHI2_READY`` ('' otherwise, and
+            under ``misfit_policy`` 'reject', which takes every misfit for an event).
+            ``unfit``: where only the misfit of all the windows exceeds it, that they do not
+            fit the model within the noise, by model error or by stops inside them.
         """
         if not math.isfinite(noise):
             return math.nan, math.nan, '', ''
@@ -294,6 +311,7 @@ class WindowIdentification(EstimatorBase):
         chi2, dof = self._evidence_chi2, self._evidence_dof
         fit_chi2, fit_dof = self._evidence_fit_chi2, self._evidence_fit_dof
         current = 0.0
+        windows = self._evidence
         info = self._window_info
         if info is not None and self._window_sign != 0 and info.dof > 0:
             chi2 += info.chi2
@@ -302,9 +320,14 @@ class WindowIdentification(EstimatorBase):
             if not self._window_turned:
                 fit_chi2 += info.chi2
                 fit_dof += info.dof
+            estimate = self._window_evidence(info, self._window_solution, noise)
+            if estimate is not None:
+                windows = windows + [estimate]
         pooled = chi2 / (dof * unit) if dof > 0 else 0.0
-        covariance = (sol.cov_unit * (noise ** 2 * max(pooled, current, 1.0))
-                      + self._evidence_between)
+        covariance = sol.cov_unit * (noise ** 2 * max(pooled, current, 1.0))
+        if len(windows) >= 2:
+            # The one-step estimate of T: this runs at every sample before ready.
+            covariance = covariance + one_step_between(windows)
         a_std = math.sqrt(max(float(covariance[0, 0]), 0.0))
         b_std = math.sqrt(max(float(covariance[1, 1]), 0.0))
         misfit = fit_chi2 / (fit_dof * unit) if fit_dof > 0 else 0.0

@@ -9,6 +9,7 @@ cov(e_i) = V_i and cov(b_i) = T, the between-window covariance, estimated from t
 itself (``docs/derivation.md``, section 9).
 """
 
+import math
 from typing import Sequence, Tuple
 
 import numpy as np
@@ -20,8 +21,8 @@ from .kernels import FloatArray
 ITERATIONS = 20
 
 
-def pool_windows(estimates: Sequence[FloatArray], covariances: Sequence[FloatArray]
-                 ) -> Tuple[FloatArray, FloatArray, FloatArray]:
+def pool_windows(estimates: Sequence[FloatArray], covariances: Sequence[FloatArray],
+                 iterations: int = ITERATIONS) -> Tuple[FloatArray, FloatArray, FloatArray]:
     """Return the random-effects estimate, its covariance and the between-window covariance.
 
     Parameters
@@ -30,6 +31,9 @@ def pool_windows(estimates: Sequence[FloatArray], covariances: Sequence[FloatArr
         Each window's (A, B), rad/(s^2 V) and 1/s.
     covariances : sequence of ndarray, shape (2, 2)
         Each window's own error covariance V_i (positive definite), same units squared.
+    iterations : int
+        Fixed-point iterations of T from T = 0 (at least 1); one is
+        :func:`one_step_between`.
 
     Returns
     -------
@@ -56,7 +60,7 @@ def pool_windows(estimates: Sequence[FloatArray], covariances: Sequence[FloatArr
         raise ValueError('pool_windows needs at least one window')
     if count == 1:
         return xs[0].copy(), vs[0].copy(), between
-    for _ in range(ITERATIONS):
+    for _ in range(max(1, iterations)):
         total = vs + between
         mean, _ = _weighted(xs, total)
         residual = xs - mean
@@ -71,6 +75,61 @@ def pool_windows(estimates: Sequence[FloatArray], covariances: Sequence[FloatArr
         between = updated
     mean, covariance = _weighted(xs, vs + between)
     return mean, covariance, between
+
+
+def one_step_between(windows: Sequence[Tuple[float, float, float, float, float]]
+                     ) -> FloatArray:
+    """Return the one-step moment estimate of the between-window covariance T.
+
+    The first iterate of :func:`pool_windows` from T = 0: the windows' excess scatter about
+    their inverse-covariance mean, weighted by det(V_i)^(-1/2), times k / (k - 1), clipped
+    to be positive semi-definite (the moment estimate with the windows' own weights, as
+    DerSimonian and Laird's). In plain floats, for use at every sample: numpy's per-call
+    cost exceeds the arithmetic of a few windows' 2x2 algebra.
+
+    Parameters
+    ----------
+    windows : sequence of (A, B, V_AA, V_AB, V_BB)
+        Each window's estimate and own error covariance (positive definite); at least two.
+    """
+    count = len(windows)
+    i00 = i01 = i11 = m0 = m1 = 0.0
+    weights = []
+    for x0, x1, v00, v01, v11 in windows:
+        det = v00 * v11 - v01 * v01
+        w00, w01, w11 = v11 / det, -v01 / det, v00 / det
+        weights.append(det)
+        i00 += w00
+        i01 += w01
+        i11 += w11
+        m0 += w00 * x0 + w01 * x1
+        m1 += w01 * x0 + w11 * x1
+    info_det = i00 * i11 - i01 * i01
+    mean0 = (i11 * m0 - i01 * m1) / info_det
+    mean1 = (i00 * m1 - i01 * m0) / info_det
+    total = t00 = t01 = t11 = 0.0
+    for (x0, x1, v00, v01, v11), det in zip(windows, weights):
+        omega = 1.0 / math.sqrt(max(det, 1e-300))
+        r0, r1 = x0 - mean0, x1 - mean1
+        total += omega
+        t00 += omega * (r0 * r0 - v00)
+        t01 += omega * (r0 * r1 - v01)
+        t11 += omega * (r1 * r1 - v11)
+    scale = count / ((count - 1) * total)
+    t00, t01, t11 = t00 * scale, t01 * scale, t11 * scale
+    # Clipped to positive semi-definite: the eigenvalues of [[t00, t01], [t01, t11]].
+    half_trace, half_gap = 0.5 * (t00 + t11), math.hypot(0.5 * (t00 - t11), t01)
+    high, low = half_trace + half_gap, half_trace - half_gap
+    if low >= 0.0:
+        return np.array(((t00, t01), (t01, t11)))
+    if high <= 0.0:
+        return np.zeros((2, 2))
+    # high times the outer product of its unit eigenvector; of the two forms of that
+    # vector, the one of the larger norm (the other may vanish).
+    first, second = (t01, high - t00), (high - t11, t01)
+    vector = first if math.hypot(*first) >= math.hypot(*second) else second
+    norm = vector[0] * vector[0] + vector[1] * vector[1]
+    return np.asarray(high * np.outer(vector, vector) / norm, dtype=np.float64)
 
 
 def _weighted(xs: FloatArray, total: FloatArray) -> Tuple[FloatArray, FloatArray]:

@@ -1,6 +1,6 @@
 """The random-effects pool of windows' estimates against its closed forms."""
 
-from algebraic_estimator.pooling import pool_windows
+from algebraic_estimator.pooling import one_step_between, pool_windows
 import numpy as np
 import pytest
 
@@ -54,3 +54,25 @@ def test_a_short_window_with_a_large_own_error_barely_moves_the_pool() -> None:
 def test_no_window_is_refused() -> None:
     with pytest.raises(ValueError, match='at least one window'):
         pool_windows([], [])
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2, 3], ids=['seed-0', 'seed-1', 'seed-2', 'seed-3'])
+def test_the_one_step_between_covariance_is_the_first_iterate_of_the_pool(seed: int) -> None:
+    # Random windows: the plain-float one-step estimate equals pool_windows' first iterate
+    # from T = 0 to rounding, whether the moment is definite, semi-definite after clipping
+    # or clipped to zero.
+    rng = np.random.default_rng(seed)
+    for count in range(2, 9):
+        xs = np.array([61.0, 15.0]) + rng.normal(size=(count, 2)) * rng.uniform(0.01, 3.0, 2)
+        roots = rng.normal(size=(count, 2, 2)) * rng.uniform(0.01, 3.0)
+        vs = roots @ roots.transpose(0, 2, 1) + 1e-3 * np.eye(2)
+        windows = [(x[0], x[1], v[0, 0], v[0, 1], v[1, 1]) for x, v in zip(xs, vs)]
+        _, _, expected = pool_windows(list(xs), list(vs), iterations=1)
+        np.testing.assert_allclose(one_step_between(windows), expected, rtol=1e-9,
+                                   atol=1e-12 * np.max(np.abs(vs)))
+
+
+def test_the_one_step_between_covariance_of_agreeing_windows_is_zero() -> None:
+    x = (61.0, 15.0)
+    windows = [(*x, 1e-2, 0.0, 4e-2), (*x, 4e-2, 0.0, 1e-2), (*x, 2e-2, 5e-3, 2e-2)]
+    np.testing.assert_array_equal(one_step_between(windows), np.zeros((2, 2)))
