@@ -510,7 +510,13 @@ class ControllerNode(Node):
         self._counters.commands += 1
 
     def _publish_state(self, stamp: int, state: ControllerState, used_estimate: bool) -> None:
-        """Publish ~/state; skipped while the law has no finite state (before any update)."""
+        """Publish ~/state; skipped while the law has no finite state (before any update).
+
+        Also skipped where no subscription matches (as ``publish_if_heard``): the state is
+        for review and tools.
+        """
+        if self._state_publisher.get_subscription_count() == 0:
+            return
         values = (
             state.reference_position, state.reference_velocity, state.error, state.kp,
             state.kv, state.compensation_voltage, float(state.compensation_on),

@@ -478,7 +478,7 @@ class EstimatorNode(Node):
                 # the controller does with its command, so that lock-step never waits.
                 for listener in self._estimate_listeners:
                     listener(stamp_ns, self._last_values)
-                self._estimate_publisher.publish(self._estimate_message)
+                self._publish_estimate(stamp_ns, self._last_values)
                 self._node_counters['republished'] += 1
             kinds = [key for key, value in counters.items()
                      if key.startswith('rejected') and value > before.get(key, 0)]
@@ -492,12 +492,7 @@ class EstimatorNode(Node):
                            f'{stamp_text(stamp_ns)} s: {estimate_values(estimate)}; not '
                            'published')
             return estimate
-        # One message, refilled for every estimate: the publish copies it.
-        msg = self._estimate_message
-        msg.position = values
-        stamp = msg.header.stamp
-        stamp.sec, stamp.nanosec = divmod(stamp_ns, NS_PER_S)
-        self._estimate_publisher.publish(msg)
+        self._publish_estimate(stamp_ns, values)
         self._last_values = values
         self._last_message_stamp = stamp_ns
         self._last_estimate = estimate
@@ -564,6 +559,21 @@ class EstimatorNode(Node):
         instead of through DDS.
         """
         self._estimate_listeners.append(listener)
+
+    def _publish_estimate(self, stamp_ns: int, values: Tuple[float, ...]) -> None:
+        """Publish ~/estimate where a subscription matches, as ``publish_if_heard`` does.
+
+        In ``adaptive_loop`` the controller takes the estimate by a direct call, and without
+        a recorder or a tool nobody subscribes. One message, refilled for every estimate:
+        the publish copies it.
+        """
+        if self._estimate_publisher.get_subscription_count() == 0:
+            return
+        msg = self._estimate_message
+        msg.position = values
+        stamp = msg.header.stamp
+        stamp.sec, stamp.nanosec = divmod(stamp_ns, NS_PER_S)
+        self._estimate_publisher.publish(msg)
 
     def _publish_ready(self, ready: bool) -> None:
         self._ready = ready

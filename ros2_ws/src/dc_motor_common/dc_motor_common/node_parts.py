@@ -1,7 +1,8 @@
 """The pieces every node of the graph is built from: publishers, wall timers, diagnostics.
 
 - :func:`publisher`: a publisher without rclpy's default QoS-event handler
-  (:func:`~dc_motor_common.ros_common.quiet_publisher`);
+  (:func:`~dc_motor_common.ros_common.quiet_publisher`); :func:`publish_if_heard`: its
+  publish only where a subscription matches;
 - :func:`wall_timer`: a timer on the steady wall clock, for housekeeping that must run
   whatever ``use_sim_time`` says;
 - :class:`Diagnostics`: the node's one ``/diagnostics`` status every second of wall time, and
@@ -24,8 +25,8 @@ from rclpy.timer import Timer
 
 from .ros_common import DIAGNOSTICS_QOS, new_problems, quiet_publisher
 
-__all__ = ['DIAGNOSTICS_MAX_WAIT', 'DIAGNOSTICS_PERIOD', 'Diagnostics', 'WarnOnce', 'publisher',
-           'wall_timer']
+__all__ = ['DIAGNOSTICS_MAX_WAIT', 'DIAGNOSTICS_PERIOD', 'Diagnostics', 'WarnOnce',
+           'publish_if_heard', 'publisher', 'wall_timer']
 
 #: Wall-clock period [s] of /diagnostics: the rate diagnostic_updater uses by default.
 DIAGNOSTICS_PERIOD = 1.0
@@ -38,6 +39,20 @@ DIAGNOSTICS_MAX_WAIT = 0.05
 def publisher(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> Publisher:
     """Create a publisher of ``node`` without the default QoS-event handler."""
     return node.create_publisher(msg_type, topic, qos, event_callbacks=quiet_publisher())
+
+
+def publish_if_heard(topic_publisher: Publisher, msg: Any) -> bool:
+    """Publish ``msg`` if a subscription matches the publisher; return whether it did.
+
+    For the per-sample topics that tools read (a recorder, a plot) and the loop does not: a
+    publish costs 20-25 us of CPU here even when nobody subscribes (rclpy converts the
+    message first), the count of matched subscriptions 3 us. A VOLATILE topic gives a
+    subscriber nothing published before it matched, so a publish to nobody is lost anyway.
+    """
+    if topic_publisher.get_subscription_count() == 0:
+        return False
+    topic_publisher.publish(msg)
+    return True
 
 
 def wall_timer(node: Node, period_s: float, callback: Callable[[], None],

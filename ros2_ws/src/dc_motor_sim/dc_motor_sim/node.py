@@ -26,7 +26,7 @@ import time
 from typing import Any, Counter, Deque, List, Optional, Sequence, Tuple
 
 from dc_motor_common.joint_io import joint_index, joint_value
-from dc_motor_common.node_parts import Diagnostics, publisher, wall_timer
+from dc_motor_common.node_parts import Diagnostics, publish_if_heard, publisher, wall_timer
 from dc_motor_common.ros_common import (
     CLOCK_QOS, LATCHED_QOS, LATEST_QOS, NS_PER_S, SAMPLE_QOS, time_msg, with_new_problems)
 from dc_motor_common.ros_main import run_node
@@ -348,16 +348,17 @@ class MotorSimNode(Node):
 
         The encoder message, which the loop answers, goes first; applied_voltage (the other
         half of the sample in the two-topic form), the review-only ground truth and the clock
-        after it.
+        after it, each only where a subscription matches (``publish_if_heard``: in the
+        recommended deployment without a recorder none does).
         """
         applied, encoder, truth, clock = self._sample_messages
         self._encoder_publisher.publish(encoder)
         if self._applied_publisher is not None:
-            self._applied_publisher.publish(applied)
+            publish_if_heard(self._applied_publisher, applied)
         if truth is not None:
-            self._truth_publisher.publish(truth)
+            publish_if_heard(self._truth_publisher, truth)
         if clock is not None and self._clock_publisher is not None:
-            self._clock_publisher.publish(clock)
+            publish_if_heard(self._clock_publisher, clock)
         self._last_publish_ns = now_ns
 
     def _start(self, now_ns: int) -> None:
