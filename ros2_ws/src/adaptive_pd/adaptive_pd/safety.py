@@ -127,23 +127,56 @@ class SafetyMonitor:
     by more than :math:`D` = ``ENCODER_DEVIATIONS`` deviations of the position noise
     (the estimate's ``noise_std``; the larger of that now and at the anchor), and then
     the anchor moves to it. From the anchor on, a
-    cautious model of the motor is run from rest under the applied voltages: the exact
-    response of :math:`\ddot\theta = A_c V - c - B_c\dot\theta - \mu_c\,
-    \mathrm{sign}(\dot\theta)` with stiction, where the drive is trusted only to a relative
-    margin :math:`m` = max(``motion_margin``, ``MOTION_DEVIATIONS`` :math:`\sigma_A/|A|`):
-    :math:`|A_c V - c| = (1 - m)|A V - c|`, :math:`\mu_c = (1 + m)\mu`,
-    :math:`B_c = (1 + m)\max(B, 0)`, starting at the anchor with the estimate's velocity
-    less three of its deviations (0 if that is not more), and breaking away from rest only
-    beyond ``motion_breakaway_ratio`` :math:`\mu_c`. The real motor moves at least as far
-    as this model. When the model's displacement exceeds :math:`D` and the encoder's (from
-    the anchor) by more than :math:`D` in the model's direction, the encoder is dead (an
-    encoder that moved against a model that itself stays within the band is not): the noise would
-    have to hide :math:`D`, 5.7 deviations of the difference of two samples, for a moving
-    encoder to look like this. Behind a dead encoder the estimator's noise falls to its
-    floor, and :math:`D` with it (faster), while the band that moves the anchor does not
-    shrink (a frozen reading stays within it). It is armed only
-    while the estimate is ready, with a finite deviation of A and a known noise
-    (``A_std`` finite and ``noise_std`` > 0).
+    cautious model of the motor is run under the applied voltages: the exact
+    response of :math:`\ddot\theta = d_c - B_c\dot\theta - \mu_c\,
+    \mathrm{sign}(\dot\theta)` with stiction, where the drive :math:`d = A V - c` is trusted
+    only to a relative margin :math:`m` = max(``motion_margin``, ``MOTION_DEVIATIONS``
+    :math:`\sigma_A/|A|`), :math:`\mu_c = (1 + m)\mu`, :math:`B_c = (1 + m)\max(B, 0)`.
+    Along the model's motion s, :math:`d_c` is the least favourable of
+    :math:`s d - m|d|` for the voltage of the interval and for the one before (a drive
+    late by up to a sample, or an electrical lag shorter than one, gives the motor either
+    or a mix); from rest it is :math:`(1 - m)` times the smaller of the two when both have
+    one sign (else 0), and the model breaks away only beyond ``motion_breakaway_ratio``
+    :math:`\mu_c`.
+
+    The model starts at the anchor with a speed :math:`v_0` the motor must have there, in
+    the direction s of the encoder's last move (the estimate's velocity at the first
+    anchor), or from rest. The estimate's velocity near a stop or a start is the output of
+    the estimator's model, and off that model (an electrical lag, a command a sample late,
+    a real drive's friction) it can be off by hundreds of its deviations, so it is used
+    only where the encoder allows it. Over the interval :math:`\tau` since the anchor the
+    encoder moved by :math:`\Delta`, the truth by :math:`|\Delta| \mp D`, so its mean speed
+    along s is within :math:`[w_-, w_+] = (|\Delta| \mp D)/\tau`. With the largest drive
+    :math:`\bar d = (1 + m)(|A|\bar V + |c|)` (:math:`\bar V` the largest \|command\| of the
+    interval and of the sample before it), the motor decelerates at most at
+    :math:`a = \bar d + (1 + m)(r\mu + B\bar v)` (:math:`r` = ``motion_breakaway_ratio``,
+    friction the identification does not see, :math:`\bar v` the largest speed) and
+    accelerates along s at most at :math:`g = \max(\bar d - (1 - m)\mu, 0)`. So its speed
+    is at least :math:`w_- - a\tau/2` and at most
+    :math:`U = \max(w_+ + g\tau/2, g\tau)` (the latter for a start or a turn within the
+    interval). The estimate less three deviations, :math:`v_e = s\hat v - 3\sigma_v`, is
+    used where :math:`v_e \le U`, less :math:`a h` (h the sample step: the motor may have
+    stopped within the last sample, which the estimate's velocity at the sample does not
+    show):
+
+    .. math:: v_0 = \max(0,\ w_- - a\tau/2,\ v_e - a h \text{ if } v_e \le U).
+
+    Behind fine encoders the encoder's bound rules out the estimate's velocity at a stop
+    (the electrical lag of 0.05 ms behind an exact encoder: 7.6e-4 rad/s against a
+    true -3.6e-4 rad/s, with a deviation of 3e-6 rad/s; the EMPS drive: 1.2e-3 m/s
+    against the encoder's 3.9e-4 m/s at most); behind noise (:math:`D` = 8 mrad) its
+    bounds are wide and the estimate's velocity, whose deviation there covers its error,
+    decides.
+
+    The real motor moves at least as far as this model. When the model's displacement
+    exceeds :math:`D` and the encoder's (from the anchor) by more than :math:`D` in the
+    model's direction, the encoder is dead (an encoder that moved against a model that
+    itself stays within the band is not): the noise would have to hide :math:`D`, 5.7
+    deviations of the difference of two samples, for a moving encoder to look like this.
+    Behind a dead encoder the estimator's noise falls to its floor, and :math:`D` with it
+    (faster), while the band that moves the anchor does not shrink (a frozen reading stays
+    within it). It is armed only while the estimate is ready, with a finite deviation of A
+    and a known noise (``A_std`` finite and ``noise_std`` > 0).
 
     The time this takes follows from the model: under a constant net drive
     :math:`n = (1 - m)|A V - c| - (1 + m)\mu > 0` from rest (where the drive also exceeds
@@ -155,19 +188,21 @@ class SafetyMonitor:
 
     plus at most one sample, where :math:`d \le D` is the frozen reading's offset from the
     anchor in the model's direction (its noise at the freeze); a motor moving at
-    :math:`v_0` (the estimate's speed less three deviations) gets there sooner, after at
-    most :math:`(D + \max(d, 0))/v_0`. For the paper's motor (A = 61.13, mu = 34.74, m = 0.02)
-    under the 1.6 V of the issue's dead-encoder run (\|A V\| = 98 rad/s^2,
-    n = 60.6 rad/s^2) from rest, at most :math:`\sqrt{4D/n}`: 23 ms with 1e-3 rad of
-    noise (D = 8 mrad), 3.1 ms behind 2000 counts at the output (D = 1.45e-4 rad), one
-    sample on exact data (D = 8e-9 rad). The true motor travels during T at most its
-    speed at the freeze times T plus :math:`|A V|_{max} T^2/2`, and then coasts;
-    :class:`Fault` reports the model's displacement and that bound.
+    :math:`v_0` (above: the estimate's speed less three deviations and less :math:`a h`,
+    0.1 rad/s for the paper's motor at 0.67 V and 0.5 rad/s, where the encoder allows it)
+    gets there sooner, after at most :math:`(D + \max(d, 0))/v_0`. For the paper's motor
+    (A = 61.13, mu = 34.74, m = 0.02) under the 1.6 V of the issue's dead-encoder run
+    (\|A V\| = 98 rad/s^2, n = 60.6 rad/s^2) from rest, at most :math:`\sqrt{4D/n}`:
+    23 ms with 1e-3 rad of noise (D = 8 mrad), 3.1 ms behind 2000 counts at the output
+    (D = 1.45e-4 rad), one sample on exact data (D = 8e-9 rad). The true motor travels
+    during T at most its speed at the freeze times T plus :math:`|A V|_{max} T^2/2`, and
+    then coasts; :class:`Fault` reports the model's displacement and that bound.
 
     Its blind spot: a drive between (1 + m)/(1 - m) mu and the breakaway level on a motor
-    whose estimated speed is within three deviations of 0, where a motor with stiction can
-    be stuck. Behind a dead encoder at the end of the paper's noisy move (1.1 s) the motor
-    crept on at 0.1 rad/s under 1.05 mu and no check fired.
+    whose speed :math:`v_0` is 0 (the estimate within three deviations and :math:`a h` of
+    0, or ruled out by the encoder), where a motor with stiction can be stuck. Behind a
+    dead encoder at the end of the paper's noisy move (1.1 s) the motor crept on at
+    0.1 rad/s under 1.05 mu and no check fired.
 
     The model is trusted only once the estimator is ready (A, B, mu certified): before,
     its running mu can be far off (0 for a motor with mu = 547 rad/s^2 in the sweep, whose
@@ -245,6 +280,9 @@ class SafetyMonitor:
         self._anchor_speed = 0.0
         self._anchor_band = 0.0
         self._largest_voltage = 0.0
+        # |voltage| over the sample that ended at the anchor, and the last voltage, V.
+        self._voltage_before = math.inf
+        self._last_voltage = math.nan
         # First motion: the first position, the sign of the voltage since, the decision.
         self._origin = math.nan
         self._run_sign = 0.0
@@ -362,31 +400,26 @@ class SafetyMonitor:
         s = self._settings
         distance = ENCODER_DEVIATIONS * noise
         moved = position - self._anchor
+        model = self._model(estimate) if noise > 0.0 else None
+        # The command of the interval before: the motor may feel it up to a sample late.
+        previous, self._last_voltage = self._last_voltage, voltage
+        if not math.isfinite(previous):
+            previous = voltage
         if (not math.isfinite(self._anchor) or abs(moved) > max(distance, self._anchor_band)
                 or not math.isfinite(step) or not s.motion_check):
-            self._reanchor(t, position, estimate)
+            self._reanchor(t, step, position, voltage, estimate, model,
+                           max(distance, self._anchor_band))
             self._anchor_band = distance
             return None
         if math.isfinite(voltage):
             self._largest_voltage = max(self._largest_voltage, abs(voltage))
-        known = bool(getattr(estimate, 'ready', False)) and noise > 0.0
-        if known:
-            A = _number(estimate, 'A', math.nan)
-            a_std = _number(estimate, 'A_std', math.inf)
-            B = _number(estimate, 'B', math.nan)
-            mu = _number(estimate, 'mu', math.nan)
-            offset = _number(estimate, 'c', 0.0)
-            isfinite = math.isfinite
-            known = (A != 0.0 and isfinite(A) and isfinite(a_std) and isfinite(B)
-                     and isfinite(mu) and isfinite(offset) and isfinite(voltage)
-                     and a_std >= 0.0)
-        margin = max(s.motion_margin, MOTION_DEVIATIONS * a_std / abs(A)) if known else 1.0
-        if margin >= 1.0:
+        if model is None or not math.isfinite(voltage) or model[4] >= 1.0:
             # No model to trust: the motor may have slowed meanwhile, so the model goes on
             # from rest, from the same anchor.
             self._model_velocity = 0.0
             return None
-        drive = (1.0 - margin) * (A * voltage - offset)
+        A, B, mu, offset, margin = model
+        drive = self._cautious_drive(A * voltage - offset, A * previous - offset, margin)
         friction = (1.0 + margin) * max(mu, 0.0)
         viscous = (1.0 + margin) * max(B, 0.0)
         self._model_velocity, travel = _rest_step(
@@ -414,6 +447,25 @@ class SafetyMonitor:
             ('elapsed', elapsed), ('voltage', voltage), ('A', A), ('mu', mu),
             ('noise_band', distance), ('margin', margin), ('travel_bound', bound)))
 
+    def _cautious_drive(self, drive: float, before: float, margin: float) -> float:
+        r"""Return the drive the model moves under: the least favourable, trusted to m.
+
+        ``drive`` is A V - c of the command over the interval, ``before`` that of the one
+        before, rad/s^2 (a drive late by up to a sample, or an electrical lag shorter than
+        one, gives the motor one of them or a mix). Along the model's motion s each is
+        trusted to s d - m \|d\| and the smaller is taken; from rest only a drive of one
+        sign in both moves the model, at the smaller (1 - m) \|d\|.
+        """
+        velocity = self._model_velocity
+        if velocity != 0.0:
+            direction = math.copysign(1.0, velocity)
+            along = min(direction * drive - margin * abs(drive),
+                        direction * before - margin * abs(before))
+            return direction * along
+        if drive * before <= 0.0:
+            return 0.0
+        return math.copysign((1.0 - margin) * min(abs(drive), abs(before)), drive)
+
     def _travel_bound(self, elapsed: float, drive: float, mu: float, offset: float,
                       viscous: float) -> float:
         """Most the motor can have travelled since the anchor, and coast at 0 V, rad.
@@ -432,20 +484,90 @@ class SafetyMonitor:
             coast = min(coast, speed / viscous)
         return travel + coast
 
-    def _reanchor(self, t: float, position: float, estimate: Any) -> None:
-        """Start the model from rest here: the encoder moved, or the model is unknown."""
-        self._anchor = position
-        self._anchor_t = t
+    def _model(self, estimate: Any) -> Optional[tuple[float, float, float, float, float]]:
+        """Return the ready estimate's (A, B, mu, c) and the drive's margin m, or None."""
+        if not bool(getattr(estimate, 'ready', False)):
+            return None
+        A = _number(estimate, 'A', math.nan)
+        a_std = _number(estimate, 'A_std', math.inf)
+        B = _number(estimate, 'B', math.nan)
+        mu = _number(estimate, 'mu', math.nan)
+        offset = _number(estimate, 'c', 0.0)
+        isfinite = math.isfinite
+        if not (A != 0.0 and isfinite(A) and isfinite(a_std) and a_std >= 0.0
+                and isfinite(B) and isfinite(mu) and isfinite(offset)):
+            return None
+        margin = max(self._settings.motion_margin, MOTION_DEVIATIONS * a_std / abs(A))
+        return A, B, mu, offset, margin
+
+    def _reanchor(self, t: float, step: float, position: float, voltage: float,
+                  estimate: Any, model: Optional[tuple[float, float, float, float, float]],
+                  band: float) -> None:
+        """Anchor the model at the encoder's new position, with a speed the motor must have.
+
+        In the direction s of the encoder's last move (of the estimate's velocity at the
+        first anchor) the model starts with the larger of the encoder's least speed and the
+        estimate's (see the class notes), or from rest.
+        """
+        moved = position - self._anchor
         velocity = _number(estimate, 'velocity', 0.0)
         spread = VELOCITY_DEVIATIONS * _number(estimate, 'velocity_std', 0.0)
         known = math.isfinite(velocity) and math.isfinite(spread) and spread >= 0.0
-        self._anchor_speed = abs(velocity) + spread if known else math.inf
+        estimated = abs(velocity) + spread if known else math.inf
+        low, high, deceleration = self._encoder_speeds(t, position, voltage, model, band,
+                                                       estimated)
+        self._voltage_before = abs(voltage) if math.isfinite(voltage) else math.inf
+        direction = math.copysign(1.0, moved if math.isfinite(moved) else velocity)
+        self._anchor = position
+        self._anchor_t = t
+        # The most it can be, by whichever bound is larger (the encoder's covers an
+        # estimate off the model; it is inf without an anchor or a model).
+        self._anchor_speed = max(estimated, high) if math.isfinite(high) else estimated
         self._largest_voltage = 0.0
-        # The motor moves at least as fast as the estimate less three of its deviations.
-        ready = bool(getattr(estimate, 'ready', False))
-        self._model_velocity = math.copysign(max(abs(velocity) - spread, 0.0), velocity) \
-            if known and ready else 0.0
+        speed = 0.0
+        if model is not None:
+            speed = max(speed, low)
+            estimated_low = direction * velocity - spread if known else -math.inf
+            if estimated_low <= high and math.isfinite(step):
+                speed = max(speed, estimated_low - deceleration * step)
+        self._model_velocity = direction * speed
         self._model_travel = 0.0
+
+    def _encoder_speeds(self, t: float, position: float, voltage: float,
+                        model: Optional[tuple[float, float, float, float, float]],
+                        band: float, estimated: float) -> tuple[float, float, float]:
+        r"""Return the least and most speed at ``t`` by the encoder, and the deceleration.
+
+        With V the largest \|command\| over the interval tau since the anchor and the sample
+        before it (a drive late by up to a sample), the drive is at most
+        d = (1 + m)(\|A\| V + \|c\|). The largest deceleration the motor can have had is
+        a = d + (1 + m)(r mu + B v), r = ``motion_breakaway_ratio`` (friction the
+        identification does not see), v the largest speed; the largest acceleration along
+        its motion g = max(d - (1 - m) mu, 0). The encoder moved by Delta, the truth by
+        \|Delta\| -+ D at most (D: ``band``), so its mean speed along Delta is within
+        [w_lo, w_hi] = (\|Delta\| -+ D) / tau. Then the speed at the end is at least
+        w_lo - a tau / 2, and at most w_hi + g tau / 2, or g tau if the motor started (or
+        turned) within the interval. (0, inf) without an anchor, and a = inf without a
+        model; v is ``estimated`` at the first anchor.
+        """
+        if model is None:
+            return 0.0, math.inf, math.inf
+        A, B, mu, offset, margin = model
+        largest = max(self._largest_voltage, self._voltage_before,
+                      abs(voltage) if math.isfinite(voltage) else math.inf)
+        drive = (1.0 + margin) * (abs(A) * largest + abs(offset))
+        friction = max(mu, 0.0)
+        forces = drive + (1.0 + margin) * self._settings.motion_breakaway_ratio * friction
+        viscous = (1.0 + margin) * max(B, 0.0)
+        tau = t - self._anchor_t
+        travel = abs(position - self._anchor)
+        if not (tau > 0.0 and math.isfinite(travel)):
+            return 0.0, math.inf, forces + (viscous * estimated if viscous > 0.0 else 0.0)
+        mean_low, mean_high = (travel - band) / tau, (travel + band) / tau
+        deceleration = forces + viscous * (mean_high + 0.5 * forces * tau)
+        gain = max(drive - (1.0 - margin) * friction, 0.0)
+        high = max(mean_high + 0.5 * gain * tau, gain * tau)
+        return mean_low - 0.5 * deceleration * tau, high, deceleration
 
     def _stall(self, t: float, step: float, position: float, voltage: float,
                noise: float) -> Optional[Fault]:

@@ -139,21 +139,31 @@ def test_the_motion_check_trusts_the_drive_to_its_deviations() -> None:
 
 
 def test_a_moving_motor_is_caught_below_the_breakaway_level() -> None:
-    """At 1.1 mu a motor known to be moving goes on moving: the model starts with its speed."""
+    """At 1.1 mu a motor known to be moving goes on moving: the model starts with its speed.
+
+    The encoder follows the motor at 0.2 rad/s for 0.1 s, then freezes. At its last move the
+    model starts with the estimate's 0.2 rad/s less three deviations (0.17), less what the
+    largest deceleration takes off in one sample, a = 1.02 (A V + 1.5 mu) = 92.1 rad/s^2:
+    0.0779 rad/s. Without damping the model keeps at least that (its net drive
+    0.98 * 1.1 mu - 1.02 mu is positive), so the fault comes within (D + d) / 0.0779 of that
+    move, d the frozen reading's offset from it, D = 8 mrad, plus a sample.
+    """
     settings = SafetySettings(stall_timeout=math.inf)
     voltage = 1.1 * 34.74 / 61.13
     monitor = SafetyMonitor(settings)
     moving = Estimate(B=0.0, velocity=0.2, velocity_std=0.01)
-    assert monitor.check(0.0, 0.0, 0.0, voltage, moving) is None
     fault = None
-    for k in range(1, 200):
-        fault = monitor.check(k * H, 0.0, 0.0, voltage, Estimate(B=0.0))
+    for k in range(400):
+        t = k * H
+        fault = monitor.check(t, 0.2 * min(t, 0.1), 0.0, voltage, moving)
         if fault is not None:
             break
-    # Without damping the model keeps at least 0.2 - 0.03 rad/s (its net drive
-    # 0.98 * 1.1 mu - 1.02 mu is positive): D = 8 mrad within 8 / 0.17 = 48 ms.
-    assert fault is not None and fault.t <= 0.048
+    assert fault is not None and fault.check == 'motion'
     values = dict(fault.values)
+    deceleration = 1.02 * (61.13 * voltage + 1.5 * 34.74)
+    speed = 0.2 - 3 * 0.01 - deceleration * H
+    band = ENCODER_DEVIATIONS * 1e-3
+    assert values['elapsed'] <= (band + values['encoder_travel']) / speed + H
     assert values['model_travel'] > values['noise_band']
     assert values['travel_bound'] >= values['model_travel']
 
