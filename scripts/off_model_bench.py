@@ -40,6 +40,10 @@ Checks per run (issue 13, target 1); a run passes when all hold:
   (2000 counts), 3 noise deviations (3 mrad), or, for the exact encoder, the motor sweep's
   0.1 mrad.
 
+Besides the checks, each run reports the safety fault its controller latched, if any (the
+safety limits are on, as by default; a fault commands 0 V from then on): the column
+*faults* counts them per plant, and each run names its fault's check and time.
+
 The table is the measurement of the estimator and the controller of the commit it runs on,
 not a target this script tunes for: failing rows are expected until issue 13 is done.
 """
@@ -158,6 +162,8 @@ def evaluate(job: Job) -> Dict[str, object]:
     last = t > t[-1] - REST_WINDOW
     row['rest_error'] = float(np.max(np.abs(log['error'][last])))
     row['rest_tolerance'] = rest_tolerance(noise, counts)
+    fault = run['controller'].fault
+    row['fault'] = None if fault is None else f'{fault.check} at {fault.t:.3f} s'
     row['checks'] = {
         'ready': row['t_ready'] is not None and row['t_ready'] <= READY_BY,
         'A, B 5 %': (row['ready_AB'] is not None and row['ready_AB'] <= AB_TOLERANCE
@@ -185,23 +191,24 @@ def _mark(ok: bool) -> str:
 
 def summary(rows: Sequence[Dict[str, object]]) -> List[str]:
     """Markdown: how many runs of each plant pass each check, then every run."""
-    lines = ['| plant | runs | ' + ' | '.join(CHECKS) + ' | all |',
-             '|---|---|' + '---|' * (len(CHECKS) + 1)]
+    lines = ['| plant | runs | ' + ' | '.join(CHECKS) + ' | all | faults |',
+             '|---|---|' + '---|' * (len(CHECKS) + 2)]
     plants = list(dict.fromkeys(str(row['plant']) for row in rows))
     for plant in plants + ['all plants']:
         mine = [row for row in rows if plant in (row['plant'], 'all plants')]
         counts = [sum(1 for row in mine if row['checks'][check]) for check in CHECKS]
         passed = sum(1 for row in mine if row['pass'])
+        faults = sum(1 for row in mine if row['fault'] is not None)
         lines.append(f'| {plant} | {len(mine)} | ' + ' | '.join(str(n) for n in counts)
-                     + f' | {passed} |')
+                     + f' | {passed} | {faults} |')
     lines += ['', 'Every run (A, B off: the larger relative error of the two; B/mu < 0: ready '
               'samples publishing either; uncovered: samples before ready whose published '
               'deviations do not cover the error within 3, of those that publish one, at '
-              'most 5 % to pass):', '',
+              'most 5 % to pass; fault: the safety fault latched, if any):', '',
               '| motor | plant | encoder | a | ready, s | A, B off while ready (max) '
               '| A, B off at the end | B/mu < 0 | uncovered | switch, s | rails after it '
-              '| rest error, rad (tolerance) | pass |',
-              '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+              '| rest error, rad (tolerance) | pass | fault |',
+              '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for row in rows:
         checks = row['checks']
         railed = '-' if row['railed'] is None else ('**yes**' if row['railed'] else 'no')
@@ -213,7 +220,8 @@ def summary(rows: Sequence[Dict[str, object]]) -> List[str]:
             f'{"" if checks["covered"] else " ✗"} '
             f'| {_seconds(row["t_switch"])} | {railed} '
             f'| {row["rest_error"]:.3g} ({row["rest_tolerance"]:.3g}) '
-            f'| {_mark(bool(row["pass"]))} |')
+            f'| {_mark(bool(row["pass"]))} '
+            f'| {"-" if row["fault"] is None else "**" + str(row["fault"]) + "**"} |')
     return lines
 
 

@@ -29,15 +29,17 @@ def test_tiny_configuration_prints_and_writes_its_table(
     assert written == printed
     assert written.startswith("# The closed loop off the paper's model")
     assert '--plants' in written and 'Date: ' in written and 'Machine: ' in written
-    for line in ('| plant | runs | ready | A, B 5 % | signs | covered | rails | rest | all |',
-                 '| all plants | 2 |'):
+    for line in ('| plant | runs | ready | A, B 5 % | signs | covered | rails | rest | all '
+                 '| faults |', '| all plants | 2 |'):
         assert line in written
     rows = [line for line in written.splitlines() if line.startswith('| paper |')]
     assert len(rows) == 2
     assert '| paper | paper model | exact | 10 |' in rows[0]
     assert '| paper | delay 1 sample | exact | 10 |' in rows[1]
     # 0.3 s is too short to settle: the motor is still on its way to the target.
-    assert all(row.endswith('| **no** |') for row in rows)
+    assert all(row.endswith('| **no** | - |') for row in rows)
+    assert all(line.endswith(' | 0 |') for line in written.splitlines()
+               if line.startswith(('| paper model |', '| delay 1 sample |', '| all plants |')))
 
 
 def test_the_family_runs_the_plants_it_names() -> None:
@@ -62,5 +64,5 @@ def test_the_papers_model_noise_free_passes_every_check() -> None:
     """The paper's case the estimator is exact on: a check that fails it is a wrong check."""
     row = bench.evaluate(('paper', MotorParameters(), 'paper model', 'exact', 10.0, 0, 2.0))
     assert row['checks'] == dict.fromkeys(bench.CHECKS, True)
-    assert row['pass'] is True
+    assert row['pass'] is True and row['fault'] is None
     assert row['published'] > 0
