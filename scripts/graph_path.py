@@ -139,8 +139,9 @@ def shim(role: str, args: List[str], out: Path) -> int:
             init(self, *a, **kw)
             _wrap_publisher(stamps, self, '_encoder_publisher', 'encoder_publish',
                             'encoder_published')
-            stamps.timed(self, '_publish_diagnostics', 'motor_sim /diagnostics')
 
+        # On the class: the node hands its bound method to its Diagnostics when built.
+        stamps.timed(sim, '_publish_diagnostics', 'motor_sim /diagnostics')
         sim._on_realtime_timer = timer
         sim.receive_command = command
         sim.__init__ = sim_init
