@@ -62,10 +62,12 @@ class SafetySettings:
     motion_breakaway_ratio : float
         The motion check's model breaks away from rest only where the drive exceeds this
         many times its mu (a static friction that the identification of the Coulomb
-        level does not see), dimensionless, >= 1. Default 1.5. A motor the model knows to
-        be moving (the estimate's speed less three deviations, at the anchor) is slowed by
-        the Coulomb level alone, so a dead encoder while moving is caught down to a drive
-        (1 + m) / (1 - m) = 1.04 times mu.
+        level does not see), dimensionless, >= 1. Default 1.5. The same friction bounds the
+        deceleration by which the encoder's last move bounds the speed at the anchor. A
+        motor the model knows to be moving (at the anchor, the estimate's speed less three
+        deviations and less a sample's largest deceleration, where the encoder allows that
+        speed) is slowed by the Coulomb level alone, so a dead encoder while moving is
+        caught down to a drive (1 + m) / (1 - m) = 1.04 times mu.
     first_motion_distance : float
         Least displacement from the first position that counts as the motor's first motion
         for the sign of A, rad; > 0. The larger of this and ``ENCODER_DEVIATIONS`` noise
