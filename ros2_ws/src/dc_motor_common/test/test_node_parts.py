@@ -3,9 +3,10 @@
 import os
 from typing import Iterator, List, Tuple
 
-from dc_motor_common.node_parts import Diagnostics
+from dc_motor_common.node_parts import Diagnostics, publish_if_heard, publisher
 from dc_motor_common.ros_common import DIAGNOSTICS_QOS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from std_msgs.msg import String
 import pytest
 import rclpy
 from rclpy.context import Context
@@ -110,3 +111,16 @@ def test_a_due_report_goes_out_without_a_safe_point(probe) -> None:
     probe.spin_until(lambda: probe.reports == 1, 'the report without a safe point')
     assert not probe.diagnostics.due
     probe.receive(1)
+
+
+@pytest.mark.parametrize('probe', [False], indirect=True, ids=['at-once'])
+def test_publish_if_heard_publishes_only_to_a_matched_subscription(probe) -> None:
+    topic = publisher(probe.node, String, 'heard', DIAGNOSTICS_QOS)
+    assert not publish_if_heard(topic, String(data='nobody'))
+    heard: List[str] = []
+    probe.listener.create_subscription(String, 'heard', lambda msg: heard.append(msg.data),
+                                       DIAGNOSTICS_QOS)
+    probe.spin_until(lambda: topic.get_subscription_count() > 0, 'the subscription')
+    assert publish_if_heard(topic, String(data='somebody'))
+    probe.spin_until(lambda: bool(heard), 'the message')
+    assert heard == ['somebody']
