@@ -16,13 +16,13 @@ with the amplifier voltage :math:`V` in V clamped to :math:`\pm` ``voltage_limit
 A = 61.13, B = 15.15, mu = 34.74.
 """
 
-from dataclasses import fields, MISSING, replace
+from dataclasses import fields, replace
 import math
-from typing import Any, Optional
+from typing import Optional, Tuple
 
 from .breakaway import BreakawayCompensation
 from .control_parameters import AdaptivePDParameters
-from .law import compensation_sign, pole_placement_gains
+from .law import clip, compensation_sign, pole_placement_gains
 from .noise_bands import (
     breakaway_position_band, budget_gains, compensation_bands, error_position)
 from .reference import BezierReference
@@ -168,6 +168,10 @@ chatter_samples, sign_policy
             BreakawayCompensation(self._parameters.breakaway_ramp_time,
                                   self._parameters.breakaway_max_ratio)
             if self._parameters.breakaway_ramp_time > 0.0 else None)
+        # The state of the last update: the object once built (None until read), and its
+        # fields in ControllerState's order.
+        self._state: Optional[ControllerState] = None
+        self._law_values: Tuple[object, ...] = ()
         self.reset()
 
     @classmethod
@@ -208,6 +212,8 @@ chatter_samples, sign_policy
     @property
     def state(self) -> ControllerState:
         """Snapshot after the last update (read-only)."""
+        if self._state is None:
+            self._state = _snapshot(self._law_values)
         return self._state
 
     @property
@@ -256,6 +262,7 @@ chatter_samples, sign_policy
             f'B0 = {self._parameters.B0:g}, kp0 = {self._kp0:g} V/rad, '
             f'kv0 = {self._kv0:g} V s/rad')
         nan = math.nan
+        self._voltage = 0.0
         self._state = ControllerState(
             t=nan, reference_position=nan, reference_velocity=nan, position=nan,
             velocity=nan, error=nan, kp=self._kp, kv=self._kv, model_A=self._model_A,
@@ -282,7 +289,7 @@ chatter_samples, sign_policy
         """
         self._fall_back()
         self._reason = f'fallback: stale estimate ({reason})'
-        self._state = self._with_mode(self._state)
+        self._state = self._with_mode(self.state)
 
     def update(self, t: float, position: float, estimate: Optional[EstimateLike]) -> float:
         """Compute the voltage to apply from ``t`` on.
@@ -304,7 +311,8 @@ chatter_samples, sign_policy
         """
         t = float(t)
         position = float(position)
-        if self._monitor.fault is not None:
+        monitor = self._monitor
+        if monitor.fault is not None:
             return self._stopped(t, position)
         if not math.isfinite(t):
             return self._hold(t, f't = {t!r} s is non-finite')
@@ -317,37 +325,38 @@ chatter_samples, sign_policy
             return self._hold(
                 t, f'reference ({reference_position!r} rad, {reference_velocity!r} rad/s) is '
                 'non-finite')
-        if self._monitor.check(t, position, reference_position, self._state.voltage,
-                               estimate) is None:
+        if monitor.check(t, position, reference_position, self._voltage, estimate) is None:
             self._learn_sign(t, estimate)
-        if self._monitor.fault is not None:
+        if monitor.fault is not None:
             return self._stopped(t, position)
 
+        parameters = self._parameters
         velocity = self._process_estimate(estimate)
         measured_position = position
         position, position_noise = error_position(
-            measured_position, estimate, self._parameters.position_source)
+            measured_position, estimate, parameters.position_source)
         error = reference_position - position
         kp, kv = self._kp, self._kv
-        budget = self._parameters.velocity_noise_budget
-        if not self._switched and budget > 0.0:
+        budget = parameters.velocity_noise_budget
+        switched = self._switched
+        if not switched and budget > 0.0:
             kp, kv = budget_gains(kp, kv, self._kp0, self._kv0, estimate, budget,
-                                  self._parameters.kp_budget_power)
+                                  parameters.kp_budget_power)
         pd_voltage = kp * error + kv * (reference_velocity - velocity)
-        compensation_on = self._switched and self._parameters.compensation
+        compensation_on = switched and parameters.compensation
         compensation_voltage = breakaway_voltage = 0.0
         if compensation_on:
             velocity_band, command_band = compensation_bands(
-                estimate, self._kp, kv, position_noise, self._parameters.velocity_band,
-                self._parameters.command_band)
+                estimate, self._kp, kv, position_noise, parameters.velocity_band,
+                parameters.command_band)
             compensation_voltage = self._compensation_scale * compensation_sign(
                 velocity, pd_voltage, velocity_band, command_band) + self._offset_voltage
             if self._breakaway is not None:
                 noise_std = float(getattr(estimate, 'noise_std', math.nan))
                 breakaway_voltage = self._breakaway.update(
                     t, measured_position, noise_std, kp * error,
-                    breakaway_position_band(kp, noise_std, self._parameters.command_band),
-                    self._compensation_scale, self._model_A, self._parameters.a)
+                    breakaway_position_band(kp, noise_std, parameters.command_band),
+                    self._compensation_scale, self._model_A, parameters.a)
                 # At rest at the target, or braking a hop: no friction to cancel.
                 if self._breakaway.withholds_compensation:
                     breakaway_voltage = self._offset_voltage - compensation_voltage
@@ -359,23 +368,21 @@ chatter_samples, sign_policy
         unsaturated = pd_voltage + compensation_voltage
         if math.isnan(unsaturated):
             return self._hold(t, 'command is NaN (overflow of the PD terms)')
-        limit = self._parameters.voltage_limit
-        voltage = min(max(unsaturated, -limit), limit)
-        if not self._switched:
+        limit = parameters.voltage_limit
+        voltage = clip(unsaturated, -limit, limit)
+        if not switched:
             self._watch_rails(voltage, limit)
-        # The mode fields as _with_mode gives them, with the gains actually used (the noise
-        # budget may lower them before the switch).
-        self._state = _snapshot(
-            t=t, reference_position=reference_position, reference_velocity=reference_velocity,
-            position=position, velocity=velocity, error=error, kp=sign * kp, kv=sign * kv,
-            model_A=self._model_A, model_B=self._model_B, model_mu=self._model_mu,
-            pd_voltage=pd_voltage, compensation_voltage=compensation_voltage,
-            compensation_on=self._switched and self._parameters.compensation,
-            switched=self._switched, switch_count=self._switch_count, reason=self._reason,
-            voltage_unsaturated=unsaturated, voltage=voltage,
-            saturated=abs(unsaturated) > limit, held=False, hold_reason='',
-            measured_position=measured_position, breakaway_voltage=breakaway_voltage,
-            plant_sign=self._sign)
+        # The fields of the state, in ControllerState's order; the object is built when read
+        # (:attr:`state`). The mode fields are those _with_mode gives, with the gains actually
+        # used (the noise budget may lower them before the switch).
+        self._law_values = (
+            t, reference_position, reference_velocity, position, velocity, error, sign * kp,
+            sign * kv, self._model_A, self._model_B, self._model_mu, pd_voltage,
+            compensation_voltage, compensation_on, switched, self._switch_count,
+            self._reason, unsaturated, voltage, abs(unsaturated) > limit, False, '',
+            measured_position, sign, '', breakaway_voltage)
+        self._state = None
+        self._voltage = voltage
         return voltage
 
     def _learn_sign(self, t: float, estimate: Optional[EstimateLike]) -> None:
@@ -430,10 +437,11 @@ chatter_samples, sign_policy
         friction alone (70 mrad on the reversed paper motor, against 13 mrad braked).
         """
         fault = self._monitor.fault
-        previous = self._state
+        previous = self.state
         voltage = self._brake_voltage if math.isfinite(t) and t < self._brake_until else 0.0
         limit = self._parameters.voltage_limit
-        voltage = min(max(voltage, -limit), limit)
+        voltage = clip(voltage, -limit, limit)
+        self._voltage = voltage
         self._state = replace(
             previous, t=t if math.isfinite(t) else previous.t,
             measured_position=position if math.isfinite(position) else
@@ -450,7 +458,7 @@ chatter_samples, sign_policy
         limit: the unstable velocity loop does not always reach the far rail.
         """
         needed = self._parameters.chatter_samples
-        previous = self._state.voltage
+        previous = self._voltage
         if needed <= 0:
             return
         if voltage * previous < 0.0 and min(abs(voltage), abs(previous)) >= 0.5 * limit:
@@ -475,19 +483,20 @@ chatter_samples, sign_policy
             return 0.0
         A, B, mu = float(estimate.A), float(estimate.B), float(estimate.mu)
         velocity = float(estimate.velocity)
-        fields = (('A', A), ('B', B), ('mu', mu), ('velocity', velocity))
-        if not math.isfinite(velocity):
+        velocity_finite = math.isfinite(velocity)
+        if not velocity_finite:
             velocity = 0.0
         if not bool(estimate.ready):
             if self._fall_back():
                 self._reason = 'fallback: estimator not ready'
             return velocity
-        bad = None
         if not (math.isfinite(A) and math.isfinite(B) and math.isfinite(mu)
-                and math.isfinite(fields[3][1])):
-            bad = next((name, value) for name, value in fields if not math.isfinite(value))
-        if bad is not None:
-            text = f'estimate non-finite ({bad[0]} = {bad[1]!r})'
+                and velocity_finite):
+            name, value = next(
+                (name, value) for name, value in (
+                    ('A', A), ('B', B), ('mu', mu), ('velocity', float(estimate.velocity)))
+                if not math.isfinite(value))
+            text = f'estimate non-finite ({name} = {value!r})'
             self._reason = (
                 'fallback: ' if self._fall_back() else 'refused identified gains: ') + text
             return velocity
@@ -502,13 +511,15 @@ chatter_samples, sign_policy
     def _refines(self, A: float, B: float, mu: float, offset: float) -> bool:
         """Whether a ready estimate is a refinement of the latched one (``refine_tolerance``)."""
         tolerance = self._parameters.refine_tolerance
-        latched = (self._model_A, self._model_B, self._model_mu, self._model_c)
-        if tolerance <= 0.0 or (A, B, max(mu, 0.0), offset) == latched:
+        if tolerance <= 0.0:
             return False
-        old_A, old_B, old_mu, old_c = latched
+        old_A, old_B, old_mu, old_c = self._model_A, self._model_B, self._model_mu, self._model_c
+        model_mu = 0.0 if 0.0 > mu else mu  # max(mu, 0.0), as a comparison (see clip)
+        if A == old_A and B == old_B and model_mu == old_mu and offset == old_c:
+            return False
         return (abs(A - old_A) <= tolerance * abs(old_A)
                 and abs(B - old_B) <= tolerance * abs(old_B)
-                and abs(max(mu, 0.0) - old_mu) <= tolerance * abs(old_mu)
+                and abs(model_mu - old_mu) <= tolerance * abs(old_mu)
                 and abs(offset - old_c) <= tolerance * max(abs(old_c), old_mu))
 
     def _switch(self, A: float, B: float, mu: float, offset: float = 0.0,
@@ -577,24 +588,21 @@ chatter_samples, sign_policy
 
     def _hold(self, t: float, why: str) -> float:
         """Hold the previous voltage, mode unchanged; return it."""
-        previous = self._state
+        previous = self.state
         self._state = replace(
             previous, t=t if math.isfinite(t) else previous.t, held=True, hold_reason=why)
         return previous.voltage
 
 
-def _snapshot(**values: Any) -> ControllerState:
-    """Return the ControllerState of ``values`` (the fields without a default at least).
+def _snapshot(values: Tuple[object, ...]) -> ControllerState:
+    """Return ``ControllerState(*values)``.
 
-    The same object as ``ControllerState(**values)``, built without the frozen dataclass's
-    __init__, which sets each of its fields through object.__setattr__ and costs more than
-    the whole control law.
+    The same object, built without the frozen dataclass's __init__, which sets each of its
+    fields through object.__setattr__ and costs more than the whole control law.
     """
     state = object.__new__(ControllerState)
-    state.__dict__.update(_STATE_DEFAULTS)
-    state.__dict__.update(values)
+    state.__dict__.update(zip(_STATE_FIELDS, values, strict=True))
     return state
 
 
-_STATE_DEFAULTS = {field.name: field.default for field in fields(ControllerState)
-                   if field.default is not MISSING}
+_STATE_FIELDS = tuple(field.name for field in fields(ControllerState))

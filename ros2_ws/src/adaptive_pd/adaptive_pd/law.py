@@ -15,7 +15,7 @@ A = 61.13, B = 15.15, mu = 34.74.
 
 import math
 
-__all__ = ['compensation_sign', 'pole_placement_gains']
+__all__ = ['clip', 'compensation_sign', 'pole_placement_gains']
 
 
 def pole_placement_gains(a: float, A: float, B: float) -> tuple[float, float]:
@@ -76,11 +76,21 @@ def pole_placement_gains(a: float, A: float, B: float) -> tuple[float, float]:
     return kp, kv
 
 
+def clip(value: float, low: float, high: float) -> float:
+    """Return ``min(max(value, low), high)``: the same float, NaN passed through alike.
+
+    Written as the two comparisons that the builtins make: on two floats ``min`` and ``max``
+    cost about ten times as much, and the law clips several values per update.
+    """
+    value = low if low > value else value
+    return high if high < value else value
+
+
 def _smooth_sign(value: float, band: float) -> float:
     """clip(value/band, -1, 1); the plain sign (0 at 0) when band == 0."""
     if band == 0.0:
         return 0.0 if value == 0.0 else math.copysign(1.0, value)
-    return min(max(value / band, -1.0), 1.0)
+    return clip(value / band, -1.0, 1.0)
 
 
 def compensation_sign(

@@ -132,8 +132,11 @@ def compensation_bands(estimate: Optional[EstimateLike], kp: float, kv: float, n
         if estimate is not None else 0.0
     if math.isfinite(noise) and math.isfinite(velocity_std) and noise >= 0.0 \
             and velocity_std >= 0.0:
-        velocity_band = max(velocity_band, 3.0 * velocity_std)
-        command_band = max(command_band, 3.0 * (kp * noise + kv * velocity_std))
+        # max() of each pair, as comparisons (the builtin costs ten times as much).
+        wide_velocity = 3.0 * velocity_std
+        wide_command = 3.0 * (kp * noise + kv * velocity_std)
+        velocity_band = wide_velocity if wide_velocity > velocity_band else velocity_band
+        command_band = wide_command if wide_command > command_band else command_band
     return velocity_band, command_band
 
 
