@@ -203,9 +203,10 @@ class WindowIdentification(EstimatorBase):
         self._window_info = info
         self._window_ok = scale or misfit <= CHI2_READY
         own = self._window_solution = info.solve()
-        combined = solve_normal(self._archive_normal + info.normal,
-                                self._archive_moment + info.moment, info.chi2, info.dof,
-                                self._archive_duration + info.duration, info.gamma_terms)
+        # With no closed window archived the combined problem is the window's own.
+        combined = own if self._archive_duration == 0.0 else solve_normal(
+            self._archive_normal + info.normal, self._archive_moment + info.moment, info.chi2,
+            info.dof, self._archive_duration + info.duration, info.gamma_terms)
         if combined is None or not (math.isfinite(combined.A) and math.isfinite(combined.B)):
             return
         if not scale:

@@ -138,12 +138,16 @@ class ParameterIdentifier:
         self._monomials = np.arange(deg + 1, dtype=float)
         # The rows' noise covariance is h t^(N_r + N_s - 1) S_rs(z) with z = B t:
         # S = g33 - z (g23 + g23') + z^2 g22 (docs/derivation.md, section 3).
+        # Its lower triangle row by row, (0, 0), (1, 0), (1, 1), (2, 0), ...
         count = len(self._rows)
-        pairs = [(r, c) for r in range(count) for c in range(r + 1)]
-        self._corr_terms = [(r, c, float(self._g33[r, c]),
-                             float(self._g23[r, c] + self._g23[c, r]), float(self._g22[r, c]))
-                            for r, c in pairs]
-        self._row_orders = [float(r) for r in self._rows]
+        self._corr_terms = [(float(self._g33[r, c]), float(self._g23[r, c] + self._g23[c, r]),
+                             float(self._g22[r, c]))
+                            for r in range(count) for c in range(r + 1)]
+        # Per row: the degrees of its phi, phi', phi'' kernels, and the exponent of t in its
+        # noise variance h t^(2 N - 1).
+        self._row_terms = [
+            (self._row_degrees[r], self._row_degrees[count + r], self._row_degrees[2 * count + r],
+             2.0 * float(order) - 1.0) for r, order in enumerate(self._rows)]
         # One product gives an interval's local integrals int_0^1 u^i f du of theta and of
         # the held-voltage corrections: the steady stencil's Lagrange weights for the p + 1
         # samples, then the exact integrals of Omega_2, Omega_3 and V over the interval,
@@ -152,8 +156,10 @@ class ParameterIdentifier:
             self._weights(self._steady_nodes).T, self._inv_ip1, self._inv_ip2, self._inv_ip3,
             self._inv_ip4))
         self._stencil_zeros = [0.0] * (self._order + 1)
-        self._lower = (self._index_diff >= 0).astype(float)
-        self._lower_index = np.maximum(self._index_diff, 0)
+        # The shift of an interval's local integrals to the window's moments is
+        # binom(j, i) t0^(j - i) h^(i + 1) on and below the diagonal: the binomials are 0
+        # above it, where the exponent is clipped to 0 (so t0^0 = 1 times 0).
+        self._lower_index = np.maximum(self._index_diff, 0).astype(float)
         self._binom_hpow = self._binom * self._hpow[None, :]
 
     def _exponents(self, rows: Sequence[int], derivative: int) -> FloatArray:
@@ -273,8 +279,7 @@ class ParameterIdentifier:
             [-x for x in self._om3_buf] + [om3, om2 * h, om1 * h * h / 2.0,
                                            volt * h ** 3 / 6.0])) @ self._local_basis
         t0 = (interval - 1) * h
-        t0_pow = (t0 ** self._monomials)[self._lower_index] * self._lower
-        self._moments += (self._binom_hpow * t0_pow) @ local.T
+        self._moments += (self._binom_hpow * t0 ** self._lower_index) @ local.T
 
     def information(self, b_guess: float) -> Optional[WindowInformation]:
         """Return the window's normal equations (per unit noise variance) at ``b_guess``.
@@ -354,53 +359,54 @@ class ParameterIdentifier:
         powers = [t ** d for d in range(max(self._row_degrees) + 1)]
         deg = self._row_degrees
         count = len(self._rows)
-        col_a: List[float] = []
-        q_b: List[float] = []
-        rhs: List[float] = []
-        for r in range(count):
-            phi = prod[r]
-            d1 = prod[count + r]
-            d2 = prod[2 * count + r]
-            p_phi, p_d1, p_d2 = powers[deg[r]], powers[deg[count + r]], powers[deg[2 * count + r]]
-            d1_c2, d1_c3 = p_d1 * d1[2], p_d1 * d1[3]
-            d2_c2, d2_c3 = p_d2 * d2[2], p_d2 * d2[3]
-            col_a.append(p_phi * phi[1] + b_val * (d1_c2 - b_val * d1_c3)
-                         - (d2_c2 - b_val * d2_c3))
-            q_b.append(p_d1 * d1[0])
-            rhs.append(p_d2 * d2[0])
         z = b_val * t
         zz = z * z
-        corr = [[0.0] * count for _ in range(count)]
-        for r, c, g33, g23, g22 in self._corr_terms:
-            corr[r][c] = g33 - z * g23 + zz * g22
-        diag = [corr[r][r] for r in range(count)]
-        if not all(d > 0.0 for d in diag):
-            return None
-        root = [math.sqrt(d) for d in diag]
-        # Cholesky factor of the correlation (unit diagonal), lower triangle, and the three
-        # columns whitened by it as it goes.
+        corr = [g33 - z * g23 + zz * g22 for g33, g23, g22 in self._corr_terms]
+        # Row by row: the row's three columns (the A column, the B column and the right-hand
+        # side), the row of the Cholesky factor of the correlation (unit diagonal), and the
+        # columns whitened by it.
+        root: List[float] = []
         chol: List[List[float]] = []
         w_a: List[float] = []
         w_b: List[float] = []
         w_y: List[float] = []
-        for r in range(count):
+        first = 0  # index of the row's first entry in the lower triangle
+        for r, (phi, d1, d2, (deg_phi, deg_d1, deg_d2, exponent)) in enumerate(
+                zip(prod, prod[count:], prod[2 * count:], self._row_terms)):
+            p_d1, p_d2 = powers[deg_d1], powers[deg_d2]
+            d1_c2, d1_c3 = p_d1 * d1[2], p_d1 * d1[3]
+            d2_c2, d2_c3 = p_d2 * d2[2], p_d2 * d2[3]
+            col_a = (powers[deg_phi] * phi[1] + b_val * (d1_c2 - b_val * d1_c3)
+                     - (d2_c2 - b_val * d2_c3))
+            diagonal = corr[first + r]
+            if not diagonal > 0.0:
+                return None
+            root_r = math.sqrt(diagonal)
+            root.append(root_r)
             row: List[float] = []
             for c in range(r):
-                value = corr[r][c] / (root[r] * root[c])
+                value = corr[first + c] / (root_r * root[c])
                 for k in range(c):
                     value -= row[k] * chol[c][k]
                 row.append(value / chol[c][c])
+            first += r + 1
             pivot = 1.0 - _dot(row, row)
             if not pivot > 1e-10:
                 return None
-            row.append(math.sqrt(pivot))
+            pivot = math.sqrt(pivot)
+            row.append(pivot)
             chol.append(row)
-            inv_diag = 1.0 / (root[r] * math.sqrt(h * t ** (2.0 * self._row_orders[r] - 1.0)))
-            for white, vector in ((w_a, col_a), (w_b, q_b), (w_y, rhs)):
-                acc = vector[r] * inv_diag
-                for k in range(r):
-                    acc -= row[k] * white[k]
-                white.append(acc / row[r])
+            inv_diag = 1.0 / (root_r * math.sqrt(h * t ** exponent))
+            acc_a = col_a * inv_diag
+            acc_b = p_d1 * d1[0] * inv_diag
+            acc_y = p_d2 * d2[0] * inv_diag
+            for l_k, a_k, b_k, y_k in zip(row, w_a, w_b, w_y):
+                acc_a -= l_k * a_k
+                acc_b -= l_k * b_k
+                acc_y -= l_k * y_k
+            w_a.append(acc_a / pivot)
+            w_b.append(acc_b / pivot)
+            w_y.append(acc_y / pivot)
         n_aa, n_ab, n_bb = _dot(w_a, w_a), _dot(w_a, w_b), _dot(w_b, w_b)
         m_a, m_b = _dot(w_a, w_y), _dot(w_b, w_y)
         # The misfit from the residual (modified Gram-Schmidt on [w_a, w_b, w_y]), not from
