@@ -48,6 +48,7 @@ bring the motor back to rest within the step. Hence a held step contains at most
 crossing: either the motor stops and sticks, or it stops and reverses once.
 """
 
+from functools import lru_cache
 import math
 from typing import Tuple
 
@@ -61,6 +62,10 @@ _SERIES_LIMIT = 0.5
 _G_SERIES = tuple(1.0 / math.factorial(k + 2) for k in range(15, -1, -1))
 
 
+# Cached: the simulator steps with one B and one step, and the estimator's velocity envelope
+# carries three velocities through the same interval, every sample; the series costs ten
+# times the lookup.
+@lru_cache(maxsize=16)
 def propagators(viscous: float, duration: float) -> Tuple[float, float, float]:
     """Coefficients of the exact solution of ``v' = a - B v`` over ``duration``.
 
