@@ -54,7 +54,7 @@ import sys
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-from adaptive_pd import AdaptivePD
+from adaptive_pd import AdaptivePD, SafetySettings
 from algebraic_estimator import AlgebraicEstimator
 import numpy as np
 
@@ -206,19 +206,24 @@ def _replay_costs(record: bench_runs.Record, reference: bool) -> np.ndarray:
     return costs
 
 
-def _controller_costs(record: bench_runs.Record) -> Tuple[np.ndarray, np.ndarray]:
-    """Per-update cost (s) of the controller and of a bare PD law on the same samples.
+def _controller_costs(
+        record: bench_runs.Record) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-update cost (s) of the controller, of it without the safety monitor, and of a PD law.
 
     The estimates are the estimator's on the record; the PD law (two products and a
-    clamp, in plain floats) is the baseline the controller's figure is a ratio to.
+    clamp, in plain floats) is the baseline the controller's figure is a ratio to. The
+    controller with ``SafetySettings(enabled=False)`` gives the same commands on this record
+    (no check fires) and shows what the monitor's checks cost.
     """
     estimator = AlgebraicEstimator(sample_time=bench_runs.H)
     samples = list(zip(record['t'].tolist(), record['position'].tolist(),
                        record['voltage'].tolist()))
     estimates = [estimator.update(t, position, voltage) for t, position, voltage in samples]
     controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    unchecked = AdaptivePD(a=10.0, A0=1.0, B0=1.0, safety=SafetySettings(enabled=False))
     law = np.zeros(len(samples))
     costs = np.zeros(len(samples))
+    unchecked_costs = np.zeros(len(samples))
     clock = time.perf_counter
     kp, kv, limit = 100.0, 20.0, 10.0
     for k, ((t, position, _), estimate) in enumerate(zip(samples, estimates)):
@@ -226,10 +231,13 @@ def _controller_costs(record: bench_runs.Record) -> Tuple[np.ndarray, np.ndarray
         controller.update(t, position, estimate)
         costs[k] = clock() - start
         start = clock()
+        unchecked.update(t, position, estimate)
+        unchecked_costs[k] = clock() - start
+        start = clock()
         command = kp * (1.0 - position) + kv * (0.0 - estimate.velocity)
         min(max(command, -limit), limit)
         law[k] = clock() - start
-    return costs, law
+    return costs, unchecked_costs, law
 
 
 def cost_benchmarks(config: BenchConfig) -> List[Section]:
@@ -268,16 +276,20 @@ def cost_benchmarks(config: BenchConfig) -> List[Section]:
         raw[name] = {'default_us': float(np.median(fast) * 1e6),
                      'reference_us': float(np.median(plain) * 1e6), 'ratio': ratio}
     closed = records[next(iter(records))]
-    controller, law = _controller_costs(closed)
+    controller, unchecked, law = _controller_costs(closed)
     ctl_ratio = float(np.median(controller) / np.median(law))
     rows += ['', '| core | median, us | p90, us | ratio to a bare PD law in floats |',
              '|---|---|---|---|',
              f'| controller (AdaptivePD.update, closed-loop record) | '
              f'{np.median(controller) * 1e6:.1f} | {np.percentile(controller, 90) * 1e6:.1f} | '
              f'{ctl_ratio:.0f} |',
+             f'| controller, safety monitor off (SafetySettings(enabled=False)) | '
+             f'{np.median(unchecked) * 1e6:.1f} | {np.percentile(unchecked, 90) * 1e6:.1f} | '
+             f'{np.median(unchecked) / np.median(law):.0f} |',
              f'| bare PD law (baseline) | {np.median(law) * 1e6:.2f} | '
              f'{np.percentile(law, 90) * 1e6:.2f} | 1 |']
     raw['controller'] = {'median_us': float(np.median(controller) * 1e6),
+                         'safety_off_us': float(np.median(unchecked) * 1e6),
                          'law_us': float(np.median(law) * 1e6), 'ratio': ctl_ratio}
     load_after = os.getloadavg()
     rows += ['', f'Load average {load_before[0]:.2f} before, {load_after[0]:.2f} after (1 min); '

@@ -90,7 +90,10 @@ def _smooth_sign(value: float, band: float) -> float:
     """clip(value/band, -1, 1); the plain sign (0 at 0) when band == 0."""
     if band == 0.0:
         return 0.0 if value == 0.0 else math.copysign(1.0, value)
-    return clip(value / band, -1.0, 1.0)
+    ratio = value / band
+    # clip(ratio, -1, 1) written out: twice per update, where a call costs as much.
+    ratio = -1.0 if -1.0 > ratio else ratio
+    return 1.0 if 1.0 < ratio else ratio
 
 
 def compensation_sign(

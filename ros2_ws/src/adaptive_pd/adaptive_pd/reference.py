@@ -1,13 +1,16 @@
 """Position reference of the paper: a degree-8 Bezier rest-to-rest move with a 0.2 rad offset.
 
-Pure Python (``math`` and the pure ``dc_motor_common.parameters``, whose field declarations
-carry the unit and description of each ROS parameter), no ROS imports.
+Pure Python (``math``, :func:`adaptive_pd.law.clip` and the pure
+``dc_motor_common.parameters``, whose field declarations carry the unit and description of
+each ROS parameter), no ROS imports.
 """
 
 from dataclasses import dataclass
 import math
 
 from dc_motor_common.parameters import parameter
+
+from .law import clip
 
 __all__ = ['BezierReference']
 
@@ -98,7 +101,7 @@ class BezierReference:
     def _normalized_time(self, t: float) -> float:
         if not math.isfinite(t):
             raise ValueError(f't = {t!r} s must be finite')
-        return min(max((t - self.start_time) / self.duration, 0.0), 1.0)
+        return clip((t - self.start_time) / self.duration, 0.0, 1.0)
 
     def __call__(self, t: float) -> tuple[float, float]:
         """Evaluate the reference.

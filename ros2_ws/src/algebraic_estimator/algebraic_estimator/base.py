@@ -232,7 +232,12 @@ class EstimatorBase:
         std = self._noise.std
         if not math.isfinite(std):
             return math.inf
-        return max(std, self._noise.quantization, self._settings.noise_floor)
+        # max(std, quantization, floor) as the builtin compares, which costs ten times as
+        # much on floats; it runs a few times per sample.
+        quantization = self._noise.quantization
+        floor = self._settings.noise_floor
+        std = quantization if quantization > std else std
+        return floor if floor > std else std
 
     def _slope(self, lo: int, hi: int) -> Tuple[float, float]:
         """Least-squares slope (rad/s) of the recent samples lo..hi and its noise gain (1/s)."""
