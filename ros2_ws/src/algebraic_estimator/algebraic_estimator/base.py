@@ -247,4 +247,7 @@ class EstimatorBase:
     def _centered_slope(self, center: int) -> Tuple[float, float]:
         """Least-squares slope (rad/s) of the samples around ``center`` and its noise gain."""
         d = self._settings.sign_window
-        return self._slope(max(0, center - d), min(len(self._recent) - 1, center + d))
+        lo, hi = center - d, center + d
+        newest = len(self._recent) - 1
+        # Clamped to the samples there are, by comparison (cheaper than max and min).
+        return self._slope(lo if lo > 0 else 0, hi if hi < newest else newest)

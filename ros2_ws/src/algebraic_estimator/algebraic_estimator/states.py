@@ -233,7 +233,20 @@ class StateObserver:
     @property
     def filled(self) -> int:
         """Intervals currently available (at most ``window``)."""
-        return max(0, min(self._count - 1, self._window))
+        return self._intervals(None)
+
+    def _intervals(self, limit: Optional[int]) -> int:
+        """Intervals available, at most ``window`` and ``limit``.
+
+        Comparisons rather than min and max, which cost several times as much and run twice
+        per sample.
+        """
+        count = self._count - 1
+        if count > self._window:
+            count = self._window
+        if limit is not None and limit < count:
+            count = limit
+        return count if count > 0 else 0
 
     def push(self, theta: float, voltage: float) -> None:
         """Add a sample: position (rad) and voltage held over the interval ending at it (V)."""
@@ -256,7 +269,7 @@ class StateObserver:
 
     def noise_gain(self, limit: Optional[int] = None) -> float:
         """Velocity standard deviation per unit position noise for the current window."""
-        n = self.filled if limit is None else min(self.filled, limit)
+        n = self._intervals(limit)
         if n < self.MIN_WINDOW or self._model is None:
             return float('inf')
         return self._filters_for(n).velocity_noise_gain
@@ -264,7 +277,7 @@ class StateObserver:
     def window_samples(
             self, limit: Optional[int] = None) -> Optional[Tuple[FloatArray, FloatArray]]:
         """Return (positions, voltages) of the current window, oldest first, or None."""
-        n = self.filled if limit is None else min(self.filled, limit)
+        n = self._intervals(limit)
         if n < self.MIN_WINDOW:
             return None
         size = self._window + 1
@@ -277,7 +290,7 @@ class StateObserver:
         ``limit`` caps the window at that many intervals (a shorter window while the model is
         still the arbitrary A0, B0 limits the bias a wrong model causes).
         """
-        n = self.filled if limit is None else min(self.filled, limit)
+        n = self._intervals(limit)
         if n < self.MIN_WINDOW or self._model is None:
             return None
         filters = self._filters_for(n)
