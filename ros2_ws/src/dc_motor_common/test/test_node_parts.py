@@ -1,4 +1,4 @@
-"""The node's /diagnostics report: refilled messages, and the wait for the node's safe point."""
+"""The node's /diagnostics report (refilled, waiting for the safe point) and publish_if_heard."""
 
 import os
 from typing import Iterator, List, Tuple
@@ -6,13 +6,13 @@ from typing import Iterator, List, Tuple
 from dc_motor_common.node_parts import Diagnostics, publish_if_heard, publisher
 from dc_motor_common.ros_common import DIAGNOSTICS_QOS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from std_msgs.msg import String
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
+from std_msgs.msg import String
 
 TIMEOUT = 20.0  # s of wall time before a test gives up waiting
 
