@@ -82,12 +82,10 @@ class NearRestStates(EstimatorBase):
                 and self._segment_age >= StateObserver.MIN_WINDOW):
             # The filters' premise, one friction over the window: not before the motion began.
             limit = min(limit, self._segment_age)
-        states = self._observer.estimate(limit)
-        if states is None:
+        if not self._observer.has_window(limit):
             return 0.0, 0.0, math.inf
-        velocity, acceleration, _ = states
-        gain = self._observer.noise_gain(limit)
         self._model_doubt = 0.0
+        slope: Optional[Tuple[bool, float]] = None
         if friction is not None and math.isfinite(noise):
             envelope = self._follow_envelope(voltage, friction)
             if self._launch is None and envelope is not None and envelope.at_rest:
@@ -147,6 +145,13 @@ class NearRestStates(EstimatorBase):
             if self._straddle > 0:
                 self._straddle -= 1
                 return self._sloped(voltage, friction)
+        # The window filters' states, computed only where the model has not decided the
+        # states above (at rest they are a third of a sample's cost, and not reported).
+        states = self._observer.estimate(limit)
+        assert states is not None  # the window is there (has_window)
+        velocity, acceleration, _ = states
+        gain = self._observer.noise_gain(limit)
+        if friction is not None and math.isfinite(noise):
             if slope is not None:
                 # Near standstill the friction may change inside the window (stick, slip):
                 # the window filters' premise. Their disagreement with the model-free slope

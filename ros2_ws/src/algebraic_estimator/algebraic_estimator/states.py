@@ -267,6 +267,10 @@ class StateObserver:
             self._filters[n] = filters
         return filters
 
+    def has_window(self, limit: Optional[int] = None) -> bool:
+        """Whether :meth:`estimate` has a window (of at most ``limit`` intervals) and a model."""
+        return self._intervals(limit) >= self.MIN_WINDOW and self._model is not None
+
     def noise_gain(self, limit: Optional[int] = None) -> float:
         """Velocity standard deviation per unit position noise for the current window."""
         n = self._intervals(limit)
