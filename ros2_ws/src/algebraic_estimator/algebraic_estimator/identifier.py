@@ -271,13 +271,14 @@ class ParameterIdentifier:
         om1, om2, om3, volt = record
         zeros = self._stencil_zeros
         # Rows: theta, V, the Omega_2 and Omega_3 corrections (exact integral less the
-        # quadrature), as coefficients of the stencil's samples and of the exact integrals.
-        local = np.array((
-            list(self._theta_buf) + [0.0, 0.0, 0.0, 0.0],
-            zeros + [volt, 0.0, 0.0, 0.0],
-            [-x for x in self._om2_buf] + [om2, om1 * h, volt * h * h / 2.0, 0.0],
-            [-x for x in self._om3_buf] + [om3, om2 * h, om1 * h * h / 2.0,
-                                           volt * h ** 3 / 6.0])) @ self._local_basis
+        # quadrature), as coefficients of the stencil's samples and of the exact integrals;
+        # one flat list read by fromiter, which costs about half of an array of lists.
+        rows = (list(self._theta_buf) + [0.0, 0.0, 0.0, 0.0]
+                + zeros + [volt, 0.0, 0.0, 0.0]
+                + [-x for x in self._om2_buf] + [om2, om1 * h, volt * h * h / 2.0, 0.0]
+                + [-x for x in self._om3_buf] + [om3, om2 * h, om1 * h * h / 2.0,
+                                                 volt * h ** 3 / 6.0])
+        local = np.fromiter(rows, float, len(rows)).reshape(4, -1) @ self._local_basis
         t0 = (interval - 1) * h
         self._moments += (self._binom_hpow * t0 ** self._lower_index) @ local.T
 
