@@ -38,7 +38,9 @@ Checks per run (issue 13, target 1); a run passes when all hold:
 - **rails**: it switched, and no command after the switch reaches the amplifier's limit;
 - **rest**: over the last 0.2 s the true position stays within 3 counts of the target
   (2000 counts), 3 noise deviations (3 mrad), or, for the exact encoder, the motor sweep's
-  0.1 mrad.
+  0.1 mrad. The reference stops at 1.0 s with an error of 0.056 rad at a = 10 (the law has
+  no feedforward); the linear loop brings that within 3 counts by 1.66 s, so the window
+  from 1.8 s leaves 0.14 s for the friction near rest (docs/derivation.md, section 11).
 
 Besides the checks, each run reports the safety fault its controller latched, if any (the
 safety limits are on, as by default; a fault commands 0 V from then on): the column
