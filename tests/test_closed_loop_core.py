@@ -89,8 +89,9 @@ def test_paper_noise_tracking_error_settles_within_the_noise(seed: int) -> None:
     At rest the estimator averages the position over the 50 samples since the stop, so the
     command band is 3 kp noise / sqrt(50): the motor breaks away until the averaged error is
     inside 3 noise / sqrt(50) = 0.42 mrad, and that mean is within noise / sqrt(50) = 0.14 mrad
-    of the truth. With the measured position (the paper's) the band is 3 kp noise and the
-    error stops near 3 noise.
+    of the truth. With the measured position (the paper's) the bands are those of the raw
+    sample, 3 kp noise for the compensation's sign and 2 kp noise for the breakaway
+    compensation, and the error stops above the noise.
     """
     noise = 1e-3
     run = closed_loop(2.5, noise=noise, seed=seed)
@@ -101,7 +102,7 @@ def test_paper_noise_tracking_error_settles_within_the_noise(seed: int) -> None:
     assert np.all(np.abs(log['voltage'][log['t'] > 1.2]) < 10.0)
     if seed == 0:
         paper = closed_loop(2.5, noise=noise, seed=seed, position_source='measured')['log']
-        assert math.sqrt(np.mean(np.square(paper['error'][last]))) > 2.0 * noise
+        assert math.sqrt(np.mean(np.square(paper['error'][last]))) > noise
 
 
 def test_a_weaker_motor_settles_within_the_noise_too() -> None:

@@ -149,7 +149,7 @@ chatter_samples, sign_policy
         chatter_samples: int = 3,
         sign_policy: str = 'stop',
         safety: Optional[SafetySettings] = None,
-        breakaway_ramp_time: float = 0.0,
+        breakaway_ramp_time: float = 0.1,
         breakaway_max_ratio: float = 2.0,
     ) -> None:
         self._parameters = AdaptivePDParameters(

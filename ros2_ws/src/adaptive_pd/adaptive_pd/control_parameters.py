@@ -243,9 +243,10 @@ class AdaptivePDParameters:
         "lasted), then 0 V; 'adapt', the gains are negated and the loop goes on",
         constraints="'stop' or 'adapt'")
     breakaway_ramp_time: float = parameter(
-        0.0, 'Once switched, while the motor is stuck away from the target the compensation '
+        0.1, 'Once switched, while the motor is stuck away from the target the compensation '
         'grows by mu/A in this time until the motor breaks away (static friction above '
-        'Coulomb; 0.1 s is a working value); 0 disables', 's', lower=0.0)
+        'Coulomb: with 0.1 s a breakaway of 1.3 mu is overcome 0.03 s after the motor is '
+        'found stuck); 0 disables', 's', lower=0.0)
     breakaway_max_ratio: float = parameter(
         2.0, 'Largest static over Coulomb friction the breakaway compensation overcomes: it '
         'adds at most (breakaway_max_ratio - 1) mu/A', 'dimensionless', lower=1.0)

@@ -129,9 +129,14 @@ def test_the_law_refuses_bad_breakaway_parameters(name: str, value: float) -> No
         AdaptivePDParameters(**{name: value})
 
 
-def test_the_breakaway_compensation_is_off_by_default() -> None:
-    assert AdaptivePD().parameters.breakaway_ramp_time == 0.0
-    assert AdaptivePD(breakaway_ramp_time=0.1).parameters.breakaway_ramp_time == 0.1
+def test_the_breakaway_compensation_is_on_by_default_and_0_turns_it_off() -> None:
+    assert AdaptivePD().parameters.breakaway_ramp_time == 0.1
+    assert AdaptivePDParameters().breakaway_ramp_time == 0.1
+    # Off: a stuck motor is never pushed.
+    controller = AdaptivePD(breakaway_ramp_time=0.0, reference=lambda t: (1.2, 0.0))
+    for k in range(300):
+        controller.update(k * H, 1.2 - 6e-4, StuckEstimate())
+        assert controller.state.breakaway_voltage == 0.0
 
 
 @dataclass(frozen=True)
