@@ -17,7 +17,11 @@ import numpy as np
 import pytest
 
 H = 1e-3  # s
-DURATION = 2.0  # s: the reference settles at 1 s
+#: The reference settles at 1 s. A motor stuck at the edge of the dead zone steps to the
+#: target about a count per braked hop, 20-120 ms a hop: behind the 2000-count encoder the
+#: paper's motor sticks 6.7 counts out at 1.7 s and rests 0.8 count out from 1.93 s
+#: (docs/derivation.md, section 11), so the rest window starts well after that.
+DURATION = 2.5  # s
 REST_WINDOW = 0.2  # s, the last stretch over which the motor must rest at the target
 COUNT = EncoderParameters(counts_per_revolution=2000).resolution  # rad at the output
 
@@ -80,8 +84,8 @@ def test_breakaway_friction_the_loop_rests_at_the_target(noise: float, counts: i
 def test_paper_model_behind_the_encoder_holds_at_the_target() -> None:
     log = run(0.0, 2000, ramp_time=0.1, ratio=1.0)
     t = np.array(log['t'])
-    # The linear loop is still closing the last counts at 1.8 s (the bench's rest window
-    # of this run fails at 0.21 mrad with or without the mechanism); at the end it is there.
+    # The last counts are a crawl inside the compensation's command band (the bench's
+    # window from 1.8 s of a 2 s run fails at 0.21 mrad); by the end it is there.
     assert abs(log['error'][-1]) <= 3.0 * COUNT
     # Over the last 50 ms it holds: it moves less than a count.
     last = t > t[-1] - 0.05

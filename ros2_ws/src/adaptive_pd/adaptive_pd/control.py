@@ -164,9 +164,14 @@ chatter_samples, sign_policy
             reference if reference is not None else BezierReference())
         self._monitor = SafetyMonitor(safety, self._parameters.voltage_limit)
         self._kp0, self._kv0 = self._parameters.initial_gains
+        # The boost stays below the static friction at which the monitor's motion check
+        # takes a motor that does not move for a dead encoder (adaptive_pd.breakaway).
+        limits = self._monitor.settings
+        max_ratio = self._parameters.breakaway_max_ratio
+        if limits.enabled and limits.motion_check:
+            max_ratio = min(max_ratio, limits.motion_breakaway_ratio)
         self._breakaway = (
-            BreakawayCompensation(self._parameters.breakaway_ramp_time,
-                                  self._parameters.breakaway_max_ratio)
+            BreakawayCompensation(self._parameters.breakaway_ramp_time, max_ratio)
             if self._parameters.breakaway_ramp_time > 0.0 else None)
         # The state of the last update: the object once built (None until read), and its
         # fields in ControllerState's order.

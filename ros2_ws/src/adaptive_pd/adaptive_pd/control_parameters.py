@@ -249,7 +249,9 @@ class AdaptivePDParameters:
         'found stuck); 0 disables', 's', lower=0.0)
     breakaway_max_ratio: float = parameter(
         2.0, 'Largest static over Coulomb friction the breakaway compensation overcomes: it '
-        'adds at most (breakaway_max_ratio - 1) mu/A', 'dimensionless', lower=1.0)
+        'adds at most (breakaway_max_ratio - 1) mu/A, and no more than the safety '
+        "monitor's motion_breakaway_ratio allows while its motion check is on",
+        'dimensionless', lower=1.0)
 
     def __post_init__(self) -> None:
         """Validate every parameter (see the class docstring)."""

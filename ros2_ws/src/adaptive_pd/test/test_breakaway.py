@@ -3,7 +3,7 @@
 from dataclasses import dataclass
 import math
 
-from adaptive_pd import AdaptivePD, AdaptivePDParameters
+from adaptive_pd import AdaptivePD, AdaptivePDParameters, SafetySettings
 from adaptive_pd.breakaway import BreakawayCompensation
 from numpy.testing import assert_allclose
 import pytest
@@ -167,3 +167,20 @@ def test_the_law_leaves_out_the_friction_compensation_while_a_hop_is_braked() ->
     state = controller.state
     assert state.compensation_voltage == 0.0
     assert state.voltage == state.pd_voltage
+
+
+@pytest.mark.parametrize(('motion_check', 'ratio'), [(True, 1.5), (False, MAX_RATIO)],
+                         ids=['monitor-on', 'monitor-off'])
+def test_the_boost_stays_below_the_breakaway_the_motion_check_allows(
+        motion_check: bool, ratio: float) -> None:
+    # A motor that does not move under more than motion_breakaway_ratio (1.5) times mu is a
+    # dead encoder to the monitor; the boost stops there, so a static friction it cannot
+    # overcome leaves the motor stuck instead of latching that fault.
+    controller = AdaptivePD(reference=lambda t: (1.2, 0.0),
+                            safety=SafetySettings(motion_check=motion_check))
+    boosts = []
+    for k in range(1500):
+        controller.update(k * H, 1.2 - 6e-4, StuckEstimate())
+        boosts.append(controller.state.breakaway_voltage)
+    assert controller.fault is None
+    assert max(boosts) == pytest.approx((ratio - 1.0) * COULOMB_V, rel=1e-12)
