@@ -124,7 +124,8 @@ chatter_samples, sign_policy
 
     **Safety.** Every update first runs the :class:`~adaptive_pd.safety.SafetyMonitor`
     (the position window and range, the velocity and tracking-error limits, the dead
-    encoder) with the command of the previous update as the voltage applied since. A
+    encoder) with the voltage applied since the previous sample: the drive's report
+    (``update``'s ``applied_voltage``) when given, else the previous command. A
     breach latches a :class:`~adaptive_pd.safety.Fault` (:attr:`fault`, and
     ``state.fault``): from that sample on the command is 0 V, whatever the inputs, until
     :meth:`clear_fault`. A motor that turns opposite to the command latches one too under
@@ -296,7 +297,8 @@ chatter_samples, sign_policy
         self._reason = f'fallback: stale estimate ({reason})'
         self._state = self._with_mode(self.state)
 
-    def update(self, t: float, position: float, estimate: Optional[EstimateLike]) -> float:
+    def update(self, t: float, position: float, estimate: Optional[EstimateLike],
+               applied_voltage: Optional[float] = None) -> float:
         """Compute the voltage to apply from ``t`` on.
 
         Parameters
@@ -307,6 +309,11 @@ chatter_samples, sign_policy
             Measured position theta(t), rad.
         estimate : EstimateLike or None
             Latest estimator output; None when there is none or it is stale.
+        applied_voltage : float, optional
+            The voltage the drive reports it applied over the interval that ends at this
+            sample, V. The safety checks take it when it is finite; else the previous
+            command. In real time a late or dropped command leaves the drive's voltage
+            different from the previous command.
 
         Returns
         -------
@@ -330,7 +337,10 @@ chatter_samples, sign_policy
             return self._hold(
                 t, f'reference ({reference_position!r} rad, {reference_velocity!r} rad/s) is '
                 'non-finite')
-        if monitor.check(t, position, reference_position, self._voltage, estimate) is None:
+        applied = self._voltage
+        if applied_voltage is not None and math.isfinite(applied_voltage):
+            applied = float(applied_voltage)
+        if monitor.check(t, position, reference_position, applied, estimate) is None:
             self._learn_sign(t, estimate)
         if monitor.fault is not None:
             return self._stopped(t, position)

@@ -162,6 +162,9 @@ class ControllerNode(Node):
             collections.OrderedDict())
         # Answers [V] already sent, to repeat for a resent sample.
         self._answered: OrderedDict[int, float] = collections.OrderedDict()
+        # The drive's applied voltage [V] of samples not yet answered (applied_voltage_source
+        # 'effort'), for the safety checks.
+        self._applied: Dict[int, float] = {}
         # Stamps of samples whose command is not published (``take_sample``), until answered.
         self._unanswered: set[int] = set()
         self._last_answer_timed_out = False
@@ -293,6 +296,12 @@ class ControllerNode(Node):
             self._answer(stamp, self._controller.state.voltage)
             return
         self._newest_encoder_ns = stamp
+        if self._settings.applied_voltage_source == 'effort':
+            applied = joint_value(msg.effort, index)
+            if applied is not None:
+                self._applied[stamp] = applied
+                if len(self._applied) > _MAX_BUFFERED:  # samples never computed (restarts)
+                    del self._applied[min(self._applied)]
         if self._estimates:
             # Estimates of earlier stamps can no longer meet their sample.
             for old in [key for key in self._estimates if key < stamp]:
@@ -413,6 +422,7 @@ class ControllerNode(Node):
         self._controller.reset()
         self._pending.clear()
         self._answered.clear()
+        self._applied.clear()
         self._unanswered.clear()
         for old in [key for key in self._estimates if key > newest - threshold_ns]:
             del self._estimates[old]
@@ -433,7 +443,8 @@ class ControllerNode(Node):
         if stale_reason:
             self._controller.mark_stale(stale_reason)
         try:
-            voltage = self._controller.update(stamp / NS_PER_S, position, estimate)
+            voltage = self._controller.update(stamp / NS_PER_S, position, estimate,
+                                              self._applied.pop(stamp, None))
         except Exception as error:  # noqa: B902 - a bug in the law must not stall the loop
             self._counters.core_errors += 1
             self._log_once('core_error', f'the control law raised {error!r} at '

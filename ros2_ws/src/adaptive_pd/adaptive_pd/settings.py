@@ -20,10 +20,12 @@ from .control_parameters import AdaptivePDParameters
 from .reference import BezierReference
 from .safety_settings import SafetySettings
 
-__all__ = ['COMMAND_TYPES', 'PARAMETERS', 'ControllerSettings']
+__all__ = ['APPLIED_VOLTAGE_SOURCES', 'COMMAND_TYPES', 'PARAMETERS', 'ControllerSettings']
 
 #: Message types of voltage_command (dc_motor_common.joint_io.COMMAND_TYPES).
 COMMAND_TYPES = ('JointState', 'Float64MultiArray')
+#: Where the safety checks take the applied voltage from (``applied_voltage_source``).
+APPLIED_VOLTAGE_SOURCES = ('command', 'effort')
 # Largest max_abs_position [rad]: beyond it kp * position could overflow.
 _MAX_POSITION_LIMIT = 1e100
 
@@ -77,6 +79,11 @@ class ControllerSettings(ParameterSettings):
         Message type of voltage_command, one of ``COMMAND_TYPES``: ``'JointState'``
         (``effort = [V]``, stamped with the sample it answers) or ``'Float64MultiArray'``
         (``data = [V]``, no stamp: what a ros2_control forward_command_controller takes).
+    applied_voltage_source : str
+        Where the safety checks take the voltage applied up to a sample from, one of
+        ``APPLIED_VOLTAGE_SOURCES``: ``'command'`` (the command that answered the previous
+        sample) or ``'effort'`` (the joint's effort in the encoder message, for a drive that
+        reports the voltage it applied over the interval, as ``motor_sim`` does).
 
     Raises
     ------
@@ -111,6 +118,12 @@ class ControllerSettings(ParameterSettings):
         'JointState', "Message type of voltage_command: 'JointState' (effort, stamped with "
         "the sample) or 'Float64MultiArray' (data, for a forward_command_controller)",
         constraints="one of 'JointState', 'Float64MultiArray'")
+    applied_voltage_source: str = parameter(
+        'command', "Voltage the safety checks take as applied up to a sample: 'command', "
+        "the command that answered the previous sample; 'effort', the joint's effort in the "
+        'encoder message (a drive that reports the voltage it applied: in real time a late '
+        'command leaves it different from the previous command)',
+        constraints=f'one of {APPLIED_VOLTAGE_SOURCES}')
 
     def __post_init__(self) -> None:
         """Validate the fields (see the class docstring)."""
@@ -136,6 +149,9 @@ class ControllerSettings(ParameterSettings):
         if self.command_type not in COMMAND_TYPES:
             raise ValueError(f'command_type = {self.command_type!r} is invalid: must be one '
                              f'of {COMMAND_TYPES}')
+        if self.applied_voltage_source not in APPLIED_VOLTAGE_SOURCES:
+            raise ValueError(f'applied_voltage_source = {self.applied_voltage_source!r} is '
+                             f'invalid: must be one of {APPLIED_VOLTAGE_SOURCES}')
 
     def make_controller(self) -> AdaptivePD:
         """Build a controller core in its initial state from these settings."""

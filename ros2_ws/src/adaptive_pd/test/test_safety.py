@@ -303,3 +303,25 @@ def test_a_ready_negative_a_alone_decides_the_sign() -> None:
     fault = controller.fault
     assert fault is not None and fault.check == 'sign'
     assert 'the ready estimate has A = -61.13' in fault.reason
+
+
+def test_the_checks_take_the_voltage_the_drive_reports_it_applied() -> None:
+    """A motor moving with the voltage its drive applied is no reversed wiring.
+
+    On the wall clock a late command leaves the drive on an older voltage: here it reports
+    -10 V while the controller commands +10 V, and the motor moves negative, as it must
+    under -10 V. With the reported voltage the first motion gives A > 0; judged by the
+    controller's own commands the same motion would be a reversed motor.
+    """
+    reported = AdaptivePD(reference=constant(0.2), sign_policy='stop')
+    commanded = AdaptivePD(reference=constant(0.2), sign_policy='stop')
+    for k in range(8):
+        reported.update(k * H, -1e-3 * k, None, applied_voltage=-10.0)
+        commanded.update(k * H, -1e-3 * k, None)
+    assert reported.fault is None and reported.state.plant_sign == 1.0
+    assert commanded.fault is not None and commanded.fault.check == 'sign'
+    # A non-finite report is no report: the previous command stands in for it.
+    unreported = AdaptivePD(reference=constant(0.2), sign_policy='stop')
+    for k in range(8):
+        unreported.update(k * H, -1e-3 * k, None, applied_voltage=math.nan)
+    assert unreported.fault is not None and unreported.fault.check == 'sign'

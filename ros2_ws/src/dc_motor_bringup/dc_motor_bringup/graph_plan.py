@@ -128,6 +128,10 @@ def node_overrides(node_name: str, duration_s: float, realtime: bool,
     if node_name == 'estimator':
         # The voltage from motor_sim's encoder message: one message per sample, no pairing.
         values['voltage_source'] = 'effort'
+    if node_name == 'controller':
+        # The safety checks take the voltage motor_sim applied (the encoder message's
+        # effort): in real time a late command leaves it different from the previous one.
+        values['applied_voltage_source'] = 'effort'
     if node_name == 'controller' and not realtime:
         values['estimate_timeout'] = LOCKSTEP_ESTIMATE_TIMEOUT
     if realtime and node_name == 'controller':
