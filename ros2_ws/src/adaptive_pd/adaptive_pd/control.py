@@ -4,8 +4,9 @@ Pure Python (``math`` and the pure cores of this package), no ROS imports: the n
 it to rclpy, the tests and the benchmarks call it directly with synthetic time.
 :class:`AdaptivePD` holds the law's state (the active gains, the switch to the identified
 ones, the learnt sign of the plant, the safety monitor); the gain design and the friction
-sign are in :mod:`adaptive_pd.law`, the parameters in :mod:`adaptive_pd.control_parameters`,
-the estimate it reads and the state it reports in :mod:`adaptive_pd.signals`.
+sign are in :mod:`adaptive_pd.law`, the rules of the switch in :mod:`adaptive_pd.switching`,
+the parameters in :mod:`adaptive_pd.control_parameters`, the estimate it reads and the state
+it reports in :mod:`adaptive_pd.signals`.
 
 Model (paper eq. 4, scaled form):
 
@@ -22,13 +23,14 @@ from typing import Optional, Tuple
 
 from .breakaway import BreakawayCompensation
 from .control_parameters import AdaptivePDParameters
-from .law import clip, compensation_sign, pole_placement_gains
+from .law import clip, compensation_sign
 from .noise_bands import (
     breakaway_position_band, budget_gains, compensation_bands, error_position)
 from .reference import BezierReference
 from .safety import Fault, SafetyMonitor
 from .safety_settings import SafetySettings
-from .signals import ControllerState, EstimateLike, ReferenceLike
+from .signals import ControllerState, EstimateLike, ReferenceLike, snapshot
+from .switching import identified_model, refines
 
 __all__ = ['AdaptivePD']
 
@@ -219,7 +221,7 @@ chatter_samples, sign_policy
     def state(self) -> ControllerState:
         """Snapshot after the last update (read-only)."""
         if self._state is None:
-            self._state = _snapshot(self._law_values)
+            self._state = snapshot(self._law_values)
         return self._state
 
     @property
@@ -519,23 +521,11 @@ chatter_samples, sign_policy
         offset = offset if math.isfinite(offset) else 0.0
         if not self._switched:
             self._switch(A, B, mu, offset)
-        elif self._refines(A, B, mu, offset):
+        elif refines(self._parameters.refine_tolerance, (
+                self._model_A, self._model_B, self._model_mu, self._model_c),
+                A, B, mu, offset):
             self._switch(A, B, mu, offset, refinement=True)
         return velocity
-
-    def _refines(self, A: float, B: float, mu: float, offset: float) -> bool:
-        """Whether a ready estimate is a refinement of the latched one (``refine_tolerance``)."""
-        tolerance = self._parameters.refine_tolerance
-        if tolerance <= 0.0:
-            return False
-        old_A, old_B, old_mu, old_c = self._model_A, self._model_B, self._model_mu, self._model_c
-        model_mu = 0.0 if 0.0 > mu else mu  # max(mu, 0.0), as a comparison (see clip)
-        if A == old_A and B == old_B and model_mu == old_mu and offset == old_c:
-            return False
-        return (abs(A - old_A) <= tolerance * abs(old_A)
-                and abs(B - old_B) <= tolerance * abs(old_B)
-                and abs(model_mu - old_mu) <= tolerance * abs(old_mu)
-                and abs(offset - old_c) <= tolerance * max(abs(old_c), old_mu))
 
     def _switch(self, A: float, B: float, mu: float, offset: float = 0.0,
                 refinement: bool = False) -> None:
@@ -546,25 +536,12 @@ chatter_samples, sign_policy
         the latched values without counting a switch; one that gives no valid gains is
         ignored (the latched ones stay).
         """
-        if A * self._sign < 0.0:
+        model = identified_model(self._parameters.a, self._sign, A, B, mu)
+        if isinstance(model, str):
             if not refinement:
-                self._reason = (f'refused identified gains: A = {A!r} rad/(V s^2) has the '
-                                'other sign than the plant')
+                self._reason = f'refused identified gains: {model}'
             return
-        try:
-            kp, kv = pole_placement_gains(self._parameters.a, abs(A), B)
-        except ValueError as error:
-            if not refinement:
-                self._reason = f'refused identified gains: {error}'
-            return
-        model_mu = max(mu, 0.0)
-        scale = model_mu / abs(A)
-        if not math.isfinite(scale):
-            if not refinement:
-                self._reason = (
-                    f'refused identified gains: compensation mu/A = {scale!r} V is non-finite '
-                    f'(mu = {mu!r}, A = {A!r})')
-            return
+        kp, kv, model_mu, scale = model
         self._switched = True
         self._kp, self._kv = kp, kv
         self._model_A, self._model_B, self._model_mu = A, B, model_mu
@@ -607,17 +584,3 @@ chatter_samples, sign_policy
         self._state = replace(
             previous, t=t if math.isfinite(t) else previous.t, held=True, hold_reason=why)
         return previous.voltage
-
-
-def _snapshot(values: Tuple[object, ...]) -> ControllerState:
-    """Return ``ControllerState(*values)``.
-
-    The same object, built without the frozen dataclass's __init__, which sets each of its
-    fields through object.__setattr__ and costs more than the whole control law.
-    """
-    state = object.__new__(ControllerState)
-    state.__dict__.update(zip(_STATE_FIELDS, values, strict=True))
-    return state
-
-
-_STATE_FIELDS = tuple(field.name for field in fields(ControllerState))

@@ -2,14 +2,15 @@
 
 Pure Python, no ROS imports: :class:`EstimateLike` is the estimator output that
 :meth:`adaptive_pd.control.AdaptivePD.update` reads, :data:`ReferenceLike` the position
-reference it follows, and :class:`ControllerState` the snapshot it leaves after each update.
+reference it follows, and :class:`ControllerState` the snapshot it leaves after each update
+(built by :func:`snapshot`).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import math
-from typing import Callable, Protocol
+from typing import Callable, Protocol, Tuple
 
-__all__ = ['ControllerState', 'EstimateLike', 'ReferenceLike']
+__all__ = ['ControllerState', 'EstimateLike', 'ReferenceLike', 'snapshot']
 
 ReferenceLike = Callable[[float], tuple[float, float]]
 """A position reference: ``t`` in s -> ``(theta*, theta*')`` in rad and rad/s."""
@@ -148,3 +149,17 @@ class ControllerState:
     plant_sign: float = 1.0
     fault: str = ''
     breakaway_voltage: float = 0.0
+
+
+def snapshot(values: Tuple[object, ...]) -> ControllerState:
+    """Return ``ControllerState(*values)``.
+
+    The same object, built without the frozen dataclass's __init__, which sets each of its
+    fields through object.__setattr__ and costs more than the whole control law.
+    """
+    state = object.__new__(ControllerState)
+    state.__dict__.update(zip(_STATE_FIELDS, values, strict=True))
+    return state
+
+
+_STATE_FIELDS = tuple(field.name for field in fields(ControllerState))
