@@ -6,9 +6,10 @@ reference :class:`BezierReference`. The rclpy node lives in ``adaptive_pd.node``
 
 from .control import AdaptivePD
 from .control_parameters import AdaptivePDParameters
+from .fault import Fault
 from .law import compensation_sign, pole_placement_gains
 from .reference import BezierReference
-from .safety import Fault, SafetyMonitor
+from .safety import SafetyMonitor
 from .safety_settings import SafetySettings
 from .signals import ControllerState, EstimateLike, ReferenceLike
 

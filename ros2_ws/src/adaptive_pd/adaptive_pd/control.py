@@ -23,11 +23,12 @@ from typing import Optional, Tuple
 
 from .breakaway import BreakawayCompensation
 from .control_parameters import AdaptivePDParameters
+from .fault import Fault
 from .law import clip, compensation_sign
 from .noise_bands import (
     breakaway_position_band, budget_gains, compensation_bands, error_position)
 from .reference import BezierReference
-from .safety import Fault, SafetyMonitor
+from .safety import SafetyMonitor
 from .safety_settings import SafetySettings
 from .signals import ControllerState, EstimateLike, ReferenceLike, snapshot
 from .switching import identified_model, refines

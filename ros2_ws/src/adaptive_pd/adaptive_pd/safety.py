@@ -2,7 +2,9 @@ r"""Safety limits of the closed loop: what stops the motor, and the fault that s
 
 Pure Python (``math`` only), no ROS imports. :class:`AdaptivePD` owns a
 :class:`SafetyMonitor` (on by default); on any breach it commands 0 V until the fault is
-cleared. The checks, each with a setting of :class:`SafetySettings`:
+cleared; the fault it latches is :class:`~adaptive_pd.fault.Fault` (re-exported here), and
+the motion check steps the model of :mod:`adaptive_pd.motion_model`. The checks, each with a
+setting of :class:`SafetySettings`:
 
 - **position**: the measured position stays within ``position_margin`` of the range that the
   reference has covered so far, and within the absolute range [``position_min``,
@@ -19,10 +21,11 @@ Model (paper eq. 4, with the estimator's constant offset c):
 :math:`\ddot\theta + B\dot\theta + \mu\,\mathrm{sign}(\dot\theta) + c = A V`.
 """
 
-from dataclasses import dataclass
 import math
 from typing import Any, Optional
 
+from .fault import Fault
+from .motion_model import rest_step
 from .safety_settings import _check, SafetySettings
 
 __all__ = ['ENCODER_DEVIATIONS', 'Fault', 'MOTION_DEVIATIONS', 'SafetyMonitor',
@@ -41,30 +44,6 @@ MOTION_DEVIATIONS = 10.0
 #: The velocity check compares the estimate less this many of its deviations: the estimate
 #: is beyond the limit with a one-sided probability of about 1e-3 at most by its noise.
 VELOCITY_DEVIATIONS = 3.0
-#: Values of the ``check`` field of :class:`Fault`.
-CHECKS = ('position', 'velocity', 'tracking', 'motion', 'sign')
-
-
-@dataclass(frozen=True)
-class Fault:
-    """A latched breach of a safety limit.
-
-    Attributes
-    ----------
-    check : str
-        Which check: 'position', 'velocity', 'tracking', 'motion' or 'sign'.
-    t : float
-        Time of the sample that breached it, s.
-    reason : str
-        What happened, for a person, with the values and their units.
-    values : tuple of (str, float)
-        The values behind the reason, by name (units in the reason).
-    """
-
-    check: str
-    t: float
-    reason: str
-    values: tuple[tuple[str, float], ...] = ()
 
 
 def _number(estimate: Any, name: str, default: float) -> float:
@@ -76,37 +55,6 @@ def _number(estimate: Any, name: str, default: float) -> float:
         return float(value)
     except (TypeError, ValueError):
         return default
-
-
-def _rest_step(velocity: float, drive: float, friction: float, viscous: float,
-               h: float, breakaway: float = 1.0) -> tuple[float, float]:
-    """One held interval of theta'' = drive - B theta' - mu sign(theta'), exactly.
-
-    Returns the velocity at the end and the displacement over the interval. At rest the
-    motor stays stuck while abs(drive) <= breakaway mu; a motor that decelerates to 0
-    within the interval sticks there (a restart is left to the next interval).
-    """
-    if velocity == 0.0:
-        if abs(drive) <= breakaway * friction:
-            return 0.0, 0.0
-        direction = math.copysign(1.0, drive)
-    else:
-        direction = math.copysign(1.0, velocity)
-    net = drive - friction * direction
-    if viscous * h <= 1e-12:
-        end = velocity + net * h
-        if end * direction >= 0.0:
-            return end, (velocity + end) * h / 2.0
-        stop = -velocity / net
-        return 0.0, velocity * stop / 2.0
-    terminal = net / viscous
-    decay = math.exp(-viscous * h)
-    end = terminal + (velocity - terminal) * decay
-    if end * direction >= 0.0:
-        return end, terminal * h + (velocity - terminal) * (1.0 - decay) / viscous
-    # Sticks within the interval, at exp(-B t) = -terminal / (velocity - terminal).
-    stop = math.log((velocity - terminal) / -terminal) / viscous
-    return 0.0, terminal * stop + velocity / viscous
 
 
 class SafetyMonitor:
@@ -422,7 +370,7 @@ class SafetyMonitor:
         drive = self._cautious_drive(A * voltage - offset, A * previous - offset, margin)
         friction = (1.0 + margin) * max(mu, 0.0)
         viscous = (1.0 + margin) * max(B, 0.0)
-        self._model_velocity, travel = _rest_step(
+        self._model_velocity, travel = rest_step(
             self._model_velocity, drive, friction, viscous, step, s.motion_breakaway_ratio)
         self._model_travel += travel
         # The motion of the model that the encoder has not shown, in the model's direction.
