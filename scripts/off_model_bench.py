@@ -110,7 +110,7 @@ QUICK_PLANTS = ('paper model', 'lag 0.2 ms', 'delay 1 sample', 'breakaway 1.3',
                 'asymmetry +25 %')
 CHECKS = ('ready', 'A, B 5 %', 'signs', 'covered', 'rails', 'rest')
 
-Job = Tuple[str, MotorParameters, str, str, float, int, float]
+Job = Tuple[str, MotorParameters, str, str, float, int, float, Dict[str, object]]
 
 
 def rest_tolerance(noise: float, counts: int) -> float:
@@ -130,10 +130,11 @@ def says_misfit(status: str) -> bool:
 
 def evaluate(job: Job) -> Dict[str, object]:
     """Run one plant, encoder and a; return its row of figures and checks."""
-    motor_name, params, plant, encoder, a, seed, duration = job
+    motor_name, params, plant, encoder, a, seed, duration, settings = job
     _, noise, counts = next(e for e in ENCODERS if e[0] == encoder)
     run = closed_loop(duration, noise=noise, seed=seed, params=params, a=a,
-                      counts_per_revolution=counts, options=PLANTS[plant](params))
+                      counts_per_revolution=counts, options=PLANTS[plant](params),
+                      estimator_settings=settings)
     log = run['log']
     t = log['t']
     ready = log['ready'].astype(bool)
@@ -269,6 +270,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--out', type=Path, default=DEFAULT_OUT,
                         help='Markdown file to write (docs/benchmarks/off_model.md)')
     parser.add_argument('--no-write', action='store_true', help='print only')
+    parser.add_argument('--windows-only', action='store_true',
+                        help='the estimator without its output-error stage (output_error false)')
     args = parser.parse_args(argv)
     plants = list(QUICK_PLANTS if args.quick else PLANTS)
     if args.plants:
@@ -290,6 +293,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if not args.quick:
         chosen += [(f'random {i + 1}', params, seeds)
                    for i, (params, seeds) in enumerate(motors(args.motors, args.seed))]
+    settings: Dict[str, object] = {'output_error': False} if args.windows_only else {}
     jobs: List[Job] = []
     for name, params, seeds in chosen:
         for plant in plants:
@@ -297,7 +301,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 index = [e[0] for e in ENCODERS].index(encoder)
                 for a in gains:
                     jobs.append((name, params, plant, encoder, a, seeds[index],
-                                 args.duration))
+                                 args.duration, settings))
     started = time.monotonic()
     rows: List[Dict[str, object]] = []
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:

@@ -62,7 +62,7 @@ def test_rest_tolerance(noise: float, counts: int, tolerance: float) -> None:
 
 def test_the_papers_model_noise_free_passes_every_check() -> None:
     """The paper's case the estimator is exact on: a check that fails it is a wrong check."""
-    row = bench.evaluate(('paper', MotorParameters(), 'paper model', 'exact', 10.0, 0, 2.0))
+    row = bench.evaluate(('paper', MotorParameters(), 'paper model', 'exact', 10.0, 0, 2.0, {}))
     assert row['checks'] == dict.fromkeys(bench.CHECKS, True)
     assert row['pass'] is True and row['fault'] is None
     assert row['published'] > 0
