@@ -539,11 +539,10 @@ class WindowIdentification(EstimatorBase):
     def _output_error(self, noise: float) -> None:
         """Start, advance and judge the output-error stage (``output_error`` setting).
 
-        The stage's predicted deviations are scaled by the root of its mean squared
-        normalized innovation where that exceeds 1: the residuals' own estimate of the noise
-        when it is larger than the noise monitor's (or the model holds less well than the
-        noise says). Noise-free, the noise is floored at ``MISFIT_FLOOR``, the rounding the
-        exact model still leaves.
+        The stage's deviations are those of ``OutputErrorStage.deviations``: the predicted
+        ones, scaled by the residuals' own noise where it exceeds the assumed one, and the
+        spread of the record's blocks where that shows a model error. Noise-free, the noise is
+        floored at ``MISFIT_FLOOR``, the rounding the exact model still leaves.
         """
         s = self._settings
         stage = self._stage
@@ -570,8 +569,7 @@ class WindowIdentification(EstimatorBase):
         state = stage.advance(stage_noise)
         if state is None or state.A * s.A0 <= 0.0 or not state.mu >= 0.0:
             return
-        inflation = math.sqrt(max(state.innovation_chi2, 1.0))
-        a_std, b_std = inflation * state.A_std, inflation * state.B_std
+        a_std, b_std = stage.deviations(state)
         rel_a = a_std / abs(state.A)
         # B acts on a record of length t through exp(-B t): for B t < 1 the record
         # determines B t, and B's deviation is relative to 1/t (output_error_ready_rel_std).

@@ -14,9 +14,17 @@ unknowns (``docs/derivation.md``, section "The output-error stage"). Its covaria
 approximates the inverse Fisher information of the record, the Cramer-Rao bound, and the
 readiness of the estimator is judged from it.
 
+The predicted covariance holds while the model does. A model error the fit absorbs into
+(A, B, mu) (a command a sample late, an electrical lag) leaves residuals that follow the motion,
+correlated over many samples, so the covariance of white noise understates the error. The
+record is therefore also cut into blocks, and the spread of the blocks' contributions to the
+fit (the sandwich covariance of a misspecified fit) is compared with the prediction
+(:meth:`OutputErrorStage.deviations`).
+
 One step costs the same whatever the record's length: the exact step and its 2x5 Jacobian in
 plain floats, the sensitivities, and the 4x4 normal equations' update; reading the fit solves
-them (a 4x4 Cholesky factorization).
+them (a 4x4 Cholesky factorization). All of it is in plain floats, so that the fit is the same
+whatever BLAS kernel numpy would use.
 """
 
 from array import array
@@ -41,6 +49,9 @@ _DPHI2 = tuple((k + 1.0) / math.factorial(k + 3) for k in range(_TERMS - 1, -1, 
 
 #: Indices of the unknowns in the state of the filter.
 POSITION, VELOCITY, GAIN, VISCOUS, FRICTION = range(5)
+#: The lower triangle of a symmetric 4 x 4 matrix, as (row, column) pairs.
+_PAIRS = tuple((i, j) for i in range(4) for j in range(i + 1))
+_PAIR = tuple(tuple(_PAIRS.index((max(i, j), min(i, j))) for j in range(4)) for i in range(4))
 
 Sensitivity = Tuple[float, float, float, float, float]
 _STUCK: Sensitivity = (0.0, 0.0, 0.0, 0.0, 0.0)
@@ -190,6 +201,12 @@ class OutputErrorState:
         about 1 while the model and the noise level hold (dimensionless).
     samples : int
         Measured samples processed.
+    A_spread_std, B_spread_std, mu_spread_std : float
+        Deviations of A, B and mu from the spread of the record's blocks (the sandwich
+        covariance, :meth:`OutputErrorFilter.spread`), same units as A, B, mu; nan before
+        ``OutputErrorFilter.MIN_BLOCKS`` blocks.
+    blocks : int
+        Blocks of the record in the spread.
     """
 
     t: float
@@ -203,6 +220,10 @@ class OutputErrorState:
     velocity: float
     innovation_chi2: float
     samples: int
+    A_spread_std: float = math.nan
+    B_spread_std: float = math.nan
+    mu_spread_std: float = math.nan
+    blocks: int = 0
 
 
 class OutputErrorFilter:
@@ -241,7 +262,27 @@ class OutputErrorFilter:
     the solve loses only the digits of the unknowns' correlation. The minimized cost J =
     sum (y_k - S_k[0] d)^2 / sigma_k^2 + prior term, which equals the sum of the squared
     normalized innovations, is sum y_k^2 / sigma_k^2 + d0' P0^-1 d0 - b' d.
+
+    The spread: the record is cut into blocks of ``BLOCK_TIME``; block j adds M_j and b_j to
+    the normal equations, and its score at the fit is g_j = b_j - M_j d. While the model
+    holds, the g_j are independent with covariances M_j, and the sandwich
+    M^-1 (sum_j g_j g_j') M^-1 estimates M^-1 less the prior's share. A model error pulls the
+    blocks apart, and the sandwich is then the covariance of the fit of the misspecified
+    model. sum_j g_j g_j' is quadratic in d, so the pass keeps sum_j b_j b_j',
+    sum_j M_j (x) b_j and sum_j M_j (x) M_j over the closed blocks (4 x 4, 10 x 4 and 10 x 10
+    numbers, M_j packed by symmetry), updated once a block: O(1) a sample whatever the
+    record's length.
     """
+
+    #: Length of a block of the spread, s: long against the few samples over which the
+    #: sensor's noise and the pre-switch loop's chatter decorrelate, so that a model error
+    #: that follows the motion (over tens of ms) shows as blocks that disagree; short against
+    #: the few tenths of a second in which the stage becomes ready, so that there are enough
+    #: blocks.
+    BLOCK_TIME = 0.025
+    #: Blocks before the spread is read: the sum of 10 squared scores estimates a variance
+    #: within sqrt(2/10) = 45 % (one deviation), and 4 blocks at least make it definite.
+    MIN_BLOCKS = 10
 
     def __init__(self, sample_time: float, position: float,
                  nominal: Tuple[float, float, float], prior: Tuple[float, float, float],
@@ -259,9 +300,22 @@ class OutputErrorFilter:
         self._m = [[weights[i] if i == j else 0.0 for j in range(i + 1)] for i in range(4)]
         self._b = [w * d for w, d in zip(weights, start)]
         self._cost = sum(w * d * d for w, d in zip(weights, start))
-        self._solved: Optional[Tuple[List[float], List[float]]] = None
+        self._solved: Optional[Tuple[List[float], List[float], List[List[float]]]] = None
         self._samples = 0
         self.t = 0.0
+        self._block_samples = max(1, round(self.BLOCK_TIME / sample_time))
+        self._in_block = 0
+        self._blocks = 0
+        # The normal equations at the start of the open block (lower triangle as _PAIRS).
+        self._block_m = self._packed()
+        self._block_b = list(self._b)
+        # sum_j b_j b_j' (4 x 4), sum_j M_j (x) b_j (10 x 4) and sum_j M_j (x) M_j (10 x 10,
+        # both halves kept for the contraction), M_j packed as _PAIRS, over the closed blocks.
+        self._sum_bb = [[0.0] * 4 for _ in range(4)]
+        self._sum_mb = [[0.0] * 4 for _ in range(10)]
+        self._sum_mm = [[0.0] * 10 for _ in range(10)]
+        # The spread, evaluated at the fit of the sample the last block closed at.
+        self._spread: List[float] = [math.nan] * 4
 
     def step(self, voltage: float, position: Optional[float], noise_std: float) -> None:
         """Simulate one held interval, then fit the measured position at its end.
@@ -302,9 +356,42 @@ class OutputErrorFilter:
         self._cost += weight * residual * residual
         self._samples += 1
         self._solved = None
+        self._in_block += 1
+        if self._in_block >= self._block_samples:
+            self._close_block()
 
-    def _solve(self) -> Tuple[List[float], List[float]]:
-        """Return the correction d and the diagonal of M^-1 (nan if M is not definite)."""
+    def _packed(self) -> List[float]:
+        return [self._m[i][j] for i, j in _PAIRS]
+
+    def _close_block(self) -> None:
+        """Add the block that ends now to the sums of the spread."""
+        m = self._packed()
+        mj = [now - then for now, then in zip(m, self._block_m)]
+        bj = [now - then for now, then in zip(self._b, self._block_b)]
+        self._block_m, self._block_b = m, list(self._b)
+        for i in range(4):
+            row = self._sum_bb[i]
+            for k in range(4):
+                row[k] += bj[i] * bj[k]
+        for p in range(10):
+            row = self._sum_mb[p]
+            for k in range(4):
+                row[k] += mj[p] * bj[k]
+            row = self._sum_mm[p]
+            for q in range(10):
+                row[q] += mj[p] * mj[q]
+        self._blocks += 1
+        self._in_block = 0
+        # The spread changes when a block closes; between closes the fit moves by a fraction
+        # of its deviation, so it is evaluated here, once a block, at the fit of this sample.
+        d, _, inv = self._solve()
+        self._spread = self.spread(d, inv)
+
+    def _solve(self) -> Tuple[List[float], List[float], List[List[float]]]:
+        """Return the correction d, the diagonal of M^-1 and L^-1 (nan if M is not definite).
+
+        L is the Cholesky factor of M (M = L L'), so that M^-1 = L^-T L^-1.
+        """
         if self._solved is not None:
             return self._solved
         m = self._m
@@ -315,7 +402,7 @@ class OutputErrorFilter:
                 if i == j:
                     if not total > 0.0:
                         nan = [math.nan] * 4
-                        self._solved = (nan, nan)
+                        self._solved = (nan, nan, [nan] * 4)
                         return self._solved
                     low[i][i] = math.sqrt(total)
                 else:
@@ -329,14 +416,51 @@ class OutputErrorFilter:
         forward = [sum(inv[i][k] * self._b[k] for k in range(i + 1)) for i in range(4)]
         d = [sum(inv[k][i] * forward[k] for k in range(i, 4)) for i in range(4)]
         variances = [sum(inv[k][i] ** 2 for k in range(i, 4)) for i in range(4)]
-        self._solved = (d, variances)
+        self._solved = (d, variances, inv)
         return self._solved
+
+    def spread(self, d: List[float], inv: List[List[float]]) -> List[float]:
+        """Return the deviations of (theta(0), A, B, mu) from the spread of the blocks.
+
+        Parameters
+        ----------
+        d : list of float
+            The correction the fit is read at.
+        inv : list of list of float
+            L^-1, the inverse of the Cholesky factor of M (:meth:`_solve`).
+
+        Returns
+        -------
+        list of float
+            sqrt of the diagonal of M^-1 (sum_j g_j g_j') M^-1 over the closed blocks, units
+            of the unknowns (nan for theta(0), which is not needed); nan before
+            ``MIN_BLOCKS`` blocks (class notes).
+        """
+        if self._blocks < self.MIN_BLOCKS or not all(math.isfinite(v) for v in d):
+            return [math.nan] * 4
+        # For c = M^-1 e_u (column u of L^-T L^-1) the variance is sum_j (c' g_j)^2 =
+        # c' (sum b_j b_j') c - 2 sum_j (c' b_j)(c' M_j d) + sum_j (c' M_j d)^2, and
+        # c' M_j d = sum_p M_j[p] x_p with x_p = c_i d_k + c_k d_i (c_i d_i on the diagonal)
+        # for the pair p = (i, k).
+        deviations = [math.nan]  # theta(0)'s: not needed
+        for u in range(1, 4):
+            c = [sum(inv[k][i] * inv[k][u] for k in range(max(i, u), 4)) for i in range(4)]
+            x = [c[i] * d[k] + c[k] * d[i] if i != k else c[i] * d[i] for i, k in _PAIRS]
+            quadratic = sum(xp * sum(t * xq for t, xq in zip(row, x))
+                            for xp, row in zip(x, self._sum_mm))
+            cross = sum(xp * sum(t * cl for t, cl in zip(row, c))
+                        for xp, row in zip(x, self._sum_mb))
+            square = sum(ci * sum(t * cl for t, cl in zip(row, c))
+                         for ci, row in zip(c, self._sum_bb))
+            deviations.append(math.sqrt(max(square - 2.0 * cross + quadratic, 0.0)))
+        return deviations
 
     def state(self) -> OutputErrorState:
         """Return the current fit: the nominal values plus the correction."""
-        d, variances = self._solve()
+        d, variances, _ = self._solve()
         row, vel = self._sx, self._sv
         std = [math.sqrt(v) for v in variances]
+        spread = self._spread
         cost = self._cost - sum(b * c for b, c in zip(self._b, d))
         chi2 = max(cost, 0.0) / self._samples if self._samples else 0.0
         gain, viscous, friction = self.nominal
@@ -345,7 +469,8 @@ class OutputErrorFilter:
             B_std=std[2], mu_std=std[3],
             position=self._x + sum(r * c for r, c in zip(row, d)),
             velocity=self._v + sum(r * c for r, c in zip(vel, d)),
-            innovation_chi2=chi2, samples=self._samples)
+            innovation_chi2=chi2, samples=self._samples, A_spread_std=spread[1],
+            B_spread_std=spread[2], mu_spread_std=spread[3], blocks=self._blocks)
 
 
 class OutputErrorStage:
@@ -397,6 +522,11 @@ class OutputErrorStage:
     MAX_PASSES = 6
     #: Samples of the record kept for new passes: 2^20, 17 min at 1 kHz, 16 MB.
     MAX_RECORD = 1 << 20
+
+    #: One-sided normal quantile of the test that the blocks spread beyond the prediction:
+    #: 2.326, a level of 1 % (the spread of blocks of white noise exceeds the bound once in
+    #: a hundred reads).
+    SPREAD_QUANTILE = 2.326
 
     def __init__(self, sample_time: float, catch_up: int = 4) -> None:
         if catch_up < 2:
@@ -502,6 +632,34 @@ class OutputErrorStage:
         # moved far (on a plant off the model: 26 % of B) is not reported.
         state = follower.state()
         return state if self._linearized_closely(state, follower.nominal, 1.0) else None
+
+    @classmethod
+    def deviations(cls, state: OutputErrorState) -> Tuple[float, float]:
+        """Return the deviations of A and B the fit is judged by, rad/(s^2 V) and 1/s.
+
+        The predicted ones, scaled by the root of the mean squared normalized innovation
+        where that exceeds 1 (the residuals' own estimate of the noise when larger than the
+        assumed one); infinite where the spread of the record's blocks exceeds that
+        prediction for A, B or mu beyond what blocks of white noise give at the level of
+        ``SPREAD_QUANTILE``. There the model does not explain the record: a model error
+        absorbed into (A, B, mu) biases them by many deviations, a bias that no covariance
+        of the fit measures (the sandwich is the spread about the misspecified model's best
+        fit, not about the motor), so the fit has no deviation to be judged by. While the
+        model holds, the ratio of the spread's variance to the prediction is about
+        chi2(k) / k for k blocks, whose quantile is the Wilson-Hilferty form
+        (1 - 2/(9k) + z sqrt(2/(9k)))^3.
+        """
+        inflation = math.sqrt(max(state.innovation_chi2, 1.0))
+        predicted = (inflation * state.A_std, inflation * state.B_std, inflation * state.mu_std)
+        spread = (state.A_spread_std, state.B_spread_std, state.mu_spread_std)
+        k = state.blocks
+        if k < OutputErrorFilter.MIN_BLOCKS or not all(math.isfinite(v) for v in spread):
+            return predicted[0], predicted[1]
+        bound = math.sqrt((1.0 - 2.0 / (9.0 * k)
+                           + cls.SPREAD_QUANTILE * math.sqrt(2.0 / (9.0 * k))) ** 3)
+        if any(wide > bound * narrow for wide, narrow in zip(spread, predicted)):
+            return math.inf, math.inf
+        return predicted[0], predicted[1]
 
     def _sample(self, index: int) -> Tuple[float, Optional[float]]:
         position = self._positions[index]

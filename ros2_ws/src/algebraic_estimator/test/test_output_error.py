@@ -27,13 +27,20 @@ def reversing(t: float) -> float:
 
 
 def record(samples: int, noise: float = 0.0, seed: int = 0,
-           params: MotorParameters = PAPER) -> Tuple[np.ndarray, np.ndarray]:
-    """Return positions (rad, with Gaussian noise) and the voltage before each sample (V)."""
+           params: MotorParameters = PAPER, late: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+    """Return positions (rad, with Gaussian noise) and the voltage before each sample (V).
+
+    ``late``: the motor feels each voltage one sample after the one it is reported for (a
+    plant off the model).
+    """
     rng = np.random.default_rng(seed)
     motor = DCMotor(params)
-    positions, voltages = [motor.position], [0.0]
+    positions, voltages, held = [motor.position], [0.0], 0.0
     for k in range(1, samples):
-        voltages.append(motor.step(reversing(k * H), H))
+        voltage = reversing(k * H)
+        motor.step(held if late else voltage, H)
+        held = voltage
+        voltages.append(voltage)
         positions.append(motor.position)
     return np.array(positions) + noise * rng.standard_normal(samples), np.array(voltages)
 
@@ -250,7 +257,8 @@ def test_one_pass_is_the_batch_least_squares_solution() -> None:
         rows.append(list(sensitivity[0]))
         residuals.append(float(position) - x)
     design = np.array(rows) / 1e-3
-    information = design.T @ design + np.diag([0.0, *(1.0 / np.square(prior_std))])
+    prior = np.diag([0.0, *(1.0 / np.square(prior_std))])
+    information = design.T @ design + prior
     correction = np.linalg.solve(information, design.T @ np.array(residuals) / 1e-3)
     state = one.state()
     assert_allclose([state.A, state.B, state.mu], np.array(nominal) + correction[1:],
@@ -258,6 +266,52 @@ def test_one_pass_is_the_batch_least_squares_solution() -> None:
     covariance = np.linalg.inv(information)
     assert_allclose([state.A_std, state.B_std, state.mu_std],
                     np.sqrt(np.diag(covariance))[1:], rtol=1e-6)
+    # The spread: the sandwich of the closed blocks' scores, at the fit of the sample the last
+    # block closed at (the origin is the prior's row, not a block's; 299 samples make 11
+    # blocks of 25, closed at sample 275, and the last 24 samples are in the open block).
+    block = round(OutputErrorFilter.BLOCK_TIME / H)
+    assert state.blocks == 299 // block == 11
+    closed = 1 + state.blocks * block
+    weighted = np.array(residuals[:closed]) / 1e-3
+    information = design[:closed].T @ design[:closed] + prior
+    covariance = np.linalg.inv(information)
+    correction = covariance @ design[:closed].T @ weighted
+    scores = np.zeros((4, 4))
+    for j in range(state.blocks):
+        part = slice(1 + j * block, 1 + (j + 1) * block)
+        score = design[part].T @ (weighted[part] - design[part] @ correction)
+        scores += np.outer(score, score)
+    sandwich = covariance @ scores @ covariance
+    assert_allclose([state.A_spread_std, state.B_spread_std, state.mu_spread_std],
+                    np.sqrt(np.diag(sandwich))[1:], rtol=1e-6)
+
+
+def test_the_spread_of_the_blocks_rejects_a_command_a_sample_late() -> None:
+    """On the model the blocks spread as predicted; a late command pulls them apart.
+
+    With the command a sample late the model's response is the motor's a sample early, a
+    residual of about h theta' that follows the motion; the fit absorbs most of it into a
+    biased A and B (about 2 % and 2.5 %; B 43 of its predicted deviations off) and leaves a
+    mean squared innovation of about 3. The blocks' spread of A, B and mu is then 3.3-3.7
+    times the prediction scaled by that, beyond the bound of the test (1.3 for 31 blocks),
+    and the fit has no deviations to be judged by. On the model the spread is 0.6-0.9 of the
+    prediction on each seed.
+    """
+    noise = 1e-3
+    start = (1.03 * PAPER.A, 0.97 * PAPER.B, 1.03 * PAPER.mu)
+    for seed in range(4):
+        for late in (False, True):
+            positions, voltages = record(800, noise, seed, late=late)
+            state = fit(run_stage(positions, voltages, start, noise, started=100), noise)
+            a_std, b_std = OutputErrorStage.deviations(state)
+            inflation = math.sqrt(max(state.innovation_chi2, 1.0))
+            ratio = state.B_spread_std / (inflation * state.B_std)
+            if late:
+                assert abs(state.B / PAPER.B - 1.0) > 10.0 * state.B_std / PAPER.B
+                assert ratio > 2.0 and a_std == b_std == math.inf
+            else:
+                assert ratio < 1.2
+                assert (a_std, b_std) == (inflation * state.A_std, inflation * state.B_std)
 
 
 def test_the_stage_needs_a_measured_origin() -> None:
