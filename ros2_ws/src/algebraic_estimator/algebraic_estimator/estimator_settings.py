@@ -125,9 +125,11 @@ class EstimatorSettings:
         sample, through reversals and stops, on the exact sampled model with stiction
         (``docs/derivation.md``, section 10). It assumes the motor at rest at the first sample
         (and after a reset), and is dropped after a gap or a detected change of the motor.
-        Its own deviations decide readiness (``output_error_ready_rel_std``), and its
-        estimate is reported whenever its predicted variance is below the reported one's
-        and it does not differ from it (``change_tolerance``). Not used with
+        Its own deviations decide readiness (``output_error_ready_rel_std``) while the
+        spread of the record's blocks agrees with them (a model error the fit absorbs pulls
+        the blocks apart, and the stage then decides nothing), and its estimate is reported
+        whenever its predicted variance is below the reported one's and it does not differ
+        from it (``change_tolerance``). On by default. Not used with
         ``friction_offset`` (its model has no offset) nor with ``misfit_policy`` 'scale' (a
         model error is not white noise); dropped when 'auto' finds a model mismatch.
     output_error_ready_rel_std : float
@@ -236,7 +238,7 @@ class EstimatorSettings:
         "motion violate the model, then 'scale', status 'model mismatch')",
         constraints="one of 'auto', 'reject', 'scale'")
     output_error: bool = parameter(
-        False, 'Follow the algebraic start with the output-error stage, a Gauss-Newton fit of '
+        True, 'Follow the algebraic start with the output-error stage, a Gauss-Newton fit of '
         '(theta(0), A, B, mu) to the whole record; the motor at rest at the first sample; '
         "not used with friction_offset or misfit_policy 'scale'",
         constraints='true or false')

@@ -354,9 +354,9 @@ def test_the_stage_is_ready_earlier_than_the_windows_on_noisy_data_and_right() -
         assert abs(ready.A / PAPER.A - 1.0) < 0.01 and abs(ready.B / PAPER.B - 1.0) < 0.01
 
 
-def test_the_stage_is_off_by_default_and_not_used_with_an_offset_or_scaled_misfit() -> None:
-    assert not AlgebraicEstimator(sample_time=H).settings.uses_output_error
-    assert AlgebraicEstimator(sample_time=H, output_error=True).settings.uses_output_error
+def test_the_stage_is_on_by_default_and_not_used_with_an_offset_or_scaled_misfit() -> None:
+    assert AlgebraicEstimator(sample_time=H).settings.uses_output_error
+    assert not AlgebraicEstimator(sample_time=H, output_error=False).settings.uses_output_error
     for settings in ({'friction_offset': True}, {'misfit_policy': 'scale'}):
         estimator = AlgebraicEstimator(sample_time=H, output_error=True, **settings)
         assert not estimator.settings.uses_output_error
