@@ -23,9 +23,9 @@ across_hosts = importlib.import_module('across_hosts')
 
 REASON = across_hosts.unavailable_reason()
 
-# 0.3 s at 1 kHz: the paper_noisy loop switches at about 0.6 s, so this checks the initial
-# gains and the estimator's every sample, not the switch; the bit-for-bit comparison holds
-# the whole record to the one-host run.
+# 0.3 s at 1 kHz: the paper_noisy loop switches at 0.274 s, so this checks the initial
+# gains, the estimator's every sample and the switch; the bit-for-bit comparison holds the
+# whole record to the one-host run.
 DURATION_S = 0.3
 SAMPLES = 301
 
