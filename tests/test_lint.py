@@ -22,7 +22,7 @@ TYPED_CORES = [
     for package, modules in (
         ('algebraic_estimator',
          ('estimator', 'base', 'estimator_settings', 'estimates', 'noise', 'identification',
-          'near_rest', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
+          'friction', 'near_rest', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
           'output_error', 'pooling', 'settings', 'sample_period', 'stamped', 'window_solution',
           'estimate_channels', '__init__')),
         ('adaptive_pd', ('control', 'control_parameters', 'law', 'noise_bands', 'signals',

@@ -2,9 +2,10 @@
 
 The windows' bookkeeping of :class:`~algebraic_estimator.AlgebraicEstimator`: the delayed
 classification of each sample's direction of motion, one identification window per
-direction, the windows' information pooled, the friction of each direction, readiness (the
-predicted deviations, consistency, a stalled identification), a confirmed change of the
-motor, and the optional output-error stage (``docs/derivation.md``, sections 5-7).
+direction, the windows' information pooled, readiness (the predicted deviations,
+consistency, a stalled identification), a confirmed change of the motor, and the optional
+output-error stage (``docs/derivation.md``, sections 5-7). The friction of each direction is
+in :mod:`algebraic_estimator.friction`.
 """
 
 from dataclasses import replace
@@ -13,13 +14,13 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from .base import EstimatorBase, POOLED_WINDOWS
-from .estimates import DirectionEstimates, Published
+from .base import POOLED_WINDOWS
+from .estimates import Published
+from .friction import direction_index, DirectionFriction
 from .kernels import FloatArray
 from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR
 from .pooling import one_step_between, pool_windows
 from .window_solution import (
-    gamma_from_moments,
     gamma_moments,
     IdentifierSolution,
     solve_normal,
@@ -36,7 +37,7 @@ CHI2_READY = 9.0
 MODEL_VIOLATION = 100.0
 
 
-class WindowIdentification(EstimatorBase):
+class WindowIdentification(DirectionFriction):
     """The identification of A, B, mu (and c) from the windows of one direction of motion."""
 
     def _close_window(self, archive: bool = False) -> None:
@@ -367,79 +368,6 @@ class WindowIdentification(EstimatorBase):
         candidate = self._candidate(pooled, (a_std, b_std, rel_a, rel_b))
         self._refine(candidate)
 
-    def _pooled_gamma(self) -> Tuple[FloatArray, FloatArray]:
-        """Friction terms and weights per direction, closed windows and the current one."""
-        moments = self._archive_gamma.copy()
-        weights = self._archive_gamma_weight.copy()
-        if self._window_info is not None and self._window_sign != 0 and self._window_ok:
-            k = direction_index(self._window_sign)
-            extra, weight = gamma_moments(self._window_info.gamma_terms, self._current_viscous())
-            moments[k] += extra
-            weights[k] += weight
-        return moments, weights
-
-    def _friction(self, sol: IdentifierSolution) -> Tuple[float, float]:
-        """(mu, c): inverse-variance means of each window's friction (eq. 41 averaged).
-
-        Each window of one direction s gives Gamma = mu s + c. Without an offset, mu is the
-        weighted mean of s Gamma over all windows; with one, mu and c are half the difference
-        and half the sum of the two directions' means, once both are seen (c = 0 before).
-        """
-        moments, weights = self._pooled_gamma()
-        means = [gamma_from_moments(moments[k], weights[k], sol.A, sol.B)
-                 if weights[k] > 0.0 else math.nan for k in (0, 1)]
-        forward, backward = means
-        both = weights[0] > 0.0 and weights[1] > 0.0
-        if both and self._settings.friction_offset:
-            mu, offset = 0.5 * (forward - backward), 0.5 * (forward + backward)
-        elif both:
-            mu = (weights[0] * forward - weights[1] * backward) / (weights[0] + weights[1])
-            offset = 0.0
-        elif weights[0] > 0.0:
-            mu, offset = forward, 0.0
-        elif weights[1] > 0.0:
-            mu, offset = -backward, 0.0
-        else:
-            return 0.0, 0.0
-        if not (math.isfinite(mu) and math.isfinite(offset)):
-            return 0.0, 0.0
-        return max(mu, 0.0), offset
-
-    def direction_estimates(self) -> Optional[DirectionEstimates]:
-        """Return A with one B and one Coulomb level per direction, from the windows so far.
-
-        None until both directions have been identified from (see :class:`DirectionEstimates`).
-        A real drive's friction is often asymmetric; the symmetric model's B and mu are then
-        compromises between the two directions, and this says by how much they differ.
-        """
-        normal = self._archive_sign_normal.copy()
-        moment = self._archive_sign_moment.copy()
-        info = self._window_info
-        if info is not None and self._window_sign != 0 and self._window_ok:
-            k = direction_index(self._window_sign)
-            normal[k] += info.normal
-            moment[k] += info.moment
-        moments, weights = self._pooled_gamma()
-        if not (weights[0] > 0.0 and weights[1] > 0.0):
-            return None
-        # Unknowns (A, B_pos, B_neg): each direction's rows see A and its own B.
-        joint = np.zeros((3, 3))
-        rhs = np.zeros(3)
-        for k in (0, 1):
-            index = [0, 1 + k]
-            joint[np.ix_(index, index)] += normal[k]
-            rhs[index] += moment[k]
-        try:
-            a_val, b_pos, b_neg = (float(x) for x in np.linalg.solve(joint, rhs))
-        except np.linalg.LinAlgError:
-            return None
-        mu_pos = gamma_from_moments(moments[0], weights[0], a_val, b_pos)
-        mu_neg = -gamma_from_moments(moments[1], weights[1], a_val, b_neg)
-        values = (a_val, b_pos, b_neg, mu_pos, mu_neg)
-        if not all(math.isfinite(v) for v in values):
-            return None
-        return DirectionEstimates(*values)
-
     def _relative_std(self, sol: IdentifierSolution,
                       noise: float) -> Tuple[float, float, float, float]:
         s = self._settings
@@ -629,8 +557,3 @@ class WindowIdentification(EstimatorBase):
         self._published = candidate
         self._model = (candidate.A, candidate.B)
         self._observer.set_model(candidate.A, candidate.B)
-
-
-def direction_index(sign: int) -> int:
-    """Index of a direction of motion in the per-direction archives: 0 forward, 1 backward."""
-    return 0 if sign > 0 else 1
