@@ -8,8 +8,8 @@ import math
 from typing import List, Tuple
 
 from algebraic_estimator import AlgebraicEstimator
-from algebraic_estimator.output_error import (
-    exact_step, OutputErrorFilter, OutputErrorStage, OutputErrorState, propagators)
+from algebraic_estimator.held_step import exact_step, propagators
+from algebraic_estimator.output_error import OutputErrorFilter, OutputErrorStage, OutputErrorState
 from dc_motor_sim import DCMotor, MotorParameters
 import numpy as np
 from numpy.testing import assert_allclose
