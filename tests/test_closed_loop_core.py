@@ -11,10 +11,11 @@ import importlib
 import math
 from pathlib import Path
 import sys
+from typing import Optional
 
 from adaptive_pd import AdaptivePD
 from algebraic_estimator import AlgebraicEstimator
-from dc_motor_sim import DCMotor, EncoderParameters, MotorParameters
+from dc_motor_sim import DCMotor, EncoderParameters, MotorParameters, PlantOptions
 import numpy as np
 import pytest
 
@@ -303,6 +304,32 @@ def test_the_creep_at_rest_on_exact_data_is_no_model_mismatch() -> None:
     assert np.all(np.abs(log['A'][ready] / params.A - 1.0) < 1e-3)
     assert np.all(np.abs(log['B'][ready] / params.B - 1.0) < 1e-3)
     assert not any('model mismatch' in status for status in log['status'])
+
+
+@pytest.mark.parametrize('motor, options', [
+    (None, PlantOptions(command_delay=1)),
+    (1, PlantOptions(electrical_lag=2e-4)),
+])
+def test_a_creep_window_near_rest_does_not_drag_the_model_error_pool(
+        motor: Optional[int], options: PlantOptions) -> None:
+    """Off the model behind an exact encoder at a = 20: A and B within 5 % once ready.
+
+    The paper's motor with the command applied one sample late, and motor 2 of the off-model
+    benchmark (A = 35.5, B = 15.0, mu = 58.2) behind a 0.2 ms electrical lag: both put the
+    estimator in the model-mismatch state, where the closed windows are pooled as random
+    effects. Near rest after the move the drive is within the friction and the motor sticks
+    over part of a window, whose rows then read A near 0 (or of the other sign) with a
+    deviation of a fraction of 1 rad/(s^2 V); pooled, that one window set the between-window
+    scatter and pulled the reported A halfway to 0. 5 % is issue 13's target; the estimate
+    stays within 3.5 %.
+    """
+    params = TRUE if motor is None else sweep.motors(2, 1)[motor][0]
+    run = closed_loop(2.0, params=params, a=20.0, options=options)
+    log = run['log']
+    ready = log['ready'].astype(bool)
+    assert ready.any()
+    assert np.all(np.abs(log['A'][ready] / params.A - 1.0) < 0.05)
+    assert np.all(np.abs(log['B'][ready] / params.B - 1.0) < 0.05)
 
 
 def test_a_motor_with_little_viscous_friction_switches_before_it_stalls() -> None:

@@ -49,7 +49,8 @@ class WindowIdentification(DirectionFriction):
             k = direction_index(self._window_sign)
             self._violations_in_row = 0
             own = self._window_solution
-            if own is not None and self._window_covariance is not None:
+            if own is not None and self._window_covariance is not None and self._poolable(
+                    own.A, self._window_covariance):
                 self._pool_window(np.array([own.A, own.B]), self._window_covariance)
             self._archive_normal = self._archive_normal + info.normal
             self._archive_moment = self._archive_moment + info.moment
@@ -71,6 +72,26 @@ class WindowIdentification(DirectionFriction):
         self._window_solution = None
         self._window_covariance = None
         self._change_count = 0
+
+    def _poolable(self, gain: float, covariance: FloatArray) -> bool:
+        """Whether a closed window's own A, ``gain`` (rad/(s^2 V)), is evidence on the motor.
+
+        Its A must have the sign of the identified one (the reported A, else the current
+        estimate) beyond ``DIRECTION_DEVIATIONS`` of its own deviation (``covariance``, the
+        window's V_i). Where the drive is within the friction the motor sticks over part of
+        the window, the friction there equals the drive, and the acceleration no longer
+        follows the voltage: the rows read A = 0, or of the other sign where the stick-slip
+        follows the command, with the precision of the voltage's moments (a window of 0.15 s
+        creeping at 2 mrad/s near rest behind a one-sample command delay: A = -0.29 +- 0.37
+        for 60). That error lies along the A column, so the window's misfit does not show
+        it; pooled, such a window alone sets the between-window scatter and pulls the mean
+        towards 0. A window that cannot tell its motor from one with no drive or a reversed
+        one is no motor of the model; the few moving windows that cannot either weigh little.
+        """
+        reference = self._published.A if self._published is not None else (
+            self._solution.A if self._solution is not None else gain)
+        return gain * math.copysign(1.0, reference) > DIRECTION_DEVIATIONS * math.sqrt(
+            max(float(covariance[0, 0]), 0.0))
 
     def _identify_delayed(self) -> None:
         s = self._settings
