@@ -42,7 +42,7 @@ import collections
 import math
 import sys
 import time
-from typing import Any, Dict, List, Optional, OrderedDict, Tuple
+from typing import Any, Dict, List, NamedTuple, Optional, OrderedDict, Tuple
 
 from dc_motor_common.joint_io import command_type, CommandMessage, joint_index, joint_value
 from dc_motor_common.node_parts import Diagnostics, publisher, wall_timer, WarnOnce
@@ -80,6 +80,15 @@ _MAX_BUFFERED = 100
 def _mode(switched: bool) -> str:
     """Name of the mode for events and diagnostics."""
     return 'identified' if switched else 'initial'
+
+
+class _Waiting(NamedTuple):
+    """An encoder sample waiting for its estimate."""
+
+    position: float  # rad
+    arrival_ns: int  # monotonic wall time of its arrival [ns]
+    applied: Optional[float]  # the drive's applied voltage [V] (applied_voltage_source)
+    answer: bool  # False: superseded, its command is not published (take_sample)
 
 
 class _Counters:
@@ -155,18 +164,13 @@ class ControllerNode(Node):
 
         # Pairing state; every key is a stamp [ns].
         self._newest_encoder_ns: Optional[int] = None
-        # Samples waiting for their estimate: position [rad], monotonic arrival time [ns].
-        self._pending: OrderedDict[int, Tuple[float, int]] = collections.OrderedDict()
+        # Samples waiting for their estimate.
+        self._pending: OrderedDict[int, _Waiting] = collections.OrderedDict()
         # Estimates that came before their sample: estimate, monotonic arrival time [ns].
         self._estimates: OrderedDict[int, Tuple[EstimateSample, int]] = (
             collections.OrderedDict())
         # Answers [V] already sent, to repeat for a resent sample.
         self._answered: OrderedDict[int, float] = collections.OrderedDict()
-        # The drive's applied voltage [V] of samples not yet answered (applied_voltage_source
-        # 'effort'), for the safety checks.
-        self._applied: Dict[int, float] = {}
-        # Stamps of samples whose command is not published (``take_sample``), until answered.
-        self._unanswered: set[int] = set()
         self._last_answer_timed_out = False
         # Answers since the last ~/state (state_decimation); the first answer publishes one.
         self._answers_since_state = self._settings.state_decimation - 1
@@ -243,12 +247,7 @@ class ControllerNode(Node):
             and it counts as ``superseded``. Its command could only reach the driver after
             the newer sample, stale.
         """
-        if not answer:
-            unanswered = self._unanswered
-            unanswered.add(stamp_to_ns(msg.header.stamp))
-            if len(unanswered) > _MAX_BUFFERED:  # stamps never answered (never in practice)
-                unanswered.discard(min(unanswered))
-        self._on_encoder(msg)
+        self._on_encoder(msg, answer)
 
     def skip_samples(self, count: int, newest: int) -> None:
         """Count ``count`` samples skipped before the one stamped ``newest`` [ns].
@@ -260,8 +259,11 @@ class ControllerNode(Node):
         self._log_once('skipped', f'{count} queued encoder sample(s) before '
                        f'{stamp_text(newest)} s skipped: the loop fell behind')
 
-    def _on_encoder(self, msg: JointState) -> None:
-        """Store an encoder sample, or answer it at once if it can be answered now."""
+    def _on_encoder(self, msg: JointState, answer: bool = True) -> None:
+        """Store an encoder sample, or answer it at once if it can be answered now.
+
+        ``answer`` False: the command is not published (``take_sample``).
+        """
         counters = self._counters
         stamp = stamp_to_ns(msg.header.stamp)
         index = joint_index(msg.name, self._settings.joint_name)
@@ -287,21 +289,19 @@ class ControllerNode(Node):
             return
         elif stamp in self._pending:
             counters.duplicates += 1  # answered once its estimate comes
+            if not answer:  # a newer sample has followed it since
+                self._pending[stamp] = self._pending[stamp]._replace(answer=False)
             return
         elif newest is not None and stamp < newest:
             counters.out_of_order += 1
             self._log_once('out_of_order', (
                 f'encoder sample at {stamp_text(stamp)} s came after {stamp_text(newest)} s: '
                 'answered with the held command'))
-            self._answer(stamp, self._controller.state.voltage)
+            self._answer(stamp, self._controller.state.voltage, answer)
             return
         self._newest_encoder_ns = stamp
-        if self._settings.applied_voltage_source == 'effort':
-            applied = joint_value(msg.effort, index)
-            if applied is not None:
-                self._applied[stamp] = applied
-                if len(self._applied) > _MAX_BUFFERED:  # samples never computed (restarts)
-                    del self._applied[min(self._applied)]
+        applied = (joint_value(msg.effort, index)
+                   if self._settings.applied_voltage_source == 'effort' else None)
         if self._estimates:
             # Estimates of earlier stamps can no longer meet their sample.
             for old in [key for key in self._estimates if key < stamp]:
@@ -313,14 +313,14 @@ class ControllerNode(Node):
             counters.rejected_malformed += 1
             self._log_once('malformed', f'encoder sample at {stamp_text(stamp)} s has no '
                            'position: answered with the held command')
-            self._compute(stamp, math.nan, None, used_estimate=False)
+            self._compute(stamp, math.nan, None, applied, answer, used_estimate=False)
             return
         position = position_or_none
         if not math.isfinite(position):
             counters.rejected_non_finite += 1
             self._log_once('non_finite', f'encoder sample at {stamp_text(stamp)} s has '
                            f'position {position!r}: answered with the held command')
-            self._compute(stamp, position, None, used_estimate=False)
+            self._compute(stamp, position, None, applied, answer, used_estimate=False)
             return
         limit = self._settings.max_abs_position
         if abs(position) > limit:
@@ -328,17 +328,16 @@ class ControllerNode(Node):
             self._log_once('position_out_of_range', (
                 f'encoder sample at {stamp_text(stamp)} s has position {position!r} rad, '
                 f'beyond max_abs_position = {limit:g} rad: answered with the held command'))
-            self._compute(stamp, math.nan, None, used_estimate=False)
+            self._compute(stamp, math.nan, None, applied, answer, used_estimate=False)
             return
         buffered = self._estimates.pop(stamp, None)
         if buffered is not None:
-            self._compute(stamp, position, buffered[0], used_estimate=True)
+            self._compute(stamp, position, buffered[0], applied, answer, used_estimate=True)
             return
-        self._pending[stamp] = (position, time.monotonic_ns())
+        self._pending[stamp] = _Waiting(position, time.monotonic_ns(), applied, answer)
         while len(self._pending) > _MAX_BUFFERED:
             # Cannot happen with a live estimator; bounds the memory without one.
-            oldest, (old_position, _) = self._pending.popitem(last=False)
-            self._answer_without_estimate(oldest, old_position)
+            self._answer_without_estimate(*self._pending.popitem(last=False))
 
     def take_estimate(self, msg: JointState) -> None:
         """Take an estimate message as the ``estimator/estimate`` subscription would."""
@@ -363,7 +362,8 @@ class ControllerNode(Node):
         counters = self._counters
         waiting = self._pending.pop(stamp, None)
         if waiting is not None:
-            self._compute(stamp, waiting[0], estimate, used_estimate=True)
+            self._compute(stamp, waiting.position, estimate, waiting.applied, waiting.answer,
+                          used_estimate=True)
             return
         newest = self._newest_encoder_ns
         threshold_ns = round(self._settings.time_restart_threshold * NS_PER_S)
@@ -391,24 +391,23 @@ class ControllerNode(Node):
             as long for their sample are dropped.
         """
         timeout_ns = round(self._settings.estimate_timeout * NS_PER_S)
-        expired = [stamp for stamp, (_, arrival) in self._pending.items()
-                   if now_ns - arrival >= timeout_ns]
+        expired = [stamp for stamp, waiting in self._pending.items()
+                   if now_ns - waiting.arrival_ns >= timeout_ns]
         for stamp in sorted(expired):
-            position, _ = self._pending.pop(stamp)
-            self._answer_without_estimate(stamp, position)
+            self._answer_without_estimate(stamp, self._pending.pop(stamp))
         for stamp in [key for key, (_, arrival) in self._estimates.items()
                       if now_ns - arrival >= timeout_ns]:
             del self._estimates[stamp]
             self._counters.unmatched_estimates += 1
 
-    def _answer_without_estimate(self, stamp: int, position: float) -> None:
+    def _answer_without_estimate(self, stamp: int, waiting: _Waiting) -> None:
         """Answer a sample whose estimate never came: the law falls back to initial gains."""
         self._counters.estimate_timeouts += 1
         timeout = self._settings.estimate_timeout
         self._log_once('timeout', f'no estimate for the sample at {stamp_text(stamp)} s '
                        f'within {timeout:g} s: answered with the initial gains')
-        self._compute(stamp, position, None, used_estimate=False,
-                      stale_reason=f'no estimate within {timeout:g} s')
+        self._compute(stamp, waiting.position, None, waiting.applied, waiting.answer,
+                      used_estimate=False, stale_reason=f'no estimate within {timeout:g} s')
 
     def _restart(self, stamp: int, newest: int, threshold_ns: int) -> None:
         """Start over for a new time base that begins at ``stamp``.
@@ -422,8 +421,6 @@ class ControllerNode(Node):
         self._controller.reset()
         self._pending.clear()
         self._answered.clear()
-        self._applied.clear()
-        self._unanswered.clear()
         for old in [key for key in self._estimates if key > newest - threshold_ns]:
             del self._estimates[old]
             self._counters.unmatched_estimates += 1
@@ -432,19 +429,21 @@ class ControllerNode(Node):
 
     # The one place that runs the law ------------------------------------------------------
 
-    def _compute(self, stamp: int, position: float, estimate: Optional[EstimateSample], *,
-                 used_estimate: bool, stale_reason: str = '') -> None:
+    def _compute(self, stamp: int, position: float, estimate: Optional[EstimateSample],
+                 applied: Optional[float], answer: bool, *, used_estimate: bool,
+                 stale_reason: str = '') -> None:
         """Run the law for sample ``stamp`` and publish its command, state and mode change.
 
-        A non-empty ``stale_reason`` (the estimate timed out) first makes the law fall back
-        to the initial gains with that reason.
+        ``applied`` is the drive's applied voltage [V] if it reports one (the safety checks
+        take it), ``answer`` False keeps the command unpublished (``take_sample``). A non-empty
+        ``stale_reason`` (the estimate timed out) first makes the law fall back to the
+        initial gains with that reason.
         """
         before = self._controller.state
         if stale_reason:
             self._controller.mark_stale(stale_reason)
         try:
-            voltage = self._controller.update(stamp / NS_PER_S, position, estimate,
-                                              self._applied.pop(stamp, None))
+            voltage = self._controller.update(stamp / NS_PER_S, position, estimate, applied)
         except Exception as error:  # noqa: B902 - a bug in the law must not stall the loop
             self._counters.core_errors += 1
             self._log_once('core_error', f'the control law raised {error!r} at '
@@ -456,7 +455,7 @@ class ControllerNode(Node):
                            f'{stamp_text(stamp)} s: held the previous command')
             voltage = before.voltage if math.isfinite(before.voltage) else 0.0
         self._last_answer_timed_out = bool(stale_reason)
-        self._answer(stamp, voltage)
+        self._answer(stamp, voltage, answer)
         state = self._controller.state
         decimation = self._settings.state_decimation
         if decimation:
@@ -500,16 +499,15 @@ class ControllerNode(Node):
         self._publish_event(None, 'clear_fault')
         return response
 
-    def _answer(self, stamp: int, voltage: float) -> None:
+    def _answer(self, stamp: int, voltage: float, answer: bool) -> None:
         """Publish the one command of sample ``stamp`` and remember it for a resend.
 
-        A superseded sample's command (``take_sample(answer=False)``) is only remembered.
+        A superseded sample's command (``answer`` False, ``take_sample``) is only remembered.
         """
-        if stamp in self._unanswered:
-            self._unanswered.discard(stamp)
-            self._counters.superseded += 1
-        else:
+        if answer:
             self._publish_command(stamp, voltage)
+        else:
+            self._counters.superseded += 1
         self._answered[stamp] = voltage
         while len(self._answered) > _MAX_BUFFERED:
             self._answered.popitem(last=False)
