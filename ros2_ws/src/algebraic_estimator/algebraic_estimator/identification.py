@@ -72,12 +72,11 @@ class WindowIdentification(Readiness):
         window's V_i). Where the drive is within the friction the motor sticks over part of
         the window, the friction there equals the drive, and the acceleration no longer
         follows the voltage: the rows read A = 0, or of the other sign where the stick-slip
-        follows the command, with the precision of the voltage's moments (a window of 0.15 s
-        creeping at 2 mrad/s near rest behind a one-sample command delay: A = -0.29 +- 0.37
-        for 60). That error lies along the A column, so the window's misfit does not show
-        it; pooled, such a window alone sets the between-window scatter and pulls the mean
-        towards 0. A window that cannot tell its motor from one with no drive or a reversed
-        one is no motor of the model; the few moving windows that cannot either weigh little.
+        follows the command, with the precision of the voltage's moments. That error lies
+        along the A column, so the window's misfit does not show it; pooled, such a window
+        alone sets the between-window scatter and pulls the mean towards 0. A window that
+        cannot tell its motor from one with no drive or a reversed one is no motor of the
+        model; the few moving windows that cannot either weigh little.
         """
         reference = self._published.A if self._published is not None else (
             self._solution.A if self._solution is not None else gain)
@@ -120,8 +119,9 @@ class WindowIdentification(Readiness):
         # that began before identification, where the model tracked no rest. Once identified,
         # the model itself decides rests, stops and starts (the standstill decision, the
         # motion from rest, the velocity envelope); there a classification of 0 is only a
-        # slope within five of its deviations, a slow motion as often as a rest, and cutting
-        # the filters' window to it multiplied their noise by (state_window / (D h))^1.5.
+        # slope within DIRECTION_DEVIATIONS of its deviation, a slow motion as often as a
+        # rest, and cutting the filters' window to it would multiply their noise by
+        # (state_window / (D h))^1.5.
         if direction != self._center_direction:
             if not self._identified:
                 self._segment_age = None
@@ -169,9 +169,9 @@ class WindowIdentification(Readiness):
         after a rest it would put the origin a few samples before the start, and the window
         would hold stuck intervals. A start from rest with static friction is then exactly
         the response of another motor: under a voltage step V at the start, A' = (A V -
-        mu) / V with no friction fits every sample (on exact data the estimator was ready
-        with A 83 % low). The earlier half's slope must have the direction as well: on exact
-        data that puts the origin at the first sample of the motion.
+        mu) / V with no friction fits every sample, and a window that holds the stuck
+        intervals identifies that motor. The earlier half's slope must have the direction as
+        well: on exact data that puts the origin at the first sample of the motion.
         """
         d = self._settings.sign_window
         earlier, _ = self._slope(max(0, center - d), center)

@@ -111,10 +111,10 @@ class NearRestStates(EstimatorBase):
                     # A rest that goes on: the model from rest carries it where it knows the
                     # drive beyond the friction (see _creep_known), 0 while that drive is
                     # negative, a creep where the compensated command at rest holds it just
-                    # above mu, too slow for the slope yet. Restarting from 0 at every such
-                    # sample instead put the model a few samples behind the creep, the trend
-                    # test then handed the states to the window filters straddling the start
-                    # (0.9 rad/s off), and the loop stick-slipped millimetres off its target.
+                    # above mu, too slow for the slope yet. Restarted from 0 at every such
+                    # sample, the model would run a few samples behind the creep, the trend
+                    # test would hand the states to window filters straddling the start, and
+                    # their velocity would set the sign of the compensation.
                     started = self._from_rest(voltage, friction)
                     if started is not None and self._rest_agrees(noise):
                         return started
@@ -205,8 +205,8 @@ class NearRestStates(EstimatorBase):
         filters' window lies wholly in the motion (``state_window`` samples), the next
         standstill decision, or until the positions since the rest trend away from it
         (:meth:`_rest_agrees`, checked by the caller). The filters are no check on it:
-        straddling the start, they were off by 0.15-0.35 rad/s on a crawl from rest under
-        1e-3 rad noise. Its deviation is reported from the identification's relative
+        straddling the start, they carry the jump of the friction as a bias. Its deviation
+        is reported from the identification's relative
         deviation of A (the drive A V - c - mu is off by about that much of mu), times the
         time since the start.
         """

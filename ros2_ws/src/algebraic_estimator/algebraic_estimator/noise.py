@@ -23,11 +23,14 @@ MISFIT_FLOOR = 1e-8
 #: velocity since the filters' last estimate and a motion the filters saw clearly are judged
 #: by it (``near_rest.py``, ``docs/derivation.md`` section 8).
 MOTION_DEVIATIONS = 4.0
-#: The centered slope gives a sample's direction of motion beyond this many of its deviations:
-#: 2 (1 - Phi(5)) = 5.7e-7 per sample, once per 29 min at 1 kHz. Stricter than
-#: MOTION_DEVIATIONS, because a false direction opens an identification window inside a rest,
-#: where the stuck samples are exactly the response of another motor (section 5), while a
-#: false rest only closes a window early.
+#: A decision whose false alarm enters the identification is taken beyond this many
+#: deviations (dimensionless): 2 (1 - Phi(5)) = 5.7e-7 per decision, once per 29 min at one
+#: decision per sample at 1 kHz. The centered slope's direction of a sample (a false one
+#: opens an identification window inside a rest, where the stuck samples are exactly the
+#: response of another motor, section 5), the sign of a closed window's A before it is pooled
+#: as model error, and a confident window that differs from the reported estimate (a changed
+#: motor). Stricter than MOTION_DEVIATIONS, whose false alarm only closes a window early or
+#: hands the states to the other estimate for a few samples.
 DIRECTION_DEVIATIONS = 5.0
 #: Robust scale of the fourth difference of white noise: sqrt(1 + 16 + 36 + 16 + 1).
 _DIFF4_GAIN = math.sqrt(70.0)
@@ -36,7 +39,22 @@ _MAD_SCALE = 0.6744897501960817
 
 
 class NoiseMonitor:
-    """Robust running estimate of the white position noise from fourth differences."""
+    """Robust running estimate of the white position noise from fourth differences.
+
+    Parameters
+    ----------
+    capacity : int
+        The median is that of the last this many fourth differences, samples. The sample
+        median of n independent |N(0, 1)| values has the relative deviation
+        1 / (2 f(m) m sqrt(n)) = 1.17 / sqrt(n) (m its median, f its density there): 7 % at
+        256 (more for overlapping differences), the precision of the deviations the
+        estimator predicts from it.
+    every : int
+        Once ``4 every`` values are known, the median is recomputed every this many samples
+        (its cost, a sort, is then shared by them; it changes by about 1/capacity a sample).
+    minimum : int
+        The least number of values with a median, samples: the first estimate.
+    """
 
     def __init__(self, capacity: int = 256, every: int = 8, minimum: int = 4) -> None:
         self._values: Deque[float] = deque(maxlen=capacity)
@@ -80,9 +98,9 @@ class NoiseMonitor:
 
         The fourth differences do not see it where the motor rests or crawls behind an
         encoder: the counts stand still, most differences are exactly 0, and their median
-        is 0. A positions' error of up to q/2 is there all the same, and the deviations
-        predicted from a noise of 0 made a window of creeping counts, 2.8 % off in A,
-        look exact enough to replace a right identification (2000 counts per revolution).
+        is 0. A positions' error of up to q/2 is there all the same, and deviations
+        predicted from a noise of 0 would make a window of creeping counts, whose A is off
+        by percents, look exact enough to replace a right identification.
         """
         if self._lattice and math.isfinite(self._quantum):
             return self._quantum / math.sqrt(12.0)

@@ -12,7 +12,7 @@ from typing import Tuple
 
 from .estimates import Published
 from .friction import DirectionFriction
-from .noise import MISFIT_FLOOR
+from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR
 from .window_solution import IdentifierSolution
 
 #: Readiness: the rows' misfit may be at most this many times the noise variance (per degree
@@ -23,6 +23,15 @@ from .window_solution import IdentifierSolution
 #: the noise does (docs/derivation.md, section 9).
 CHI2_READY = 9.0
 MODEL_VIOLATION = 100.0
+#: An identification stalls where the worst relative deviation of A and B has not fallen by
+#: this fraction for ``stall_time`` (dimensionless): the information, which grows like the
+#: inverse square of the deviations, has grown by less than 1 / (1 - 0.05)^2 - 1 = 11 %.
+STALL_PROGRESS = 0.05
+#: The output-error stage starts once A's algebraic relative deviation is within
+#: ``output_error_prior_rel_std`` over this and B's within ``output_error_prior_rel_std``
+#: (dimensionless): the record's output is nearly linear in A and mu, so A's start sets how
+#: far the first pass has to go; B comes the slowest from the windows.
+PRIOR_A_RATIO = 3.0
 
 
 class Readiness(DirectionFriction):
@@ -95,9 +104,10 @@ class Readiness(DirectionFriction):
     def _check_stall(self, t: float, sol: IdentifierSolution, noise: float) -> None:
         """Publish an identification that no longer improves, if within ``stall_rel_std``.
 
-        The worst of the relative deviations of A and B must not have fallen by 5 % for
-        ``stall_time``, and be within ``stall_rel_std``; the rest is as for readiness: A
-        non-zero (of either sign), the last estimates consistent, the window long enough.
+        The worst of the relative deviations of A and B must not have fallen by
+        ``STALL_PROGRESS`` for ``stall_time``, and be within ``stall_rel_std``; the rest is as
+        for readiness: A non-zero (of either sign), the last estimates consistent, the window
+        long enough.
         """
         s = self._settings
         if s.stall_time <= 0.0 or not math.isfinite(noise):
@@ -106,7 +116,7 @@ class Readiness(DirectionFriction):
         worst = max(deviations[2], deviations[3])
         if not math.isfinite(worst):
             return
-        if worst <= 0.95 * self._stall_best:
+        if worst <= (1.0 - STALL_PROGRESS) * self._stall_best:
             self._stall_best, self._stall_since = worst, t
             return
         if not (t - self._stall_since >= s.stall_time and worst <= s.stall_rel_std
@@ -146,12 +156,12 @@ class Readiness(DirectionFriction):
             _, _, rel_a, rel_b = self._relative_std(sol, noise)
             prior = s.output_error_prior_rel_std
             # A within a third of its prior, B within its prior: the output is nearly linear
-            # in A and mu, and B is the slowest to come from the windows (30 % until 0.3 s on
-            # the noisy loop at a = 20). A start the model cannot have is no start: B < 0 (a
-            # motor that gains energy) or more friction than the largest drive so far.
+            # in A and mu, and B is the slowest to come from the windows. A start the model
+            # cannot have is no start: B < 0 (a motor that gains energy) or more friction
+            # than the largest drive so far.
             mu, _ = self._friction(sol)
             drive = abs(sol.A) * stage.largest_voltage
-            if rel_a > prior / 3.0 or rel_b > prior or sol.B < 0.0 or mu > drive:
+            if rel_a > prior / PRIOR_A_RATIO or rel_b > prior or sol.B < 0.0 or mu > drive:
                 return
             scales = (abs(sol.A), max(abs(sol.B), s.viscous_scale), max(mu, drive))
             if not stage.start((sol.A, sol.B, mu), (prior * scales[0], prior * scales[1],
@@ -180,8 +190,8 @@ class Readiness(DirectionFriction):
             self._publish(candidate)
         elif candidate.var < pub.var and not self._differs(pub, state.A, state.B, a_std, b_std):
             # As for the windows: a better estimate of the same motor refines the reported
-            # one; one that differs from it beyond the change tolerance and five combined
-            # deviations is no refinement of it.
+            # one; one that differs from it beyond the change tolerance and
+            # DIRECTION_DEVIATIONS combined deviations is no refinement of it.
             self._refine(candidate)
 
     def _consistent(self, sol: IdentifierSolution) -> bool:
@@ -196,12 +206,19 @@ class Readiness(DirectionFriction):
 
     def _differs(self, pub: Published, a_val: float, b_val: float, a_std: float,
                  b_std: float) -> bool:
+        """Whether (a_val, b_val) is another motor than ``pub``: a two-sided test.
+
+        A or B differs by more than ``change_tolerance`` (relative) and by more than
+        ``DIRECTION_DEVIATIONS`` of the two estimates' combined deviation, the level of a
+        decision whose false alarm enters the identification (here: forgets it).
+        """
         s = self._settings
         for old_v, new_v, old_sd, new_sd, scale in (
                 (pub.A, a_val, pub.A_std, a_std, abs(pub.A)),
                 (pub.B, b_val, pub.B_std, b_std, max(abs(pub.B), s.viscous_scale))):
             diff = abs(new_v - old_v)
-            if diff > s.change_tolerance * scale and diff > 5.0 * math.hypot(old_sd, new_sd):
+            if (diff > s.change_tolerance * scale
+                    and diff > DIRECTION_DEVIATIONS * math.hypot(old_sd, new_sd)):
                 return True
         return False
 
