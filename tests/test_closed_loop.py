@@ -162,6 +162,16 @@ def multi_process_run(tmp_path_factory) -> Iterator[Tuple[Path, str]]:
 # The bring-up's reading of parameter files ----------------------------------------------------
 
 
+def test_realtime_plan_gives_the_estimator_the_simulators_period() -> None:
+    """Real time: the estimator's core is built at start-up with motor_sim's period."""
+    scenario = graph_plan.resolve_scenario('paper_noisy')
+    realtime = graph_plan.plan_graph(scenario, 0.5, realtime=True)
+    lockstep = graph_plan.plan_graph(scenario, 0.5)
+    assert realtime.node('estimator').parameters['sample_time'] == realtime.sample_time_s
+    assert realtime.node('estimator').overrides['sample_time'] == 1e-3
+    assert 'sample_time' not in lockstep.node('estimator').overrides
+
+
 def test_bringup_reads_scenario_files_as_rcl_does(ros_context, add_node, tmp_path) -> None:
     from dc_motor_sim.node import MotorSimNode
 

@@ -28,7 +28,7 @@ TYPED_CORES = [
           '__init__')),
         ('adaptive_pd', ('control', 'control_parameters', 'law', 'noise_bands', 'signals',
                          'switching', 'fault', 'motion_model', 'breakaway', 'reference',
-                         'safety', 'safety_settings', 'settings', '__init__')),
+                         'safety', 'safety_settings', 'settings', 'warm_up', '__init__')),
         ('dc_motor_sim', ('motor', 'plant_parameters', 'encoder', 'lag', 'settings',
                           'command_counters', '__init__')),
         ('dc_motor_common', ('parameters', 'hybrid_motion')),

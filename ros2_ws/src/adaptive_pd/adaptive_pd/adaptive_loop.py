@@ -41,6 +41,7 @@ from sensor_msgs.msg import JointState
 
 from .estimate_message import EstimateSample
 from .node import ControllerNode
+from .warm_up import warm_up_loop
 
 __all__ = ['CATCH_UP_SPAN_NS', 'build_loop', 'connect', 'estimate_sample', 'main']
 
@@ -187,7 +188,8 @@ def main(args: Optional[List[str]] = None) -> int:
     int
         0 after SIGINT, SIGTERM or an external shutdown, 2 if a parameter is invalid.
     """
-    return run_nodes('adaptive_loop', lambda: build_loop(), args, safe_point=_AnswerWatch())
+    return run_nodes('adaptive_loop', lambda: warm_up_loop(*build_loop()), args,
+                     safe_point=_AnswerWatch())
 
 
 if __name__ == '__main__':

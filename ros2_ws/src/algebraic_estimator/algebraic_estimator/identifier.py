@@ -37,6 +37,11 @@ DEFAULT_ROWS: Tuple[int, ...] = (4, 5, 6, 7)
 GAMMA_ROW = 5
 #: Degree of the local Lagrange interpolation of theta between samples.
 DEFAULT_INTERPOLATION_ORDER = 5
+# The Lagrange interval weights by (degree, nodes), shared by every identifier of the process
+# (a pure function of both; order + 1 sets of nodes): they cost about 14 ms of CPU, once per
+# process instead of once per core, so that a warm-up run before a real-time loop
+# (adaptive_pd.warm_up) leaves none of it to the loop's first window.
+_WEIGHTS: Dict[Tuple[int, Tuple[int, ...]], FloatArray] = {}
 
 
 class ParameterIdentifier:
@@ -110,7 +115,6 @@ class ParameterIdentifier:
         self._gram_g = (
             kernel_gram(grow, 1, 1)[0, 0], kernel_gram(grow, 1, 2)[0, 0],
             kernel_gram(grow, 2, 2)[0, 0])
-        self._weights_cache: Dict[Tuple[int, ...], FloatArray] = {}
         self._steady_nodes = tuple(range(-(self._order - 1), 2))
         self._inv_ip1 = 1.0 / (np.arange(deg + 1) + 1.0)
         self._inv_ip2 = 1.0 / (np.arange(deg + 1) + 2.0)
@@ -235,10 +239,11 @@ class ParameterIdentifier:
                              self._intervals[-1])
 
     def _weights(self, nodes: Tuple[int, ...]) -> FloatArray:
-        weights = self._weights_cache.get(nodes)
+        weights = _WEIGHTS.get((self._degree, nodes))
         if weights is None:
             weights = lagrange_interval_weights([float(x) for x in nodes], self._degree)
-            self._weights_cache[nodes] = weights
+            weights.flags.writeable = False
+            _WEIGHTS[(self._degree, nodes)] = weights
         return weights
 
     def _accumulate(self, interval: int, nodes: Tuple[int, ...], theta_s: FloatArray,

@@ -10,7 +10,7 @@ packages' config YAML and the scenario as rcl reads them
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import json
 import math
 from pathlib import Path
@@ -283,6 +283,15 @@ def plan_graph(scenario: Path, duration_s: Optional[float] = None, realtime: boo
             f'sample_time of motor_sim ({sample_time!r} s) and estimator '
             f'({estimator_sample_time!r} s) differ: set both (a /** section does), or the '
             "estimator's to 0 (from the stamps)")
+    if realtime and estimator_sample_time == 0.0:
+        # Real time: the estimator's core is built with the simulator's period at start-up,
+        # not at its tenth sample from the stamps (8 ms of CPU there, with the motor at the
+        # voltage limit under the initial gains); it identifies from the first sample either
+        # way (algebraic_estimator.stamped).
+        estimator = nodes[1]
+        overrides = {**estimator.overrides, 'sample_time': sample_time}
+        nodes[1] = replace(estimator, overrides=overrides,
+                           parameters={**estimator.parameters, 'sample_time': sample_time})
     final_sample = SimSettings(sample_time=sample_time, duration=duration_s).final_sample
     assert final_sample is not None
     return GraphPlan(
