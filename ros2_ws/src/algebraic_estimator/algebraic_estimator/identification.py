@@ -18,7 +18,7 @@ from .base import POOLED_WINDOWS
 from .friction import direction_index
 from .kernels import FloatArray
 from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR
-from .pooling import one_step_between, pool_windows
+from .pooling import one_step_between, pool_windows, small_sample_factor, window_dispersion
 from .readiness import CHI2_READY, MODEL_VIOLATION, Readiness
 from .window_solution import (
     gamma_moments,
@@ -338,12 +338,15 @@ class WindowIdentification(Readiness):
             if estimate is not None:
                 windows = windows + [estimate]
         pooled = chi2 / (dof * unit) if dof > 0 else 0.0
-        covariance = sol.cov_unit * (noise ** 2 * max(pooled, current, 1.0))
+        a_std = b_std = math.nan
         if len(windows) >= 2:
             # The one-step estimate of T: this runs at every sample before ready.
-            covariance = covariance + one_step_between(windows)
-        a_std = math.sqrt(max(float(covariance[0, 0]), 0.0))
-        b_std = math.sqrt(max(float(covariance[1, 1]), 0.0))
+            between = one_step_between(windows)
+            covariance = sol.cov_unit * (noise ** 2 * max(pooled, current, 1.0)) + between
+            covariance = covariance * (max(window_dispersion(windows, between), 1.0)
+                                       * small_sample_factor(2 * (len(windows) - 1)) ** 2)
+            a_std = math.sqrt(max(float(covariance[0, 0]), 0.0))
+            b_std = math.sqrt(max(float(covariance[1, 1]), 0.0))
         misfit = fit_chi2 / (fit_dof * unit) if fit_dof > 0 else 0.0
         mismatch = unfit = ''
         if misfit > CHI2_READY and self._settings.misfit_policy != 'reject':

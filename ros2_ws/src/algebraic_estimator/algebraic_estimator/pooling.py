@@ -6,9 +6,11 @@ normal equations add (the generalized least-squares estimate of all of them). Wh
 not, each window carries a model error of its own that depends on what excited it, and the
 windows scatter beyond their V_i: the random-effects model x_i = x + b_i + e_i, with
 cov(e_i) = V_i and cov(b_i) = T, the between-window covariance, estimated from the scatter
-itself (``docs/derivation.md``, section 9).
+itself (``docs/derivation.md``, section 9). Where the scatter itself is estimated from a few
+windows, the deviations that cover the error are Student-t's (:func:`small_sample_factor`).
 """
 
+import functools
 import math
 from typing import Sequence, Tuple
 
@@ -19,6 +21,10 @@ from .kernels import FloatArray
 #: Fixed-point iterations of the between-window covariance: each is a weighted mean of the
 #: windows' excess scatter; the weights change little after the first few.
 ITERATIONS = 20
+#: The deviations that must cover an error (issue 13): 3 of them are a Gaussian's 99.73 %.
+COVER_DEVIATIONS = 3.0
+#: Probability that a Gaussian error lies within COVER_DEVIATIONS of its deviation.
+COVER_PROBABILITY = math.erf(COVER_DEVIATIONS / math.sqrt(2.0))
 
 
 def pool_windows(estimates: Sequence[FloatArray], covariances: Sequence[FloatArray],
@@ -137,3 +143,92 @@ def _weighted(xs: FloatArray, total: FloatArray) -> Tuple[FloatArray, FloatArray
     weights = np.linalg.inv(total)
     covariance = np.linalg.inv(weights.sum(axis=0))
     return covariance @ np.einsum('kij,kj->i', weights, xs), covariance
+
+
+def student_t_within(t: float, dof: int) -> float:
+    """Return P(|T| <= t) for Student's T with ``dof`` (>= 1) degrees of freedom.
+
+    The finite series of Abramowitz and Stegun 26.7.3 (odd ``dof``) and 26.7.4 (even), in
+    theta = atan(t / sqrt(dof)).
+    """
+    if dof < 1:
+        raise ValueError(f'dof must be >= 1, got {dof}')
+    theta = math.atan(abs(t) / math.sqrt(dof))
+    sine, cosine2 = math.sin(theta), math.cos(theta) ** 2
+    if dof % 2 == 0:
+        term = total = 1.0
+        for j in range(2, dof, 2):  # term (1 3 ... (j - 1)) / (2 4 ... j) cos^j
+            term *= (j - 1) / j * cosine2
+            total += term
+        return min(1.0, sine * total)
+    if dof == 1:
+        return 2.0 * theta / math.pi
+    term = total = math.cos(theta)
+    for j in range(3, dof - 1, 2):  # term (2 4 ... (j - 1)) / (1 3 ... j) cos^j
+        term *= (j - 1) / j * cosine2
+        total += term
+    return min(1.0, 2.0 / math.pi * (theta + sine * total))
+
+
+@functools.lru_cache(maxsize=None)
+def small_sample_factor(dof: int) -> float:
+    """Return t_dof / COVER_DEVIATIONS, t_dof Student's quantile at ``COVER_PROBABILITY``.
+
+    A deviation whose variance is a dispersion estimated with ``dof`` degrees of freedom,
+    times this factor, covers a Gaussian error within ``COVER_DEVIATIONS`` of it with the
+    probability ``COVER_PROBABILITY`` (the error over the estimated deviation is Student's
+    T). 78.6 for 1, 6.40 for 2, 2.21 for 4, 1.14 for 20, 1 in the limit; bisection on
+    :func:`student_t_within`, once per ``dof``.
+    """
+    low, high = COVER_DEVIATIONS, COVER_DEVIATIONS
+    while student_t_within(high, dof) < COVER_PROBABILITY:
+        high *= 2.0
+    for _ in range(200):
+        middle = 0.5 * (low + high)
+        if student_t_within(middle, dof) < COVER_PROBABILITY:
+            low = middle
+        else:
+            high = middle
+        if high - low <= 1e-12 * high:
+            break
+    return high / COVER_DEVIATIONS
+
+
+def window_dispersion(windows: Sequence[Tuple[float, float, float, float, float]],
+                      between: FloatArray) -> float:
+    """Return the windows' scatter about their mean per degree of freedom, in their units.
+
+    q = sum_i r_i' (V_i + T)^-1 r_i / (2 (k - 1)), r_i the residual of window i about the
+    (V_i + T)^-1-weighted mean: chi-square with 2 (k - 1) degrees of freedom per degree
+    where the windows' stated covariances V_i + T are right (mean 1), larger where they
+    scatter beyond them. The generalized form of Hartung and Knapp's dispersion
+    (``docs/derivation.md``, section 9).
+
+    Parameters
+    ----------
+    windows : sequence of (A, B, V_AA, V_AB, V_BB)
+        As for :func:`one_step_between`; at least two.
+    between : ndarray, shape (2, 2)
+        The between-window covariance T (positive semi-definite).
+    """
+    t00, t01, t11 = float(between[0, 0]), float(between[0, 1]), float(between[1, 1])
+    weights = []
+    i00 = i01 = i11 = m0 = m1 = 0.0
+    for x0, x1, v00, v01, v11 in windows:
+        s00, s01, s11 = v00 + t00, v01 + t01, v11 + t11
+        det = s00 * s11 - s01 * s01
+        w00, w01, w11 = s11 / det, -s01 / det, s00 / det
+        weights.append((w00, w01, w11))
+        i00 += w00
+        i01 += w01
+        i11 += w11
+        m0 += w00 * x0 + w01 * x1
+        m1 += w01 * x0 + w11 * x1
+    info_det = i00 * i11 - i01 * i01
+    mean0 = (i11 * m0 - i01 * m1) / info_det
+    mean1 = (i00 * m1 - i01 * m0) / info_det
+    total = 0.0
+    for (x0, x1, _, _, _), (w00, w01, w11) in zip(windows, weights):
+        r0, r1 = x0 - mean0, x1 - mean1
+        total += w00 * r0 * r0 + 2.0 * w01 * r0 * r1 + w11 * r1 * r1
+    return total / (2 * (len(windows) - 1))

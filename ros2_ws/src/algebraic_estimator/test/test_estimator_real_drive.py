@@ -127,7 +127,7 @@ def test_model_error_is_identified_where_the_reject_policy_refuses(policy: str) 
     assert 'model mismatch' in final.status and final.model_mismatch in final.status
     if policy == 'auto':  # the model is presumed to fit until the windows say otherwise
         assert not any(estimate.model_mismatch for estimate in estimates
-                       if estimate.A_std >= UNKNOWN_STD)
+                       if estimate.identification_time == 0.0)
     # The lag biases the estimates (by under 2 % here); the deviation is that of the windows'
     # scatter, no longer the zero noise's: far above the 1e-9 of the encoder noise alone.
     for value, truth, std in ((final.A, PAPER.A, final.A_std), (final.B, PAPER.B, final.B_std)):
@@ -195,13 +195,18 @@ def test_a_lag_the_rows_show_is_reported_as_a_model_mismatch_before_ready() -> N
 def test_on_the_paper_model_the_deviations_cover_and_no_mismatch_is_reported(
         std: float, seed: int) -> None:
     data = noisy(simulate(back_and_forth, 1500), std, seed)
-    estimates = run(AlgebraicEstimator(sample_time=H), data)
+    assert not any(e.model_mismatch for e in run(AlgebraicEstimator(sample_time=H), data))
+    # With the defaults the estimator is ready within its first window, before a second
+    # one gives a deviation to test: readiness held back until 0.7 s of windows (three of
+    # the 0.3 s strokes), the output-error stage off.
+    estimates = run(AlgebraicEstimator(sample_time=H, min_identification_time=0.7,
+                                       output_error=False), data)
     published = before_ready(estimates)
-    assert published
+    assert len(published) > 300
     # Under the model the pooled misfit is chi-square with many degrees of freedom per
     # degree, mean 1: beyond CHI2_READY (9) it is not reached by chance.
     assert not any(e.model_mismatch for e in estimates)
-    assert all(e.status == 'identifying' for e in published)
+    assert all(e.status.startswith('identifying') for e in published)
     # Calibrated Gaussian deviations leave 0.27 % of each beyond three; the samples of one
     # window are strongly correlated, so allow one window's worth (issue 13's 5 %).
     assert sum(not covered(e) for e in published) <= 0.05 * len(published)
