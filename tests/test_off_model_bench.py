@@ -65,4 +65,17 @@ def test_the_papers_model_noise_free_passes_every_check() -> None:
     row = bench.evaluate(('paper', MotorParameters(), 'paper model', 'exact', 10.0, 0, 2.0, {}))
     assert row['checks'] == dict.fromkeys(bench.CHECKS, True)
     assert row['pass'] is True and row['fault'] is None
-    assert row['published'] > 0
+
+
+def test_the_deviations_before_ready_cover_where_two_windows_publish_them() -> None:
+    """The paper's motor behind 1e-3 rad at a = 20 with the command one sample late.
+
+    Ready at 0.73 s; from the second window on the estimator publishes deviations, and the
+    first window's A is 16 % high, B 41 % low, ten of the noise's deviations off: the
+    windows' scatter with Student's factor covers it.
+    """
+    row = bench.evaluate(('paper', MotorParameters(), 'delay 1 sample', 'noise 1e-3 rad',
+                          20.0, 0, 0.8, {}))
+    assert row['t_ready'] is not None
+    assert row['published'] > 100
+    assert row['checks']['covered']

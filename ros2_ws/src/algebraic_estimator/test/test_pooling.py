@@ -1,6 +1,15 @@
 """The random-effects pool of windows' estimates against its closed forms."""
 
-from algebraic_estimator.pooling import one_step_between, pool_windows
+import math
+
+from algebraic_estimator.pooling import (
+    COVER_PROBABILITY,
+    one_step_between,
+    pool_windows,
+    small_sample_factor,
+    student_t_within,
+    window_dispersion,
+)
 import numpy as np
 import pytest
 
@@ -76,3 +85,75 @@ def test_the_one_step_between_covariance_of_agreeing_windows_is_zero() -> None:
     x = (61.0, 15.0)
     windows = [(*x, 1e-2, 0.0, 4e-2), (*x, 4e-2, 0.0, 1e-2), (*x, 2e-2, 5e-3, 2e-2)]
     np.testing.assert_array_equal(one_step_between(windows), np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize('t', [0.0, 0.5, 3.0, 40.0], ids=['0', '0.5', '3', '40'])
+def test_student_t_within_its_closed_forms(t: float) -> None:
+    # P(|T| <= t): Cauchy for one degree of freedom, t / sqrt(2 + t^2) for two,
+    # 2/pi (atan(u) + u / (1 + u^2)) with u = t / sqrt(3) for three (A&S 26.7.3-4).
+    u = t / math.sqrt(3.0)
+    assert student_t_within(t, 1) == pytest.approx(2.0 * math.atan(t) / math.pi, rel=1e-14)
+    assert student_t_within(t, 2) == pytest.approx(t / math.sqrt(2.0 + t * t), rel=1e-14)
+    assert student_t_within(t, 3) == pytest.approx(
+        2.0 / math.pi * (math.atan(u) + u / (1.0 + u * u)), rel=1e-14)
+    # Many degrees of freedom: the Gaussian, to the order 1/dof of the difference.
+    assert student_t_within(t, 20000) == pytest.approx(math.erf(t / math.sqrt(2.0)), abs=1e-4)
+
+
+def test_the_small_sample_factor_is_students_quantile_over_three() -> None:
+    p = COVER_PROBABILITY
+    assert p == pytest.approx(0.9973002039, rel=1e-9)
+    # The quantiles inverted from the closed forms above.
+    assert small_sample_factor(1) == pytest.approx(math.tan(0.5 * math.pi * p) / 3.0, rel=1e-9)
+    assert small_sample_factor(2) == pytest.approx(
+        math.sqrt(2.0 * p * p / (1.0 - p * p)) / 3.0, rel=1e-9)
+    factors = [small_sample_factor(dof) for dof in range(1, 60)]
+    assert all(a > b > 1.0 for a, b in zip(factors, factors[1:]))
+    assert small_sample_factor(20000) == pytest.approx(1.0, abs=1e-3)
+    with pytest.raises(ValueError, match='dof must be >= 1'):
+        student_t_within(1.0, 0)
+
+
+def test_the_dispersion_of_two_windows_is_their_difference_in_their_covariance() -> None:
+    # With T = 0 the residuals of two windows about their inverse-covariance mean add up
+    # to r' (V_1 + V_2)^-1 r, r = x_1 - x_2, over 2 (k - 1) = 2 degrees of freedom.
+    v1, v2 = np.array([[4.0, 1.0], [1.0, 2.0]]), np.array([[1.0, -0.5], [-0.5, 3.0]])
+    x1, x2 = np.array([61.0, 15.0]), np.array([64.0, 13.0])
+    windows = [(x1[0], x1[1], v1[0, 0], v1[0, 1], v1[1, 1]),
+               (x2[0], x2[1], v2[0, 0], v2[0, 1], v2[1, 1])]
+    r = x1 - x2
+    expected = float(r @ np.linalg.solve(v1 + v2, r)) / 2.0
+    assert window_dispersion(windows, np.zeros((2, 2))) == pytest.approx(expected, rel=1e-12)
+    # T adds to each window's covariance.
+    between = np.array([[0.5, 0.1], [0.1, 0.2]])
+    expected = float(r @ np.linalg.solve(v1 + v2 + 2.0 * between, r)) / 2.0
+    assert window_dispersion(windows, between) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize('count', [2, 3, 5], ids=['2-windows', '3-windows', '5-windows'])
+def test_the_corrected_deviation_covers_a_scatter_the_windows_do_not_state(count: int) -> None:
+    # Windows whose errors are 30 times their stated deviations (a model error that no
+    # misfit shows): the inverse-covariance mean's deviation, scaled by the dispersion (at
+    # least 1) and by Student's factor for 2 (k - 1) degrees of freedom, covers its error
+    # within 3 as often as a Gaussian's does (0.27 % beyond; allow 1 % of the draws); the
+    # dispersion without the factor does not (9.5 % beyond for two windows).
+    rng = np.random.default_rng(count)
+    vs = np.array([np.diag([1.0, 0.25]) * (1 + i) for i in range(count)])
+    truth = np.array([61.0, 15.0])
+    draws = 4000
+    weights = np.linalg.inv(vs)
+    covariance = np.linalg.inv(weights.sum(axis=0))
+    errors = 30.0 * np.einsum('kij,nkj->nki', np.linalg.cholesky(vs),
+                              rng.standard_normal((draws, count, 2)))
+    xs = truth + errors
+    means = np.einsum('ij,nj->ni', covariance, np.einsum('kij,nkj->ni', weights, xs))
+    beyond = plain = 0
+    for x, mean in zip(xs, means):
+        windows = [(w[0], w[1], v[0, 0], v[0, 1], v[1, 1]) for w, v in zip(x, vs)]
+        q = max(window_dispersion(windows, np.zeros((2, 2))), 1.0)
+        std = np.sqrt(np.diag(covariance) * q)
+        beyond += bool(np.any(np.abs(mean - truth) > 3.0 * small_sample_factor(
+            2 * (count - 1)) * std))
+        plain += bool(np.any(np.abs(mean - truth) > 3.0 * std))
+    assert beyond <= 0.01 * draws
+    assert plain > 0.02 * draws
