@@ -34,7 +34,11 @@ Checks per run (issue 13, target 1); a run passes when all hold:
   does not fit ('mismatch' or 'not fit' in it), at most 5 % have |A - A_true| > 3 A_std or
   |B - B_true| > 3 B_std. Calibrated Gaussian deviations leave 0.27 % of each beyond 3; the
   samples of one identification window are strongly correlated, so one unlucky window counts
-  tens of samples, and 5 % of the 600 or so published samples is about one such window;
+  tens of samples, and 5 % of the 600 or so published samples is about one such window.
+  The estimator publishes deviations from its second window on (docs/derivation.md,
+  section 9): a run ready within its first window publishes none, and passes this check
+  with nothing to check; the column *deviations before ready* counts the runs that publish
+  some;
 - **rails**: it switched, and no command after the switch reaches the amplifier's limit;
 - **rest**: over the last 0.2 s the true position stays within 3 counts of the target
   (2000 counts), 3 noise deviations (3 mrad), or, for the exact encoder, the motor sweep's
@@ -156,6 +160,10 @@ def evaluate(job: Job) -> Dict[str, object]:
                & (error_B <= COVER_DEVIATIONS * log['B_std']))
     misfit = np.array([says_misfit(str(status)) for status in log['status']], dtype=bool)
     row['published'] = int(np.count_nonzero(published))
+    # The largest error in published deviations: how much of the 3 they use.
+    row['worst'] = float(np.max(np.maximum(error_A[published] / log['A_std'][published],
+                                           error_B[published] / log['B_std'][published]))
+                         ) if row['published'] else None
     row['uncovered'] = int(np.count_nonzero(published & ~covered & ~misfit))
     row['t_switch'] = None if run['at_switch'] is None else float(run['at_switch'][0])
     row['railed'] = None
@@ -194,20 +202,23 @@ def _mark(ok: bool) -> str:
 
 def summary(rows: Sequence[Dict[str, object]]) -> List[str]:
     """Markdown: how many runs of each plant pass each check, then every run."""
-    lines = ['| plant | runs | ' + ' | '.join(CHECKS) + ' | all | faults |',
-             '|---|---|' + '---|' * (len(CHECKS) + 2)]
+    lines = ['| plant | runs | ' + ' | '.join(CHECKS)
+             + ' | deviations before ready | all | faults |',
+             '|---|---|' + '---|' * (len(CHECKS) + 3)]
     plants = list(dict.fromkeys(str(row['plant']) for row in rows))
     for plant in plants + ['all plants']:
         mine = [row for row in rows if plant in (row['plant'], 'all plants')]
         counts = [sum(1 for row in mine if row['checks'][check]) for check in CHECKS]
         passed = sum(1 for row in mine if row['pass'])
         faults = sum(1 for row in mine if row['fault'] is not None)
+        publishing = sum(1 for row in mine if row['published'])
         lines.append(f'| {plant} | {len(mine)} | ' + ' | '.join(str(n) for n in counts)
-                     + f' | {passed} | {faults} |')
+                     + f' | {publishing} | {passed} | {faults} |')
     lines += ['', 'Every run (A, B off: the larger relative error of the two; B/mu < 0: ready '
               'samples publishing either; uncovered: samples before ready whose published '
               'deviations do not cover the error within 3, of those that publish one, at '
-              'most 5 % to pass; fault: the safety fault latched, if any):', '',
+              'most 5 % to pass, and the largest error there in published deviations; '
+              'fault: the safety fault latched, if any):', '',
               '| motor | plant | encoder | a | ready, s | A, B off while ready (max) '
               '| A, B off at the end | B/mu < 0 | uncovered | switch, s | rails after it '
               '| rest error, rad (tolerance) | pass | fault |',
@@ -215,11 +226,12 @@ def summary(rows: Sequence[Dict[str, object]]) -> List[str]:
     for row in rows:
         checks = row['checks']
         railed = '-' if row['railed'] is None else ('**yes**' if row['railed'] else 'no')
+        worst = '' if row['worst'] is None else f' (worst {row["worst"]:.2g})'
         lines.append(
             f'| {row["motor"]} | {row["plant"]} | {row["encoder"]} | {row["a"]:g} '
             f'| {_seconds(row["t_ready"])}{"" if checks["ready"] else " ✗"} '
             f'| {_percent(row["ready_AB"])} | {_percent(row["end_AB"])} '
-            f'| {row["negative"]} | {row["uncovered"]} of {row["published"]}'
+            f'| {row["negative"]} | {row["uncovered"]} of {row["published"]}{worst}'
             f'{"" if checks["covered"] else " ✗"} '
             f'| {_seconds(row["t_switch"])} | {railed} '
             f'| {row["rest_error"]:.3g} ({row["rest_tolerance"]:.3g}) '

@@ -29,8 +29,8 @@ def test_tiny_configuration_prints_and_writes_its_table(
     assert written == printed
     assert written.startswith("# The closed loop off the paper's model")
     assert '--plants' in written and 'Date: ' in written and 'Machine: ' in written
-    for line in ('| plant | runs | ready | A, B 5 % | signs | covered | rails | rest | all '
-                 '| faults |', '| all plants | 2 |'):
+    for line in ('| plant | runs | ready | A, B 5 % | signs | covered | rails | rest '
+                 '| deviations before ready | all | faults |', '| all plants | 2 |'):
         assert line in written
     rows = [line for line in written.splitlines() if line.startswith('| paper |')]
     assert len(rows) == 2

@@ -35,7 +35,8 @@ class Estimate:
     A_std, B_std : float
         Predicted standard deviations of A and B, same units (``UNKNOWN_STD`` = 1e9 while
         unknown). Before ready, the noise's scaled by the rows' misfit and widened by the
-        windows' scatter (``docs/derivation.md`` section 9).
+        windows' scatter with Student's small-sample factor, from the second window on
+        (unknown with one window: ``docs/derivation.md`` section 9).
     velocity_std : float
         Predicted standard deviation of ``velocity`` from the position noise, rad/s
         (``UNKNOWN_STD`` while the noise or the window is not known yet; 0 at a standstill

@@ -307,12 +307,17 @@ class WindowIdentification(Readiness):
         section 9): its covariance is scaled by the misfit of the rows per degree of freedom
         in units of the noise variance, the larger of the current window's and that pooled
         over every window of this identification, where it exceeds 1, and the between-window
-        covariance of the windows' estimates (the closed ones and the open one) is added.
+        covariance of the windows' estimates (the closed ones and the open one) is added;
+        the sum is scaled by the windows' dispersion about their mean (at least 1) and by
+        the square of Student's small-sample factor for 2 (k - 1) degrees of freedom, k
+        windows. With one window the deviations are unknown: its rows may absorb a model
+        error into A and B that nothing in one window shows.
 
         Returns
         -------
         (A_std, B_std, mismatch, unfit)
-            The deviations (rad/(s^2 V), 1/s; NaN while the noise is unknown). ``mismatch``:
+            The deviations (rad/(s^2 V), 1/s; NaN while the noise is unknown or fewer than
+            two windows have an estimate). ``mismatch``:
             why the model does not fit, where the misfit pooled over the windows that held
             one motion (:meth:`_record_evidence`) exceeds ``CHI2_READY`` ('' otherwise, and
             under ``misfit_policy`` 'reject', which takes every misfit for an event).
