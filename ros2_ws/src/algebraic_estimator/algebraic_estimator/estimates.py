@@ -23,7 +23,9 @@ class Estimate:
         Time of the sample, s.
     A, B, mu : float
         Gain rad/(s^2 V), viscous coefficient 1/s, Coulomb coefficient rad/s^2. Once ready,
-        the identified values; before, the current window's running values (or A0, B0, 0).
+        the identified values; before, the most precise running values: the output-error
+        stage's converged fit where its relative variance of A and B is the smaller
+        (``status`` then says '(output-error fit)'), else the windows' (or A0, B0, 0).
     c : float
         Constant offset of the friction, rad/s^2 (0 unless ``friction_offset``, and until
         both directions of motion have been seen).
@@ -34,9 +36,10 @@ class Estimate:
         True when A and B are known to be right (see :class:`EstimatorSettings`).
     A_std, B_std : float
         Predicted standard deviations of A and B, same units (``UNKNOWN_STD`` = 1e9 while
-        unknown). Before ready, the noise's scaled by the rows' misfit and widened by the
-        windows' scatter with Student's small-sample factor, from the second window on
-        (unknown with one window: ``docs/derivation.md`` section 9).
+        unknown). Before ready, those of the values reported: the stage's fit's, or the
+        noise's scaled by the rows' misfit and widened by the windows' scatter with
+        Student's small-sample factor, from the second window on (unknown with one window:
+        ``docs/derivation.md`` sections 9 and 10).
     velocity_std : float
         Predicted standard deviation of ``velocity`` from the position noise, rad/s
         (``UNKNOWN_STD`` while the noise or the window is not known yet; 0 at a standstill

@@ -201,6 +201,11 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
             if misfit and not mismatch:
                 status = f'model mismatch: {misfit}'
             mismatch = mismatch or misfit
+            fit = self._unready_fit(sol, a_std, b_std) if self._stage is not None else None
+            if fit is not None:
+                a_val, b_val, mu, offset = fit.A, fit.B, fit.mu, fit.c
+                a_std, b_std, duration = fit.A_std, fit.B_std, fit.duration
+                status = f'{status} (output-error fit)'
         else:
             a_val, b_val = self._model
             mu, offset = 0.0, 0.0

@@ -31,6 +31,7 @@ from array import array
 import math
 from typing import Optional, Tuple
 
+from .estimates import Published
 from .output_error_filter import OutputErrorFilter, OutputErrorState
 
 
@@ -108,6 +109,9 @@ class OutputErrorStage:
         self._noise = 0.0
         self._unconverged = 0
         self.passes = 0
+        #: The latest fit the estimator judged (converged, with finite deviations), as it
+        #: would be reported; None while there is none (set by the estimator).
+        self.fit: Optional[Published] = None
         self.converged = False
         self.failed = False
         self.largest_voltage = 0.0

@@ -8,7 +8,7 @@ with its refinements (``docs/derivation.md``, sections 6 and 10).
 """
 
 import math
-from typing import Tuple
+from typing import Optional, Tuple
 
 from .estimates import Published
 from .friction import DirectionFriction
@@ -168,16 +168,13 @@ class Readiness(DirectionFriction):
                                                     prior * scales[2]), stage_noise):
                 return
         state = stage.advance(stage_noise)
+        stage.fit = None
         if state is None or state.A * s.A0 <= 0.0 or not state.mu >= 0.0:
             return
         a_std, b_std = stage.deviations(state)
-        rel_a = a_std / abs(state.A)
-        # B acts on a record of length t through exp(-B t): for B t < 1 the record
-        # determines B t, and B's deviation is relative to 1/t (output_error_ready_rel_std).
-        ready_b = b_std / max(abs(state.B), 1.0 / state.t)
-        ready = s.output_error_ready_rel_std
-        if not (rel_a <= ready and ready_b <= ready and math.isfinite(state.B)):
+        if not (math.isfinite(a_std) and math.isfinite(b_std) and math.isfinite(state.B)):
             return
+        rel_a = a_std / abs(state.A)
         # Compared with the reported identification in its own measure (the windows': B
         # relative to max(|B|, viscous_scale)), or a window's estimate would replace a better
         # one of the stage whenever |B| < viscous_scale.
@@ -185,6 +182,15 @@ class Readiness(DirectionFriction):
         candidate = Published(A=state.A, B=state.B, mu=state.mu, c=0.0,
                               var=rel_a ** 2 + rel_b ** 2, A_std=a_std, B_std=b_std,
                               duration=state.t)
+        # Before ready the estimate reports it where it is more precise than the windows'
+        # running solution (:meth:`_unready_fit`).
+        stage.fit = candidate
+        # B acts on a record of length t through exp(-B t): for B t < 1 the record
+        # determines B t, and B's deviation is relative to 1/t (output_error_ready_rel_std).
+        ready_b = b_std / max(abs(state.B), 1.0 / state.t)
+        ready = s.output_error_ready_rel_std
+        if not (rel_a <= ready and ready_b <= ready):
+            return
         pub = self._published
         if pub is None:
             self._publish(candidate)
@@ -193,6 +199,27 @@ class Readiness(DirectionFriction):
             # one; one that differs from it beyond the change tolerance and
             # DIRECTION_DEVIATIONS combined deviations is no refinement of it.
             self._refine(candidate)
+
+    def _unready_fit(self, sol: IdentifierSolution, a_std: float,
+                     b_std: float) -> Optional[Published]:
+        """Return the stage's fit where the estimate reports it before ready, else None.
+
+        Before ready the estimate reports the most precise values there are: the stage's
+        converged fit, with its deviations (``OutputErrorStage.deviations``: finite only
+        while the spread of the record's blocks agrees with the model), where its relative
+        variance of A and B is below that of the windows' running solution ``sol``
+        (deviations ``a_std``, ``b_std``, both relative as for refinement), or the windows'
+        deviations are not known (with one window). Readiness is not changed by it: the fit
+        is reported, not certified.
+        """
+        stage = self._stage
+        fit = stage.fit if stage is not None else None
+        if fit is None:
+            return None
+        windows = ((a_std / abs(sol.A)) ** 2
+                   + (b_std / max(abs(sol.B), self._settings.viscous_scale)) ** 2
+                   if sol.A != 0.0 else math.inf)
+        return fit if not fit.var >= windows else None
 
     def _consistent(self, sol: IdentifierSolution) -> bool:
         s = self._settings

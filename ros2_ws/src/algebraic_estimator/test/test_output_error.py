@@ -354,6 +354,34 @@ def test_the_stage_is_ready_earlier_than_the_windows_on_noisy_data_and_right() -
         assert abs(ready.A / PAPER.A - 1.0) < 0.01 and abs(ready.B / PAPER.B - 1.0) < 0.01
 
 
+def test_before_ready_the_estimate_reports_the_stage_fit_where_it_is_more_precise() -> None:
+    """Before ready the estimate is the most precise one there is, the stage's or the windows'.
+
+    The windows' running solution is the same with and without the stage until the first
+    ready estimate; where the stage's converged fit has the smaller relative variance of A
+    and B it is reported instead, with its deviations, and without the readiness. With
+    1e-2 rad of noise the stage's first fit comes 0.9 s before it is ready.
+    """
+    scale = AlgebraicEstimator(sample_time=H).settings.viscous_scale
+
+    def relative_variance(e: object) -> float:
+        return float((e.A_std / abs(e.A)) ** 2  # type: ignore[attr-defined]
+                     + (e.B_std / max(abs(e.B), scale)) ** 2)  # type: ignore[attr-defined]
+
+    for seed in range(2):
+        positions, voltages = record(1500, 1e-2, seed)
+        with_stage = run_estimator(positions, voltages, output_error=True)
+        without = run_estimator(positions, voltages, output_error=False)
+        unready = [(e, w) for e, w in zip(with_stage, without) if not (e.ready or w.ready)]
+        fits = [(e, w) for e, w in unready if 'output-error fit' in e.status]
+        assert fits
+        for e, w in fits:
+            assert relative_variance(e) < relative_variance(w)
+        for e, w in unready:
+            if 'output-error fit' not in e.status:
+                assert (e.A, e.B, e.mu, e.A_std, e.B_std) == (w.A, w.B, w.mu, w.A_std, w.B_std)
+
+
 def test_the_stage_is_on_by_default_and_not_used_with_an_offset_or_scaled_misfit() -> None:
     assert AlgebraicEstimator(sample_time=H).settings.uses_output_error
     assert not AlgebraicEstimator(sample_time=H, output_error=False).settings.uses_output_error
