@@ -28,6 +28,7 @@ from dc_motor_bringup import bringup, graph_plan, review
 from dc_motor_bringup.bag_reader import load_recording
 from dc_motor_bringup.bag_recovery import reindex
 from dc_motor_bringup.review_metrics import metrics
+from dc_motor_common.ros_common import SAMPLE_QOS
 import pytest
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
@@ -156,6 +157,8 @@ def multi_process_run(tmp_path_factory) -> Iterator[Tuple[Path, str]]:
     namespace = '/' + unique('multi')
     result = run_bringup(out, namespace)
     assert result.returncode == 0, result.stderr
+    # Lock-step: the recorder has every sample of every sample topic.
+    assert json.loads((out / 'run.json').read_text())['result']['recorder_lost'] == {}
     yield out / 'bag', namespace
 
 
@@ -312,6 +315,7 @@ def test_realtime_run_reports_the_loop_on_the_wall_clock(tmp_path) -> None:
         assert 0.0 < latency['p50'] <= latency['p99'] <= latency['max'] + 0.01
     assert figures['cpu_ms_per_sample'] > 0.0
     assert figures['executor'] == 'events'
+    assert figures['recorder_lost'] == sum(run['result']['recorder_lost'].values())
 
 
 # (3) ---------------------------------------------------------------------------------------
@@ -345,7 +349,7 @@ def test_mcap_bag_reads_back_with_an_independent_reader(multi_process_run) -> No
     # ros2 bag's QoS metadata: the publishers' profiles.
     encoder_qos = topics[f'{namespace}/encoder']['offered_qos_profiles']
     assert [(q['reliability'], q['durability'], q['history'], q['depth'])
-            for q in encoder_qos] == [('reliable', 'volatile', 'keep_last', 100)]
+            for q in encoder_qos] == [('reliable', 'volatile', 'keep_last', SAMPLE_QOS.depth)]
     latched = topics[f'{namespace}/ground_truth/parameters']['offered_qos_profiles']
     assert [(q['durability'], q['depth']) for q in latched] == [('transient_local', 1)]
     assert counts[f'{namespace}/ground_truth/parameters'] == 1

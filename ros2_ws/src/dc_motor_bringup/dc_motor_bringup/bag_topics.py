@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
+from dc_motor_common.ros_common import SAMPLE_QOS
 from rclpy.qos import QoSProfile
 from rosbags.interfaces import (
     Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
@@ -49,7 +50,7 @@ class TopicSpec:
     name: str
     msgtype: str
     latched: bool = False
-    depth: int = 100
+    depth: int = SAMPLE_QOS.depth
     per_sample: bool = False
 
 

@@ -23,8 +23,9 @@ default profile now and then takes 3 s (the file says why).
 
 Output in ``--out DIR``: ``bag/`` (rosbag2, MCAP or sqlite3), ``logs/<node>.log`` (the nodes'
 stdout and stderr) and ``run.json`` (what ran, the message counts, the wall time, how it
-ended). Exit codes: 0 done, 1 failed (a node died, timeout, incomplete), 2 invalid
-arguments or parameters, 128 + n after signal n (SIGINT 130, SIGTERM 143), the bag closed.
+ended; ``recorder_lost``: the simulator's samples the bag lacks, by topic). Exit codes: 0
+done, 1 failed (a node died, timeout, incomplete), 2 invalid arguments or parameters,
+128 + n after signal n (SIGINT 130, SIGTERM 143), the bag closed.
 
 The plan of the run (nodes, parameter files, overrides) is :mod:`dc_motor_bringup.graph_plan`,
 the node processes :mod:`dc_motor_bringup.processes`, the checks of the graph and of the
@@ -250,12 +251,14 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
         status, reason, code = 'interrupted', 'interrupted', 130
     finally:
         counts: Dict[str, int] = {}
+        lost: Dict[str, int] = {}
         sim_time = 0.0
         if recorder is not None:
             recorder.close()
             counts = recorder.counts()
         if monitor is not None:
             sim_time = monitor.sim_time_s()
+            lost = monitor.recorder_lost()
         exit_codes = dict(zip(children, stop_processes(list(children.values()))))
         for node in nodes:
             executor.remove_node(node)
@@ -274,11 +277,12 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
     if plan.realtime and monitor is not None:
         realtime_figures = monitor.realtime_figures(
             'single-process' if single_process else plan.layout, options)
+        realtime_figures['recorder_lost'] = sum(lost.values())
     result = RunResult(
         status=status, exit_code=code, reason=reason,
         sim_time_s=sim_time,
         wall_time_s=time.monotonic() - started, loop_wall_time_s=loop_wall, counts=counts,
-        node_exit_codes=exit_codes, realtime=realtime_figures)
+        node_exit_codes=exit_codes, realtime=realtime_figures, recorder_lost=lost)
     info = run_info(plan, storage, single_process)
     (out / 'run.json').write_text(json.dumps({**info, 'result': asdict(result)}, indent=1,
                                              default=str) + '\n')
@@ -423,6 +427,11 @@ def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
                   f'stale commands dropped; latency p50 {latency["p50"]} ms, p99 '
                   f'{latency["p99"]} ms, max {latency["max"]} ms; '
                   f'{figures["cpu_ms_per_sample"]} ms CPU per sample', file=sys.stderr)
+    if result.recorder_lost:
+        # Also with --quiet: a bag short of samples is worth a line.
+        print('[bringup] the recorder lost samples of the simulator: '
+              + ', '.join(f'{name} {count}' for name, count in result.recorder_lost.items()),
+              file=sys.stderr)
     return result.exit_code
 
 

@@ -120,6 +120,8 @@ class _Topic:
     subscription: Optional[Subscription] = None
     connection: Any = None  # rosbags Connection, added with the first message
     count: int = 0
+    # Messages stamped later than every one before (a lock-step resend repeats its stamp).
+    new_stamps: int = 0
     latest_stamp_ns: Optional[int] = None  # header stamp of the newest message
     latest_data: Optional[bytes] = None
 
@@ -278,6 +280,8 @@ class Recorder(Node):
         topic.count += 1
         topic.latest_data = data
         if stamp_ns is not None:
+            if topic.latest_stamp_ns is None or stamp_ns > topic.latest_stamp_ns:
+                topic.new_stamps += 1
             topic.latest_stamp_ns = stamp_ns
 
     def _timestamp(self, stamp_ns: Optional[int]) -> int:
@@ -351,6 +355,11 @@ class Recorder(Node):
     def counts(self) -> Dict[str, int]:
         """Messages recorded per topic (fully resolved names)."""
         return {name: topic.count for name, topic in sorted(self._topics.items())}
+
+    def stamps(self, name: str) -> int:
+        """Messages of ``name`` stamped later than every one before (resends not counted)."""
+        topic = self._topics.get(self.resolve_topic_name(name))
+        return 0 if topic is None else topic.new_stamps
 
     def latest_stamp_ns(self, name: str) -> Optional[int]:
         """Header stamp [ns] of the newest message of ``name`` (relative names resolved)."""

@@ -19,6 +19,7 @@ from typing import Any, Dict, IO, List, Optional, Tuple, TYPE_CHECKING
 
 from dc_motor_common.ros_common import DIAGNOSTICS_QOS
 from dc_motor_common.ros_main import ProcessOptions
+from dc_motor_sim.settings import SimSettings
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -113,6 +114,9 @@ class RunResult:
         Exit code of each node process (multi-process runs).
     realtime : dict, optional
         Real time: the simulator's figures of the loop (``RunMonitor.realtime_figures``).
+    recorder_lost : dict
+        Samples the recorder lacks, per topic that carries every sample up to the last the
+        simulator stepped (``RunMonitor.recorder_lost``); topics with none lost are left out.
     """
 
     status: str
@@ -124,6 +128,7 @@ class RunResult:
     counts: Dict[str, int] = field(default_factory=dict)
     node_exit_codes: Dict[str, Optional[int]] = field(default_factory=dict)
     realtime: Optional[Dict[str, Any]] = None
+    recorder_lost: Dict[str, int] = field(default_factory=dict)
 
 
 class RunMonitor:
@@ -221,6 +226,41 @@ class RunMonitor:
             'nice': options.nice,
             'load_average': os.getloadavg()[0],
         }
+
+    def recorder_lost(self) -> Dict[str, int]:
+        """Count the samples the recorder lacks, by topic, up to the simulator's last one.
+
+        Lock-step: every topic of ``SAMPLE_TOPICS`` carries every sample. Real time: the
+        simulator's ``encoder`` and ``applied_voltage`` carry every sample it stepped (the
+        last one is its final report's ``sample``) and ``ground_truth`` every
+        ``realtime.ground_truth_decimation``-th and the last; the estimate, the command and
+        the controller's state carry the samples the loop answered, which only the loop's
+        own counters tell. A topic absent from the graph (``publish_applied_voltage``
+        false) and topics without a loss are left out.
+        """
+        recorder = self.recorder
+        newest = recorder.latest_stamp_ns('encoder')
+        last = None if newest is None else round(newest / (self.plan.sample_time_s * 1e9))
+        if self.plan.realtime:
+            try:
+                last = int(self.sim_status['sample'])
+            except (KeyError, ValueError):
+                pass
+        if last is None:
+            return {}
+        simulator = self.plan.node('motor_sim').parameters
+        expected = {name: last + 1 for name in (
+            ('encoder', 'applied_voltage') if self.plan.realtime else SAMPLE_TOPICS)}
+        if not simulator.get('publish_applied_voltage', SimSettings().publish_applied_voltage):
+            del expected['applied_voltage']
+        if self.plan.realtime:
+            decimation = int(simulator.get('realtime.ground_truth_decimation',
+                                           SimSettings().ground_truth_decimation))
+            if decimation > 0:
+                expected['ground_truth'] = last // decimation + 1 + int(
+                    last % decimation != 0 and last == self.plan.final_sample)
+        lost = {name: count - recorder.stamps(name) for name, count in expected.items()}
+        return {name: count for name, count in lost.items() if count > 0}
 
     def sim_time_s(self) -> float:
         stamp = self.recorder.latest_stamp_ns('encoder')

@@ -179,8 +179,8 @@ def test_converter_round_trip_every_sample_equal(tmp_path: Path, storage: str) -
     assert code == 0
     connections, messages = read_bag(bag)
     assert set(connections) == {'/encoder', '/applied_voltage', '/clock'}
-    for topic, msgtype, depth in (('/encoder', JOINT_STATE, 100),
-                                  ('/applied_voltage', JOINT_STATE, 100),
+    for topic, msgtype, depth in (('/encoder', JOINT_STATE, SAMPLE_QOS.depth),
+                                  ('/applied_voltage', JOINT_STATE, SAMPLE_QOS.depth),
                                   ('/clock', 'rosgraph_msgs/msg/Clock', 1)):
         connection = connections[topic]
         assert connection.msgtype == msgtype

@@ -20,10 +20,11 @@ NS_PER_S = 1_000_000_000
 # Samples (encoder, applied_voltage, ground_truth, estimator/estimate, voltage_command,
 # controller/state). RELIABLE: lock-step needs every sample answered and the recorder must not
 # lose any (a RELIABLE subscriber never connects to a BEST_EFFORT publisher). VOLATILE: a late
-# joiner has no use for old samples. KEEP_LAST 100: absorbs a real-time catch-up burst or a
-# slow reader without blocking the publisher.
+# joiner has no use for old samples. KEEP_LAST 1000 (1 s at 1 kHz): a reader that falls
+# behind (a recorder starved of CPU on a loaded machine) gets the samples it missed repaired
+# from the publisher's history for that long; a publisher never blocks on a slow reader.
 SAMPLE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # Real-time commands (voltage_command as the simulator takes it in real time): KEEP_LAST 1,
 # latest wins. A reader that fell behind finds only the newest command waiting, never a queue
