@@ -13,7 +13,7 @@ from typing import Optional, Tuple
 
 from .base import EstimatorBase
 from .hybrid import acceleration_at, hybrid_step, VelocityEnvelope
-from .noise import MISFIT_FLOOR, MOTION_DEVIATIONS
+from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR, MOTION_DEVIATIONS
 from .states import model_free_states, StateObserver
 
 #: Standstill is possible while |A V - c| <= mu (1 + STANDSTILL_MARGIN), dimensionless. At
@@ -23,15 +23,6 @@ from .states import model_free_states, StateObserver
 #: the noisy slope resolves. The margin covers that command; a wider one would take a motor
 #: still coasting at the end of a move for stuck.
 STANDSTILL_MARGIN = 0.03
-#: How many of its deviations the drive beyond the friction, |A V - c| - mu, must clear for
-#: the model to carry a creep from rest (dimensionless). The identification's deviations
-#: describe a random error; a creep is a small difference of two large terms, and a model
-#: that carries a creep it does not know holds the loop short of its target with its own
-#: damping. A setting of the method's confidence, not derived from the model.
-CREEP_DEVIATIONS = 10.0
-#: The velocity of an estimate of the window filters is taken to lie within this many of its
-#: deviations when the model carries it on (a Gaussian error beyond three: 0.27 %).
-ENVELOPE_DEVIATIONS = 3.0
 
 
 class NearRestStates(EstimatorBase):
@@ -163,13 +154,13 @@ class NearRestStates(EstimatorBase):
                 # The motor may have stopped since the last estimate the filters made wholly
                 # in the motion: their window may straddle the stop, where the friction is
                 # not mu sign(theta'). The model's velocity since that estimate instead.
-                self._model_doubt = envelope.half_width / ENVELOPE_DEVIATIONS
+                self._model_doubt = envelope.half_width / MOTION_DEVIATIONS
                 mu, offset = friction
                 return envelope.nominal, acceleration_at(
                     envelope.nominal, self._model[0] * voltage - offset, mu,
                     self._model[1]), 0.0
             self._envelope = VelocityEnvelope(
-                velocity, ENVELOPE_DEVIATIONS * max(noise * gain, self._model_doubt))
+                velocity, MOTION_DEVIATIONS * max(noise * gain, self._model_doubt))
             self._carried.clear()
             self._carried.append(self._recent[-1][0])
         return velocity, acceleration, gain
@@ -270,12 +261,12 @@ class NearRestStates(EstimatorBase):
                          friction: Tuple[float, float]) -> Optional[VelocityEnvelope]:
         """Carry the velocities the model allows through the interval that ends now.
 
-        From the last estimate of the window filters, within ``ENVELOPE_DEVIATIONS`` of its
-        deviation, under the held voltage with the drive's deviation
-        (:meth:`_drive_deviation`): by the hybrid model (``hybrid.VelocityEnvelope``) the
-        motor is at rest now when both ends of that interval are, and it may have stopped
-        when the interval has held 0. None when the filters are not in charge (the rest and
-        the motion from rest are the model's already).
+        From the last estimate of the window filters, within ``MOTION_DEVIATIONS`` of its deviation
+        (the acceptance region of the trend test that hands back to them), under the held voltage
+        with the drive's deviation (:meth:`_drive_deviation`): by the hybrid model
+        (``hybrid.VelocityEnvelope``) the motor is at rest now when both ends of that interval are,
+        and it may have stopped when the interval has held 0. None when the filters are not in
+        charge (the rest and the motion from rest are the model's already).
         """
         envelope = self._envelope
         if envelope is None:
@@ -292,18 +283,19 @@ class NearRestStates(EstimatorBase):
     def _creep_known(self, voltage: float, friction: Tuple[float, float]) -> bool:
         """Whether the model knows that the motor creeps from rest under this voltage.
 
-        From rest the motor moves by the drive beyond the friction, n = |A V - c| - mu, if it
-        is positive. The creep is known where n is more than ``CREEP_DEVIATIONS`` of its
-        deviation (:meth:`_drive_deviation`). Under a compensated command at rest with noise
-        n is a few hundredths of mu and mostly not known: the velocity then stays 0 until the
-        slope, a start from rest or the filters show the motion. Where the motor is stuck
-        (n < 0) the rest goes on as it is. On exact data, and behind a fine encoder, the
-        creep is known.
+        From rest the motor moves by the drive beyond the friction, n = |A V - c| - mu, if it is
+        positive. The creep is known where n is more than ``DIRECTION_DEVIATIONS`` of its deviation
+        (:meth:`_drive_deviation`): a motion the positions do not show yet is the model's claim
+        alone, and a false one holds the loop short of its target. Under a compensated command at
+        rest with noise n is a few hundredths of mu and mostly not known: the velocity then stays 0
+        until the slope, a start from rest or the filters show the motion. Where the motor is stuck
+        (n < 0) the rest goes on as it is. On exact data, and behind a fine encoder, the creep is
+        known.
         """
         mu, offset = friction
         drive = abs(self._model[0] * voltage - offset)
         deviation = self._drive_deviation(drive, mu)
-        return deviation is not None and drive - mu > CREEP_DEVIATIONS * deviation
+        return deviation is not None and drive - mu > DIRECTION_DEVIATIONS * deviation
 
     def _rest_agrees(self, noise: float) -> bool:
         """Whether the samples since the rest agree with the model's motion from rest.
@@ -314,7 +306,7 @@ class NearRestStates(EstimatorBase):
         a trend in those values: their least-squares slope, against four of its deviations,
         ends the motion from rest and hands the states back to the window filters. On exact
         data a right model leaves no trend beyond the drift its identification allows
-        (three of the deviations of the model's velocity, reported as ``velocity_std``) and
+        (``MOTION_DEVIATIONS`` of the model's velocity, reported as ``velocity_std``) and
         the rounding of the displacement (``MISFIT_FLOOR``).
         """
         theta, _, _, measured = self._recent[-1]
@@ -325,7 +317,7 @@ class NearRestStates(EstimatorBase):
             return True
         trend, gain = self._least_squares_slope(values, self._h)
         allowed = (MOTION_DEVIATIONS * max(noise, MISFIT_FLOOR) * gain
-                   + ENVELOPE_DEVIATIONS * self._model_doubt)
+                   + MOTION_DEVIATIONS * self._model_doubt)
         return abs(trend) <= max(self._settings.speed_threshold, allowed)
 
     def _rest_slope(self, voltage: float, friction: Tuple[float, float],
