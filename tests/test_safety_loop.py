@@ -24,8 +24,14 @@ ENCODERS = {'exact': (0.0, 0, 1e-4), 'noise': (1e-3, 0, 1e-3), 'counts': (0.0, 2
 def run(duration: float, encoder: str, params: MotorParameters = PAPER,
         freeze: float = math.inf, sign_policy: str = 'stop', seed: int = 1,
         safety: Optional[SafetySettings] = None,
-        options: PlantOptions = PlantOptions()) -> Dict[str, object]:
-    """Run the loop; return the log, the controller, the estimator and the fault's sample."""
+        options: PlantOptions = PlantOptions(), held: range = range(0)) -> Dict[str, object]:
+    """Run the loop; return the log, the controller, the estimator and the fault's sample.
+
+    Over the samples of ``held`` the drive keeps the voltage it applied before instead of the
+    command (a real-time loop stalled: its answers come late and are dropped as stale), and
+    the controller is told the voltage the drive applied, as the node takes it from the
+    encoder message's effort.
+    """
     noise, counts, _ = ENCODERS[encoder]
     motor = DCMotor(params, options=options)
     sensor = Encoder(EncoderParameters(noise_std=noise, seed=seed,
@@ -40,7 +46,8 @@ def run(duration: float, encoder: str, params: MotorParameters = PAPER,
         t = k * H
         measured = sensor.measure(motor.position, t)
         estimate = estimator.update(t, measured, applied)
-        voltage = controller.update(t, measured, estimate)
+        voltage = (controller.update(t, measured, estimate, applied) if held
+                   else controller.update(t, measured, estimate))
         assert math.isfinite(voltage) and abs(voltage) <= 10.0
         if controller.fault is not None and fault_index is None:
             fault_index = k
@@ -51,7 +58,7 @@ def run(duration: float, encoder: str, params: MotorParameters = PAPER,
         log['velocity'].append(motor.velocity)
         log['error'].append(controller.state.reference_position - motor.position)
         log['ready'].append(float(estimate.ready))
-        applied = motor.step(voltage, H)
+        applied = motor.step(applied if k in held else voltage, H)
     return {'log': {key: np.array(value) for key, value in log.items()},
             'controller': controller, 'estimator': estimator, 'fault_index': fault_index}
 
@@ -80,6 +87,29 @@ def test_no_check_fires_on_a_drive_one_sample_late_behind_counts() -> None:
     """
     result = run(2.0, 'counts', options=PlantOptions(command_delay=1))
     assert result['controller'].fault is None
+
+
+def test_a_stall_at_the_voltage_limit_is_a_tracking_fault() -> None:
+    """The initial 10 V held for motor_sim's command_timeout (0.1 s): a real runaway.
+
+    Under the initial gains (A0 = 1) the first commands are at the voltage limit; a loop
+    stalled there for 0.1 s (motor_sim holds the last command for its timeout while every
+    answer comes stale) accelerates the motor at A V - mu = 576 rad/s^2 past the reference,
+    and the tracking check stops it once it is 2 rad off, judged on the measured position.
+    """
+    result = run(0.5, 'noise', held=range(1, 101))
+    fault = result['controller'].fault
+    assert fault is not None and fault.check == 'tracking'
+    log = result['log']
+    assert np.all(log['voltage'][result['fault_index']:] == 0.0)
+    assert abs(log['error'][result['fault_index']]) > 2.0
+
+
+def test_a_short_stall_at_the_voltage_limit_tracks_as_well() -> None:
+    """The initial 10 V held for 3 samples more: no fault, and the loop settles as usual."""
+    result = run(3.0, 'noise', held=range(1, 4))
+    assert result['controller'].fault is None
+    assert tracking_rms(result) < ENCODERS['noise'][2]
 
 
 @pytest.mark.parametrize('encoder', list(ENCODERS))
