@@ -9,7 +9,7 @@ from collections import deque
 from dataclasses import replace
 from itertools import islice
 import math
-from typing import Any, Deque, Dict, List, Optional, Tuple
+from typing import Any, Deque, Dict, List, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -33,6 +33,35 @@ POOLED_WINDOWS = 256
 COUNTERS = ('samples', 'rejected_non_finite', 'rejected_duplicate', 'rejected_out_of_order',
             'time_reversals', 'gaps', 'identifications', 'parameter_changes', 'windows',
             'model_violations', 'bridged')
+
+
+class Reported(NamedTuple):
+    """What the estimates report of the identification until the next sample is identified.
+
+    Attributes
+    ----------
+    A, B, mu, c : float
+        rad/(s^2 V), 1/s, rad/s^2, rad/s^2.
+    A_std, B_std : float
+        Their predicted deviations, same units (``UNKNOWN_STD`` where unknown).
+    duration : float
+        Length of the data of the identification, s.
+    status, mismatch : str
+        The estimate's ``status`` and ``model_mismatch``.
+    ready : bool
+        Whether the identification is reported (published).
+    """
+
+    A: float
+    B: float
+    mu: float
+    c: float
+    A_std: float
+    B_std: float
+    duration: float
+    status: str
+    mismatch: str
+    ready: bool
 
 
 class EstimatorBase:
@@ -123,6 +152,10 @@ class EstimatorBase:
         self._identified = False
         self._published: Optional[Published] = None
         self._last: Optional[Estimate] = None
+        # The newest sample's identification is due (AlgebraicEstimator.finish), and what the
+        # estimates report of the identification (None: worked out at the next sample).
+        self._pending = False
+        self._reported: Optional[Reported] = None
         self._window_sign = 0
         self._window_info = None
         self._window_ok = False
@@ -144,6 +177,8 @@ class EstimatorBase:
         """Forget the samples (after a reset, a gap or a time reversal), not the results."""
         # The output-error stage needs the whole record from rest: a gap ends it.
         self._stage = None
+        # Closing the window below may refine the identification.
+        self._reported = None
         self._last_t: Optional[float] = None
         self._observer.reset()
         self._numerical.reset()

@@ -14,12 +14,15 @@ theta in rad (or whatever unit the position has: nothing here assumes radians), 
 
 from dataclasses import replace
 import math
+from typing import Optional
 
+from .base import Reported
 from .estimates import DirectionEstimates, Estimate, make_estimate, UNKNOWN_STD
 from .estimator_settings import (
     EstimatorSettings, INITIAL_STATE_MODELS, MISFIT_POLICIES, STATE_METHODS)
 from .identification import WindowIdentification
 from .near_rest import NearRestStates
+from .states import StateObserver
 
 __all__ = ['AlgebraicEstimator', 'DirectionEstimates', 'Estimate', 'EstimatorSettings',
            'INITIAL_STATE_MODELS', 'MISFIT_POLICIES', 'STATE_METHODS', 'UNKNOWN_STD']
@@ -37,7 +40,8 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
 
     Notes
     -----
-    Per sample, in this order (``docs/derivation.md`` has the mathematics):
+    Per sample, in this order (``docs/derivation.md`` has the mathematics); 1 and 2 are
+    :meth:`update`, which returns the estimate, 3 to 5 :meth:`finish`, which runs after it:
 
     1. The sample is checked: non-finite values, duplicate and out-of-order times are
        rejected; a large step back in time restarts everything; a gap restarts the windows.
@@ -62,11 +66,17 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
     5. mu is the friction of the same window: the weighted mean of A V - theta'' - B theta'
        over it (eqs. 39-41 integrated against a weight, so that no derivative is taken).
 
+    The estimate of a sample therefore reports the identification of the samples before it
+    (and its states use that model): the paper's estimator updates the parameters at the
+    sample itself, one sample (``sample_time``) sooner. On line the identification's work
+    (0.1-0.5 ms a sample at 1 kHz in CPython) then runs after the command went out instead
+    of between the sample and the command.
+
     Departures from the paper: rows without point evaluations of theta (the paper's first row
     has t^3 theta(t)), a generalized least-squares solution of four rows instead of a 2x2
     solve, an exact treatment of the held voltage in the quadrature, sliding windows for the
     states, windows that never straddle a reversal, and a readiness rule instead of a fixed
-    switching time t1.
+    switching time t1, and the parameters one sample later (above).
 
     """
 
@@ -89,6 +99,15 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
 
         Notes
         -----
+        Only what the estimate needs runs here: the checks of the sample, its buffers and
+        the state estimates. The identification from the sample (the window's update and
+        solve, readiness, a closed window, the output-error stage) is left to
+        :meth:`finish`, which this call runs first if the previous sample's is still due.
+        So A, B, mu, their deviations, ``ready`` and ``status`` are those identified from
+        the samples before this one, and the state estimates use that model: a change of
+        the parameters reaches the estimate one sample after the sample it came from. The
+        estimates are the same whether or not :meth:`finish` is called between samples.
+
         A sample whose position alone is missing (non-finite) but whose time is the next
         sample time and whose voltage is known is bridged: its position is predicted from
         the current state estimates, the state estimates go on, and the identifier closes
@@ -97,6 +116,8 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
         for a whole window.
 
         """
+        if self._pending:
+            self.finish()
         if not (math.isfinite(t) and math.isfinite(voltage)):
             return self._reject('rejected_non_finite', f'non-finite sample t={t!r} '
                                 f'position={position!r} voltage={voltage!r}', t)
@@ -132,7 +153,41 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
         self._push(position, voltage, first, measured)
         estimate = self._estimate(t, voltage)
         self._last = estimate
+        self._pending = True
         return estimate
+
+    def finish(self) -> None:
+        """Identify from the newest sample: the work its estimate did not wait for.
+
+        The delayed identifier's step (the window's moments, its solve, readiness and a
+        change of the motor, or a closed window and its pooling), the stall of the
+        identification, the output-error stage's passes, the parameters the next estimate
+        reports, and the window filters the next state estimates will use. A node calls it
+        right after the estimate (or the command it answers) went out; :meth:`update` calls it
+        first when it was not, so the estimates never depend on whether or when it ran
+        between two samples. Nothing happens if there is nothing to do.
+        """
+        if not self._pending:
+            return
+        self._pending = False
+        self._identify_delayed()
+        sol = self._solution
+        noise = self.noise_std()
+        if self._published is None and sol is not None:
+            assert self._last_t is not None
+            self._check_stall(self._last_t, sol, noise)
+        if self._stage is not None and math.isfinite(noise):
+            self._output_error(noise)
+        self._reported = self._parameters(noise)
+        self._prepare_states()
+
+    def direction_estimates(self) -> Optional[DirectionEstimates]:
+        """Return the friction per direction of motion (``DirectionFriction``), up to date.
+
+        The newest sample's identification (:meth:`finish`) is done first.
+        """
+        self.finish()
+        return super().direction_estimates()
 
     def _reject(self, counter: str, reason: str, t: float) -> Estimate:
         self.counters[counter] += 1
@@ -174,15 +229,13 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
                   - 4.0 * samples[1][2] + samples[0][2])
             # Remove the kinks the held voltage puts in theta'' (known up to A).
             self._noise.push(diff4 - self._current_gain() * om)
-        self._identify_delayed()
 
-    def _estimate(self, t: float, voltage: float) -> Estimate:
+    def _parameters(self, noise: float) -> Reported:
+        """Return what the estimates report of the identification now (see ``Reported``).
+
+        ``noise`` is the position noise, rad (``noise_std``).
+        """
         sol = self._solution
-        noise = self.noise_std()
-        if self._published is None and sol is not None:
-            self._check_stall(t, sol, noise)
-        if self._stage is not None and math.isfinite(noise):
-            self._output_error(noise)
         pub = self._published
         # Why the model does not explain the data ('' while it does), see below.
         mismatch = self._mismatch
@@ -215,14 +268,44 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
         if self._mismatch:
             status = (f'{status} (model mismatch: {self._mismatch})' if pub is not None
                       else f'model mismatch: {self._mismatch}')
+        return Reported(A=a_val, B=b_val, mu=mu, c=offset,
+                        A_std=a_std if math.isfinite(a_std) else UNKNOWN_STD,
+                        B_std=b_std if math.isfinite(b_std) else UNKNOWN_STD,
+                        duration=duration, status=status, mismatch=mismatch,
+                        ready=pub is not None)
+
+    def _prepare_states(self) -> None:
+        """Design the window filters the next sample's state estimates will use.
+
+        The design for a new model costs about 0.2 ms; done here, after the estimate went
+        out, it is off the path from the next sample to its estimate. Where the next sample
+        needs other filters (the window still filling, a motion that begins), they are
+        designed when it comes, the same filters.
+        """
+        s = self._settings
+        if s.state_method == 'numerical' or (
+                not self._identified and s.initial_state_model == 'model-free'):
+            return
+        limit = self._state_n if self._identified else self._initial_n
+        age = self._segment_age
+        if self._identified and age is not None and age + 1 >= StateObserver.MIN_WINDOW:
+            limit = min(limit, age + 1)  # the next sample's push counts it on
+        self._observer.noise_gain(limit)
+
+    def _estimate(self, t: float, voltage: float) -> Estimate:
+        noise = self.noise_std()
+        reported = self._reported
+        if reported is None:
+            # After a reset or a gap: what the identification holds now.
+            reported = self._reported = self._parameters(noise)
+        a_val, b_val, mu, offset = reported.A, reported.B, reported.mu, reported.c
+        a_std, b_std, status = reported.A_std, reported.B_std, reported.status
         velocity, acceleration, gain = self._states(
-            voltage, (mu, offset) if pub is not None else None, noise)
+            voltage, (mu, offset) if reported.ready else None, noise)
         position, position_gain = self._position()
         velocity_std = noise * gain if math.isfinite(noise * gain) else UNKNOWN_STD
         position_std = noise * position_gain if math.isfinite(noise) else UNKNOWN_STD
         velocity_std = max(velocity_std, self._model_doubt)
-        a_std = a_std if math.isfinite(a_std) else UNKNOWN_STD
-        b_std = b_std if math.isfinite(b_std) else UNKNOWN_STD
         isfinite = math.isfinite
         if not (isfinite(a_val) and isfinite(b_val) and isfinite(mu) and isfinite(offset)
                 and isfinite(velocity) and isfinite(acceleration) and isfinite(position)):
@@ -232,8 +315,8 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
             position, position_std = self._recent[-1][0], UNKNOWN_STD
             status = 'numerical failure'
         return make_estimate(t=t, A=a_val, B=b_val, mu=mu, velocity=velocity,
-                             acceleration=acceleration, ready=pub is not None, A_std=a_std,
+                             acceleration=acceleration, ready=reported.ready, A_std=a_std,
                              B_std=b_std, noise_std=noise if math.isfinite(noise) else 0.0,
-                             identification_time=duration, status=status,
+                             identification_time=reported.duration, status=status,
                              velocity_std=velocity_std, c=offset, position=position,
-                             position_std=position_std, model_mismatch=mismatch)
+                             position_std=position_std, model_mismatch=reported.mismatch)

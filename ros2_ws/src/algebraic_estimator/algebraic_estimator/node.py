@@ -340,12 +340,24 @@ class EstimatorNode(CommandSource, Node):
         The estimate goes to the listeners (``add_estimate_listener``) right after the core,
         before anything else: in ``adaptive_loop`` the controller's command of this sample
         goes out then, and the checks of the counters, the logging, the estimate message and
-        its publish follow it, then a due /diagnostics report.
+        its publish follow it. Then the core identifies from the sample (``finish``: the
+        identification's work, which the estimate of the next sample reports), then a due
+        /diagnostics report.
         """
         try:
             return self._process_sample(stamp_ns, position, voltage)
         finally:
+            self._finish_core(stamp_ns)
             self._diagnostics.safe_point()
+
+    def _finish_core(self, stamp_ns: int) -> None:
+        """Run the core's work of the newest sample that its estimate did not wait for."""
+        try:
+            self._estimator.finish()
+        except Exception as error:  # noqa: B902 - a bug in the core must not stop the node
+            self._node_counters['core_errors'] += 1
+            self._log_once('core_error', f'the estimator raised {error!r} at '
+                           f'{stamp_text(stamp_ns)} s identifying from the sample')
 
     def _process_sample(self, stamp_ns: int, position: float,
                         voltage: float) -> Optional[Estimate]:
@@ -368,8 +380,9 @@ class EstimatorNode(CommandSource, Node):
                     listener(stamp_ns, values)
             else:
                 values = None
-        # The counts before this sample are those after the previous one: nothing else
-        # changes them (reset keeps them).
+        # The counts before this sample are those after the previous one: of the counts
+        # compared here nothing else changes them (the core's finish counts only the
+        # identification's; reset keeps them).
         before = self._core_counts
         counters = self._core_counts = estimator.counters
         if estimator.last_event or estimator.problem != problem:

@@ -141,6 +141,11 @@ class StampedEstimator:
             return self._waiting(t, position, voltage)
         return self._core.update(t, position, voltage)
 
+    def finish(self) -> None:
+        """Identify from the newest sample (``AlgebraicEstimator.finish``), if a core runs."""
+        if self._core is not None:
+            self._core.finish()
+
     def _rebuild(self) -> Estimate:
         """Build the core for the period in effect and feed it the samples kept.
 
