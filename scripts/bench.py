@@ -192,18 +192,26 @@ def emps_benchmarks(config: BenchConfig) -> List[Section]:
 COST_REPEATS = 3
 
 
-def _replay_costs(record: bench_runs.Record, reference: bool) -> np.ndarray:
-    """Return the cost of each estimator update (s) replaying ``record`` open loop."""
+def _replay_costs(record: bench_runs.Record,
+                  reference: bool) -> Tuple[np.ndarray, np.ndarray]:
+    """Return each sample's cost (s) replaying ``record`` open loop: to the estimate, after it.
+
+    ``update`` returns the estimate the command needs; ``finish`` identifies from the sample
+    afterwards (on line: after the command went out). A sample costs their sum.
+    """
     estimator = AlgebraicEstimator(sample_time=bench_runs.H, reference=reference)
     samples = list(zip(record['t'].tolist(), record['position'].tolist(),
                        record['voltage'].tolist()))
-    costs = np.zeros(len(samples))
+    to_estimate = np.zeros(len(samples))
+    after = np.zeros(len(samples))
     clock = time.perf_counter
     for k, (t, position, voltage) in enumerate(samples):
         start = clock()
         estimator.update(t, position, voltage)
-        costs[k] = clock() - start
-    return costs
+        middle = clock()
+        estimator.finish()
+        to_estimate[k], after[k] = middle - start, clock() - middle
+    return to_estimate, after
 
 
 def _controller_costs(
@@ -245,10 +253,12 @@ def cost_benchmarks(config: BenchConfig) -> List[Section]:
 
     The estimator's default (batched) path against its plain formulation
     (``reference=True``), each replaying the same record open loop, alternated
-    :data:`COST_REPEATS` times; the medians are of every update of every replay, and the
-    ratio is the load-independent figure. Records: the paper's noisy closed loop (the
-    paper_noisy scenario's motor, noise, seed and controller, from the pure cores) and the
-    open loop V = 5 + 2 sin(20 t) V, whose identification window grows for the whole run.
+    :data:`COST_REPEATS` times; the medians are of every sample of every replay, and the
+    ratio is the load-independent figure. The default path's sample also in its two parts:
+    ``update``, to the estimate the command needs, and ``finish``, after it. Records: the
+    paper's noisy closed loop (the paper_noisy scenario's motor, noise, seed and controller,
+    from the pure cores) and the open loop V = 5 + 2 sin(20 t) V, whose identification window
+    grows for the whole run.
     """
     duration_closed, duration_open = (1.0, 0.5) if config.quick else (8.0, 3.0)
     load_before = os.getloadavg()
@@ -259,22 +269,35 @@ def cost_benchmarks(config: BenchConfig) -> List[Section]:
         f'open loop, 1e-3 rad noise, {duration_open:g} s':
             bench_runs.simulate(bench_runs.Case('paper', 1e-3, 0, 0), duration_open),
     }
-    rows = ['| record | path | median, us | p90, us | samples | ratio to the plain path |',
-            '|---|---|---|---|---|---|']
+    rows = ['| record | path | median, us | p90, us | p99, us | samples | ratio to the plain '
+            'path |', '|---|---|---|---|---|---|---|']
     raw: Dict[str, object] = {}
     for name, record in records.items():
-        costs: Dict[bool, List[np.ndarray]] = {False: [], True: []}
+        costs: Dict[bool, List[Tuple[np.ndarray, np.ndarray]]] = {False: [], True: []}
         for _ in range(1 if config.quick else COST_REPEATS):
             for reference in (True, False):
                 costs[reference].append(_replay_costs(record, reference))
-        fast, plain = np.concatenate(costs[False]), np.concatenate(costs[True])
+        parts = {reference: (np.concatenate([c[0] for c in runs]),
+                             np.concatenate([c[1] for c in runs]))
+                 for reference, runs in costs.items()}
+        fast = parts[False][0] + parts[False][1]
+        plain = parts[True][0] + parts[True][1]
         ratio = float(np.median(fast) / np.median(plain))
-        for label, values, shown in (('plain (reference=True)', plain, '1'),
-                                     ('default', fast, f'{ratio:.2f}')):
+        to_estimate, after = parts[False]
+        for label, values, shown in (
+                ('plain (reference=True), per sample', plain, '1'),
+                ('default, per sample (update + finish)', fast, f'{ratio:.2f}'),
+                ('default, sample to estimate (update)', to_estimate, '-'),
+                ('default, after the estimate (finish)', after, '-')):
             rows.append(f'| {name} | {label} | {np.median(values) * 1e6:.0f} | '
-                        f'{np.percentile(values, 90) * 1e6:.0f} | {values.size} | {shown} |')
+                        f'{np.percentile(values, 90) * 1e6:.0f} | '
+                        f'{np.percentile(values, 99) * 1e6:.0f} | {values.size} | {shown} |')
         raw[name] = {'default_us': float(np.median(fast) * 1e6),
-                     'reference_us': float(np.median(plain) * 1e6), 'ratio': ratio}
+                     'reference_us': float(np.median(plain) * 1e6), 'ratio': ratio,
+                     'update_us': float(np.median(to_estimate) * 1e6),
+                     'update_p99_us': float(np.percentile(to_estimate, 99) * 1e6),
+                     'finish_us': float(np.median(after) * 1e6),
+                     'finish_p99_us': float(np.percentile(after, 99) * 1e6)}
     closed = records[next(iter(records))]
     controller, unchecked, law = _controller_costs(closed)
     ctl_ratio = float(np.median(controller) / np.median(law))
@@ -294,7 +317,10 @@ def cost_benchmarks(config: BenchConfig) -> List[Section]:
     load_after = os.getloadavg()
     rows += ['', f'Load average {load_before[0]:.2f} before, {load_after[0]:.2f} after (1 min); '
              'one Python thread, time.perf_counter around each call. The two estimator paths '
-             'give the same estimates to rounding (tests/test_estimator_fast_path.py).']
+             'give the same estimates to rounding (tests/test_estimator_fast_path.py). A '
+             'sample is update (the checks, the buffers and the state estimates: what the '
+             'command waits for) and finish (the identification from the sample, which the '
+             'loop runs after the command went out).']
     return [Section('Cost per sample of the cores', rows, {'cost_per_sample': raw})]
 
 

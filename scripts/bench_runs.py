@@ -122,6 +122,10 @@ def closed_loop(case: Case, duration: float) -> Tuple[Record, Record]:
         est['cost'][k] = clock() - start
         _store(est, k, estimate)
         command = controller.update(t, measured, estimate)
+        # The sample's identification, after its command as on line: its cost is the sample's.
+        start = clock()
+        estimator.finish()
+        est['cost'][k] += clock() - start
         data['t'][k], data['position'][k], data['voltage'][k] = t, measured, applied
         data['velocity'][k] = motor.velocity
         data['acceleration'][k] = motor.acceleration(applied)
@@ -150,6 +154,7 @@ def run_estimator(data: Record, **settings: object) -> Record:
         start = clock()
         e = est.update(float(data['t'][k]), float(data['position'][k]),
                        float(data['voltage'][k]))
+        est.finish()  # the sample's identification: its cost is the sample's
         out['cost'][k] = clock() - start
         _store(out, k, e)
     return out

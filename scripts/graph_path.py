@@ -9,7 +9,8 @@ monotonic clock, which both processes share:
 - ``motor_sim``: the timer's callback (the tick), the start and the end of the encoder
   message's publish, the command's callback;
 - ``adaptive_loop``: the encoder callback's start and end, the estimator core's start and
-  end, the start and the end of the command's publish.
+  end (``update``, to the estimate), the start and the end of the command's publish, and the
+  start and the end of the core's identification after the command (``finish``).
 
 It prints the median, p90 and p99 of each segment of the path over the samples that went
 through it, the run's deadline misses and latency as the bench reports them, and what the
@@ -42,6 +43,8 @@ SEGMENTS = (
     ('adaptive_loop: core to command publish', 'core_done', 'command_publish'),
     ('adaptive_loop: command publish (call)', 'command_publish', 'command_published'),
     ('adaptive_loop: after the command (same callback)', 'command_published', 'loop_done'),
+    ('adaptive_loop: of it, the estimator core after the command (finish)', 'finish',
+     'finish_done'),
     ('DDS: command publish to motor_sim callback', 'command_publish', 'command_received'),
     ('sample to command (the bench latency)', 'encoder_publish', 'command_received'),
 )
@@ -152,15 +155,25 @@ def shim(role: str, args: List[str], out: Path) -> int:
     from algebraic_estimator.stamped import StampedEstimator
 
     update = StampedEstimator.update
+    # The sample whose identification finish runs: the newest the core took.
+    newest = [0]
 
     def core(self: Any, t: float, position: float, voltage: float) -> Any:
-        k = round(t * 1000.0)
+        k = newest[0] = round(t * 1000.0)
         stamps.mark('core', k)
         estimate = update(self, t, position, voltage)
         stamps.mark('core_done', k)
         return estimate
 
     StampedEstimator.update = core
+    finish = StampedEstimator.finish
+
+    def core_finish(self: Any) -> None:
+        stamps.mark('finish', newest[0])
+        finish(self)
+        stamps.mark('finish_done', newest[0])
+
+    StampedEstimator.finish = core_finish
     for cls, what in ((EstimatorNode, 'estimator /diagnostics'),
                       (ControllerNode, 'controller /diagnostics')):
         stamps.timed(cls, 'publish_diagnostics', what)
