@@ -8,9 +8,12 @@ classes, their topics and parameters are those of the ``estimator`` and ``contro
 executables; the sample and the estimate pass from one to the other by direct calls
 (``connect``): the estimator's ``encoder`` subscription hands each sample to
 ``ControllerNode.take_sample``, and each estimate goes to
-``ControllerNode.take_estimate_sample`` right after the estimator's core, before anything
-else: the command of the sample goes out then, and the estimator's bookkeeping and its
-``estimator/estimate`` message (which tools and recorders still see) follow it.
+``ControllerNode.take_estimate_sample`` right after the estimator's core returned it
+(``update``: the sample's state estimates with the parameters identified up to the sample
+before), before anything else: the command of the sample goes out then, and the estimator's
+bookkeeping, its ``estimator/estimate`` message (which tools and recorders still see) and the
+core's identification from the sample (``finish``: the window's solve, the output-error
+stage, 0.1-0.5 ms) follow it, before the next sample is taken.
 
 Why a direct call: handing a 13-channel estimate message from one node to the other through
 DDS in one process (publish, the executor's wake-up, take, conversion) cost 124 us of CPU per

@@ -216,12 +216,13 @@ def test_the_deviations_before_ready_are_at_least_the_noise_ones() -> None:
     # The misfit scale is at least 1 and the between-window covariance positive
     # semi-definite: the reported deviations never undercut the noise's prediction.
     data = noisy(simulate(back_and_forth, 400, lag=2e-4), 1e-4, 4)
+    # An estimate reports the identification of the samples before it (finish).
     estimator = AlgebraicEstimator(sample_time=H)
+    sol, noise = None, math.inf
     for t, position, voltage in data:
         estimate = estimator.update(t, position, voltage)
-        sol = estimator._solution
-        if estimate.ready or sol is None or estimate.A_std >= UNKNOWN_STD:
-            continue
-        noise = estimator.noise_std()
-        assert estimate.A_std >= noise * np.sqrt(sol.cov_unit[0, 0]) * (1.0 - 1e-12)
-        assert estimate.B_std >= noise * np.sqrt(sol.cov_unit[1, 1]) * (1.0 - 1e-12)
+        if not (estimate.ready or sol is None or estimate.A_std >= UNKNOWN_STD):
+            assert estimate.A_std >= noise * np.sqrt(sol.cov_unit[0, 0]) * (1.0 - 1e-12)
+            assert estimate.B_std >= noise * np.sqrt(sol.cov_unit[1, 1]) * (1.0 - 1e-12)
+        estimator.finish()
+        sol, noise = estimator._solution, estimator.noise_std()
