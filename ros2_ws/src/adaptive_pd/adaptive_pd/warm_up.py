@@ -71,6 +71,7 @@ def warm_up(estimator_settings: EstimatorSettings, controller_settings: Controll
         measured = position + float(measured_noise)
         estimate = estimator.update(t, measured, voltage)
         voltage = controller.update(t, measured, estimate, voltage)
+        estimator.finish()  # after the command, as the node does
         # The exact response over the held interval of the linear model.
         if B > 0.0:
             terminal = A * voltage / B

@@ -43,6 +43,7 @@ for k, n in enumerate(noise):
     measured = position + float(n)
     estimate = estimator.update(k * h, measured, voltage)
     voltage = controller.update(k * h, measured, estimate, voltage)
+    estimator.finish()
     switched = switched or bool(estimate.ready)
     print(repr((estimate.A, estimate.B, estimate.velocity, voltage)))
     terminal = A * voltage / B
