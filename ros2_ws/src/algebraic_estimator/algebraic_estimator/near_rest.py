@@ -21,7 +21,8 @@ from .states import model_free_states, StateObserver
 #: command inside its dead zone of three noise deviations; with 1e-3 rad of noise that PD
 #: command reaches a few hundredths of mu / A, where the motor sticks and slips by less than
 #: the noisy slope resolves. The margin covers that command; a wider one would take a motor
-#: still coasting at the end of a move for stuck.
+#: still coasting at the end of a move for stuck. A choice of the method, not derived: the
+#: estimator does not know the controller's dead zone.
 STANDSTILL_MARGIN = 0.03
 
 

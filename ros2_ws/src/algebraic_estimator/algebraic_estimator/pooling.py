@@ -18,8 +18,9 @@ import numpy as np
 
 from .kernels import FloatArray
 
-#: Fixed-point iterations of the between-window covariance: each is a weighted mean of the
-#: windows' excess scatter; the weights change little after the first few.
+#: At most this many fixed-point iterations of the between-window covariance, a bound on the
+#: cost: they stop once T changes by less than 1e-6 of itself (each is a weighted mean of the
+#: windows' excess scatter, whose weights change little after the first few).
 ITERATIONS = 20
 #: The deviations that must cover an error (issue 13): 3 of them are a Gaussian's 99.73 %.
 COVER_DEVIATIONS = 3.0
