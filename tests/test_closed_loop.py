@@ -316,6 +316,8 @@ def test_realtime_run_reports_the_loop_on_the_wall_clock(tmp_path) -> None:
     assert figures['cpu_ms_per_sample'] > 0.0
     assert figures['executor'] == 'events'
     assert figures['recorder_lost'] == sum(run['result']['recorder_lost'].values())
+    # No priority asked: both processes say they ran on the normal scheduler.
+    assert figures['scheduling'] == {'adaptive_loop': 'normal', 'motor_sim': 'normal'}
 
 
 # (3) ---------------------------------------------------------------------------------------

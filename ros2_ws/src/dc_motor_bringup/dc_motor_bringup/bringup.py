@@ -42,6 +42,7 @@ import json
 import math
 import os
 from pathlib import Path
+import re
 import shlex
 import shutil
 import signal
@@ -71,7 +72,7 @@ if TYPE_CHECKING:
     from dc_motor_bringup.recorder import Recorder
 
 __all__ = ['STORAGES', 'build_in_process_nodes', 'main', 'make_recorder', 'run',
-           'use_discovery_profile']
+           'scheduling_of', 'use_discovery_profile']
 
 #: Storage plugins of the recorder (dc_motor_bringup.bag_topics.STORAGES).
 STORAGES = ('mcap', 'sqlite3')
@@ -278,6 +279,8 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
         realtime_figures = monitor.realtime_figures(
             'single-process' if single_process else plan.layout, options)
         realtime_figures['recorder_lost'] = sum(lost.values())
+        realtime_figures['scheduling'] = {
+            name: scheduling_of(logs / f'{name}.log', name) for name in children}
     result = RunResult(
         status=status, exit_code=code, reason=reason,
         sim_time_s=sim_time,
@@ -292,6 +295,23 @@ def run(plan: GraphPlan, out: Path, storage: str = 'mcap', single_process: bool 
             if tail and progress is not None:
                 progress.write(f'[bringup] last lines of {name}:\n{tail}\n')
     return result
+
+
+def scheduling_of(log: Path, process: str) -> Optional[str]:
+    """Read what a node process ran under from its start-up line (``dc_motor_common.ros_main``).
+
+    Returns e.g. ``'SCHED_FIFO 10'``, ``'nice 5'`` or ``'normal'``; None without that line.
+    """
+    pattern = re.compile(rf'\]: {re.escape(process)}: \S+ executor, (.+) scheduling$')
+    try:
+        lines = log.read_text(errors='replace').splitlines()
+    except OSError:
+        return None
+    for line in lines:
+        found = pattern.search(line)
+        if found:
+            return found.group(1)
+    return None
 
 
 def use_discovery_profile() -> Optional[Path]:
