@@ -112,6 +112,9 @@ class OutputErrorStage:
         #: The latest fit the estimator judged (converged, with finite deviations), as it
         #: would be reported; None while there is none (set by the estimator).
         self.fit: Optional[Published] = None
+        #: Whether the latest fit the estimator judged had known deviations (set by it): the
+        #: stage then follows the record, also while a new pass catches up.
+        self.follows = False
         self.converged = False
         self.failed = False
         self.largest_voltage = 0.0
@@ -204,10 +207,11 @@ class OutputErrorStage:
 
         The predicted ones, scaled by the root of the mean squared normalized innovation
         where that exceeds 1 (the residuals' own estimate of the noise when larger than the
-        assumed one); infinite where the spread of the record's blocks exceeds that
-        prediction for A, B or mu beyond what blocks of white noise give at the level of
-        ``SPREAD_QUANTILE``. There the model does not explain the record: a model error
-        absorbed into (A, B, mu) biases them by many deviations, a bias that no covariance
+        assumed one); infinite where the spread of the record's blocks exceeds the
+        prediction over the same samples (both read where the last block closed) for A, B
+        or mu beyond what blocks of white noise give at the level of ``SPREAD_QUANTILE``.
+        There the model does not explain the record: a model error absorbed into (A, B,
+        mu) biases them by many deviations, a bias that no covariance
         of the fit measures (the sandwich is the spread about the misspecified model's best
         fit, not about the motor), so the fit has no deviation to be judged by. While the
         model holds, the ratio of the spread's variance to the prediction is about
@@ -215,16 +219,21 @@ class OutputErrorStage:
         (1 - 2/(9k) + z sqrt(2/(9k)))^3.
         """
         inflation = math.sqrt(max(state.innovation_chi2, 1.0))
-        predicted = (inflation * state.A_std, inflation * state.B_std, inflation * state.mu_std)
+        predicted = (inflation * state.A_std, inflation * state.B_std)
         spread = (state.A_spread_std, state.B_spread_std, state.mu_spread_std)
+        # The spread is that of the closed blocks, read where the last one closed: it is
+        # compared with the prediction read there, over the same samples.
+        at_spread = (state.A_spread_predicted, state.B_spread_predicted,
+                     state.mu_spread_predicted)
         k = state.blocks
-        if k < OutputErrorFilter.MIN_BLOCKS or not all(math.isfinite(v) for v in spread):
-            return predicted[0], predicted[1]
+        if k < OutputErrorFilter.MIN_BLOCKS or not all(
+                math.isfinite(v) for v in spread + at_spread):
+            return predicted
         bound = math.sqrt((1.0 - 2.0 / (9.0 * k)
                            + cls.SPREAD_QUANTILE * math.sqrt(2.0 / (9.0 * k))) ** 3)
-        if any(wide > bound * narrow for wide, narrow in zip(spread, predicted)):
+        if any(wide > bound * narrow for wide, narrow in zip(spread, at_spread)):
             return math.inf, math.inf
-        return predicted[0], predicted[1]
+        return predicted
 
     def _sample(self, index: int) -> Tuple[float, Optional[float]]:
         position = self._positions[index]

@@ -46,6 +46,11 @@ class OutputErrorState:
         ``OutputErrorFilter.MIN_BLOCKS`` blocks.
     blocks : int
         Blocks of the record in the spread.
+    A_spread_predicted, B_spread_predicted, mu_spread_predicted : float
+        The predicted deviations of A, B and mu where the spread was evaluated (the sample
+        the last block closed at), scaled by the root of ``innovation_chi2`` there where
+        that exceeds 1: what the spread is compared with, over the same samples, same units
+        (nan with the spread).
     """
 
     t: float
@@ -63,6 +68,9 @@ class OutputErrorState:
     B_spread_std: float = math.nan
     mu_spread_std: float = math.nan
     blocks: int = 0
+    A_spread_predicted: float = math.nan
+    B_spread_predicted: float = math.nan
+    mu_spread_predicted: float = math.nan
 
 
 class OutputErrorFilter:
@@ -153,8 +161,10 @@ class OutputErrorFilter:
         self._sum_bb = [[0.0] * 4 for _ in range(4)]
         self._sum_mb = [[0.0] * 4 for _ in range(10)]
         self._sum_mm = [[0.0] * 10 for _ in range(10)]
-        # The spread, evaluated at the fit of the sample the last block closed at.
+        # The spread, evaluated at the fit of the sample the last block closed at, and the
+        # predicted deviations there (scaled as in OutputErrorStage.deviations).
         self._spread: List[float] = [math.nan] * 4
+        self._spread_predicted: List[float] = [math.nan] * 4
 
     def step(self, voltage: float, position: Optional[float], noise_std: float) -> None:
         """Simulate one held interval, then fit the measured position at its end.
@@ -223,8 +233,18 @@ class OutputErrorFilter:
         self._in_block = 0
         # The spread changes when a block closes; between closes the fit moves by a fraction
         # of its deviation, so it is evaluated here, once a block, at the fit of this sample.
-        d, _, inv = self._solve()
+        d, variances, inv = self._solve()
         self._spread = self.spread(d, inv)
+        # The prediction the spread is compared with is the one over the same samples: within
+        # the next block the prediction narrows with every sample while the spread, of the
+        # closed blocks, stays.
+        inflation = math.sqrt(max(self._chi2(d), 1.0))
+        self._spread_predicted = [inflation * math.sqrt(v) for v in variances]
+
+    def _chi2(self, d: List[float]) -> float:
+        """Mean squared normalized innovation of the pass at the correction d."""
+        cost = self._cost - sum(b * c for b, c in zip(self._b, d))
+        return max(cost, 0.0) / self._samples if self._samples else 0.0
 
     def _solve(self) -> Tuple[List[float], List[float], List[List[float]]]:
         """Return the correction d, the diagonal of M^-1 and L^-1 (nan if M is not definite).
@@ -299,9 +319,8 @@ class OutputErrorFilter:
         d, variances, _ = self._solve()
         row, vel = self._sx, self._sv
         std = [math.sqrt(v) for v in variances]
-        spread = self._spread
-        cost = self._cost - sum(b * c for b, c in zip(self._b, d))
-        chi2 = max(cost, 0.0) / self._samples if self._samples else 0.0
+        spread, predicted = self._spread, self._spread_predicted
+        chi2 = self._chi2(d)
         gain, viscous, friction = self.nominal
         return OutputErrorState(
             t=self.t, A=gain + d[1], B=viscous + d[2], mu=friction + d[3], A_std=std[1],
@@ -309,4 +328,6 @@ class OutputErrorFilter:
             position=self._x + sum(r * c for r, c in zip(row, d)),
             velocity=self._v + sum(r * c for r, c in zip(vel, d)),
             innovation_chi2=chi2, samples=self._samples, A_spread_std=spread[1],
-            B_spread_std=spread[2], mu_spread_std=spread[3], blocks=self._blocks)
+            B_spread_std=spread[2], mu_spread_std=spread[3], blocks=self._blocks,
+            A_spread_predicted=predicted[1], B_spread_predicted=predicted[2],
+            mu_spread_predicted=predicted[3])

@@ -85,7 +85,7 @@ class Readiness(DirectionFriction):
         deviations = (a_std, b_std, rel_a, rel_b)
         if pub is None:
             self._publish(self._candidate(sol, deviations))
-        elif (rel_a ** 2 + rel_b ** 2 < pub.var
+        elif (rel_a ** 2 + rel_b ** 2 < pub.var and not self._stage_in_charge()
               and not self._differs(pub, sol.A, sol.B, a_std, b_std)):
             # The candidate's var (see _candidate), before its friction is worked out.
             self._refine(self._candidate(sol, deviations))
@@ -169,10 +169,12 @@ class Readiness(DirectionFriction):
                 return
         state = stage.advance(stage_noise)
         stage.fit = None
-        if state is None or state.A * s.A0 <= 0.0 or not state.mu >= 0.0:
-            return
+        if state is None:
+            return  # a pass catching up: the latest fit was the record's (stage.follows)
         a_std, b_std = stage.deviations(state)
-        if not (math.isfinite(a_std) and math.isfinite(b_std) and math.isfinite(state.B)):
+        stage.follows = (state.A * s.A0 > 0.0 and state.mu >= 0.0 and math.isfinite(a_std)
+                         and math.isfinite(b_std) and math.isfinite(state.B))
+        if not stage.follows:
             return
         rel_a = a_std / abs(state.A)
         # Compared with the reported identification in its own measure (the windows': B
@@ -199,6 +201,20 @@ class Readiness(DirectionFriction):
             # one; one that differs from it beyond the change tolerance and
             # DIRECTION_DEVIATIONS combined deviations is no refinement of it.
             self._refine(candidate)
+
+    def _stage_in_charge(self) -> bool:
+        """Whether the output-error stage alone refines the reported identification.
+
+        While it follows the record with a fit whose deviations are known (the spread of
+        the record's blocks agrees with the model; also while a new pass catches up), that
+        fit is the maximum-likelihood estimate of the whole record, whose covariance is the
+        Cramer-Rao bound: no subset of the same samples, the windows' rows, is more
+        precise, and a window's deviations below the fit's understate its error (in the
+        fast motor's closed loop a window that ends where the motor comes to rest was 2 %
+        off at deviations of 0.2 %).
+        """
+        stage = self._stage
+        return stage is not None and stage.follows and not stage.failed
 
     def _unready_fit(self, sol: IdentifierSolution, a_std: float,
                      b_std: float) -> Optional[Published]:
