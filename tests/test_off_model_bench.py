@@ -79,3 +79,18 @@ def test_the_deviations_before_ready_cover_where_two_windows_publish_them() -> N
     assert row['t_ready'] is not None
     assert row['published'] > 100
     assert row['checks']['covered']
+
+
+def test_an_output_error_fit_before_ready_is_reported_with_deviations_that_cover_it() -> None:
+    """Motor 1 of the benchmark behind 1e-3 rad at a = 10, the command one sample late.
+
+    From 0.27 s the stage's fit is the reported estimate; its own deviations claim a tenth
+    of its B's error (B 5 % low, ten of them), the windows' scatter shows it: the reported
+    deviations are the windows' plus a third of the difference.
+    """
+    params, seeds = bench.motors(2, 1)[0]  # seeds per encoder: exact, noise, counts
+    row = bench.evaluate(('random 1', params, 'delay 1 sample', 'noise 1e-3 rad', 10.0,
+                          seeds[1], 0.8, {}))
+    assert row['t_ready'] is not None
+    assert row['published'] > 100
+    assert row['checks']['covered']

@@ -36,10 +36,11 @@ class Estimate:
         True when A and B are known to be right (see :class:`EstimatorSettings`).
     A_std, B_std : float
         Predicted standard deviations of A and B, same units (``UNKNOWN_STD`` = 1e9 while
-        unknown). Before ready, those of the values reported: the stage's fit's, or the
-        noise's scaled by the rows' misfit and widened by the windows' scatter with
-        Student's small-sample factor, from the second window on (unknown with one window:
-        ``docs/derivation.md`` sections 9 and 10).
+        unknown). Before ready, those of the values reported: the stage's fit's, at least
+        the windows' plus a third of the difference between the two, or the noise's scaled
+        by the rows' misfit and widened by the windows' scatter with Student's small-sample
+        factor, from the second window on (unknown with one window: ``docs/derivation.md``
+        sections 9 and 10).
     velocity_std : float
         Predicted standard deviation of ``velocity`` from the position noise, rad/s
         (``UNKNOWN_STD`` while the noise or the window is not known yet; 0 at a standstill

@@ -257,7 +257,8 @@ class AlgebraicEstimator(WindowIdentification, NearRestStates):
             fit = self._unready_fit(sol, a_std, b_std) if self._stage is not None else None
             if fit is not None:
                 a_val, b_val, mu, offset = fit.A, fit.B, fit.mu, fit.c
-                a_std, b_std, duration = fit.A_std, fit.B_std, fit.duration
+                a_std, b_std = self._covering_fit_deviations(fit, sol, a_std, b_std)
+                duration = fit.duration
                 status = f'{status} (output-error fit)'
         else:
             a_val, b_val = self._model

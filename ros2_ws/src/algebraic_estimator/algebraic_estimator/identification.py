@@ -15,10 +15,17 @@ from typing import Optional, Tuple
 import numpy as np
 
 from .base import POOLED_WINDOWS
+from .estimates import Published
 from .friction import direction_index
 from .kernels import FloatArray
 from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR
-from .pooling import one_step_between, pool_windows, small_sample_factor, window_dispersion
+from .pooling import (
+    COVER_DEVIATIONS,
+    one_step_between,
+    pool_windows,
+    small_sample_factor,
+    window_dispersion,
+)
 from .readiness import CHI2_READY, MODEL_VIOLATION, Readiness
 from .window_solution import (
     gamma_moments,
@@ -298,6 +305,25 @@ class WindowIdentification(Readiness):
                 and v00 * v11 - v01 * v01 > 0.0):
             return None
         return own.A, own.B, v00, v01, v11
+
+    @staticmethod
+    def _covering_fit_deviations(fit: Published, sol: IdentifierSolution, a_std: float,
+                                 b_std: float) -> Tuple[float, float]:
+        """Return the deviations of a fit reported before ready that cover its error.
+
+        ``a_std``, ``b_std`` are those of the windows' running solution ``sol``
+        (:meth:`_identifying_deviations`): the model error that the windows' scatter shows is
+        in them, not in the fit's own (the noise's and its record's blocks'), which under a
+        lag or a delay that its residuals absorb into A and B claim a tenth of B's error.
+        Since |fit - truth| <= |fit - sol| + |sol - truth|, where ``COVER_DEVIATIONS`` of the
+        windows' deviations cover their error, as many of sigma + |fit - sol| /
+        ``COVER_DEVIATIONS`` cover the fit's: each deviation is the larger of that and the
+        fit's own. NaN while the windows' are unknown (one window).
+        """
+        if not (math.isfinite(a_std) and math.isfinite(b_std)):
+            return math.nan, math.nan
+        return (max(fit.A_std, a_std + abs(fit.A - sol.A) / COVER_DEVIATIONS),
+                max(fit.B_std, b_std + abs(fit.B - sol.B) / COVER_DEVIATIONS))
 
     def _identifying_deviations(self, sol: IdentifierSolution,
                                 noise: float) -> Tuple[float, float, str, str]:

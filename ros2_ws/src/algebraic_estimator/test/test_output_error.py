@@ -7,7 +7,7 @@ held interval exactly, stiction included), so the filter's model is the plant to
 import math
 from typing import List, Tuple
 
-from algebraic_estimator import AlgebraicEstimator
+from algebraic_estimator import AlgebraicEstimator, UNKNOWN_STD
 from algebraic_estimator.held_step import exact_step, propagators
 from algebraic_estimator.output_error import OutputErrorFilter, OutputErrorStage, OutputErrorState
 from dc_motor_sim import DCMotor, MotorParameters
@@ -359,15 +359,11 @@ def test_before_ready_the_estimate_reports_the_stage_fit_where_it_is_more_precis
 
     The windows' running solution is the same with and without the stage until the first
     ready estimate; where the stage's converged fit has the smaller relative variance of A
-    and B it is reported instead, with its deviations, and without the readiness. With
-    1e-2 rad of noise the stage's first fit comes 0.9 s before it is ready.
+    and B it is reported instead, without the readiness, and with deviations that cover its
+    error where the windows' cover theirs: the windows' plus a third of the difference
+    (``_covering_fit_deviations``), unknown with the windows'. With 1e-2 rad of noise the
+    stage's first fit comes 0.9 s before it is ready.
     """
-    scale = AlgebraicEstimator(sample_time=H).settings.viscous_scale
-
-    def relative_variance(e: object) -> float:
-        return float((e.A_std / abs(e.A)) ** 2  # type: ignore[attr-defined]
-                     + (e.B_std / max(abs(e.B), scale)) ** 2)  # type: ignore[attr-defined]
-
     for seed in range(2):
         positions, voltages = record(1500, 1e-2, seed)
         with_stage = run_estimator(positions, voltages, output_error=True)
@@ -376,7 +372,12 @@ def test_before_ready_the_estimate_reports_the_stage_fit_where_it_is_more_precis
         fits = [(e, w) for e, w in unready if 'output-error fit' in e.status]
         assert fits
         for e, w in fits:
-            assert relative_variance(e) < relative_variance(w)
+            for fit, windows, fit_std, windows_std in ((e.A, w.A, e.A_std, w.A_std),
+                                                       (e.B, w.B, e.B_std, w.B_std)):
+                if windows_std >= UNKNOWN_STD:
+                    assert fit_std == UNKNOWN_STD
+                else:
+                    assert fit_std >= (windows_std + abs(fit - windows) / 3.0) * (1 - 1e-12)
         for e, w in unready:
             if 'output-error fit' not in e.status:
                 assert (e.A, e.B, e.mu, e.A_std, e.B_std) == (w.A, w.B, w.mu, w.A_std, w.B_std)
