@@ -11,9 +11,9 @@ import importlib
 import math
 from pathlib import Path
 import sys
-from typing import Optional
+from typing import List, Optional, Tuple
 
-from adaptive_pd import AdaptivePD
+from adaptive_pd import AdaptivePD, BezierReference
 from algebraic_estimator import AlgebraicEstimator
 from dc_motor_sim import DCMotor, EncoderParameters, MotorParameters, PlantOptions
 import numpy as np
@@ -171,13 +171,37 @@ def test_noise_free_velocity_stays_exact_at_standstill_under_compensation() -> N
     assert max(abs(e) for e in errors[-500:]) < 1e-4
 
 
+class BackAndForth:
+    """The paper's move to 1.2 rad, then ``reversals`` moves of ``step`` rad back and forth.
+
+    Each short move lasts ``move_time`` s, and they start evenly from 1 s to 2.8 s: the
+    loop reverses at each, and a reversal under friction passes through rest.
+    """
+
+    def __init__(self, reversals: int = 12, step: float = 0.01, move_time: float = 0.08
+                 ) -> None:
+        self._moves = [BezierReference()]
+        end = self._moves[0].end
+        for k in range(reversals):
+            start, end = end, end - step if k % 2 == 0 else end + step
+            self._moves.append(BezierReference(
+                start=start, end=end, start_time=1.0 + 1.8 * k / reversals,
+                duration=move_time))
+
+    def __call__(self, t: float) -> Tuple[float, float]:
+        """Reference position and velocity at t, rad and rad/s."""
+        move = next(move for move in reversed(self._moves) if t >= move.start_time) \
+            if t >= self._moves[0].start_time else self._moves[0]
+        return move(t)
+
+
 def exact_loop(params: MotorParameters, duration: float) -> np.ndarray:
     """Return rows (t, held voltage, true and estimated velocity, ready) of the exact loop."""
     motor = DCMotor(params)
     estimator = AlgebraicEstimator(sample_time=H)
-    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0)
+    controller = AdaptivePD(a=10.0, A0=1.0, B0=1.0, reference=BackAndForth())
     applied = 0.0
-    rows = []
+    rows: List[Tuple[float, float, float, float, float]] = []
     for k in range(int(round(duration / H)) + 1):
         t = k * H
         estimate = estimator.update(t, motor.position, applied)
@@ -194,18 +218,20 @@ def exact_loop(params: MotorParameters, duration: float) -> np.ndarray:
 def test_exact_data_through_the_loops_rests(params: MotorParameters, turns_at_rest: int) -> None:
     """Every velocity after identification is the truth to 1e-6 rad/s, through every rest.
 
-    The loop stops, sticks and breaks away again (at least ten times after the switch), on
-    the high-friction motor once with the voltage changing sign at rest. The hybrid model
-    carries the velocity wherever the window filters' window would hold a change of the
-    friction; the identification is exact to about 1e-9 relative, and the model's drift over
-    a filter window, (mu + A |V|) 1e-9 x 50 ms, is far below the tolerance.
+    The reference reverses twelve times after the paper's move (:class:`BackAndForth`); the
+    loop stops at the reversals, sticks and breaks away again (at least five times after
+    the switch), on the high-friction motor at least once with the voltage changing sign at
+    rest. The hybrid model carries the velocity wherever the window filters' window would
+    hold a change of the friction; the identification is exact to about 1e-9 relative, and
+    the model's drift over a filter window, (mu + A |V|) 1e-9 x 50 ms, is far below the
+    tolerance.
     """
     t, volt, velocity, estimated, ready = exact_loop(params, 3.0).T
     first = int(np.flatnonzero(ready)[0])
     assert np.all(ready[first:] == 1.0)
     resting = velocity == 0.0
     stops = np.flatnonzero(resting[1:] & ~resting[:-1]) + 1
-    assert np.count_nonzero(stops > first) >= 10
+    assert np.count_nonzero(stops > first) >= 5
     turns = resting[1:] & (volt[1:] * volt[:-1] < 0.0)
     assert np.count_nonzero(turns[first:]) >= turns_at_rest
     np.testing.assert_allclose(estimated[first:], velocity[first:], rtol=0.0, atol=1e-6)

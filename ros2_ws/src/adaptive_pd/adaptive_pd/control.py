@@ -56,7 +56,7 @@ class AdaptivePD:
     velocity_band : float
         Least velocity band of the compensation sign, rad/s. Default 1e-3.
     command_band : float
-        Least PD-command band of the compensation sign, V. Default 1e-5.
+        Least band of the command at standstill in the compensation sign, V. Default 1e-5.
     velocity_noise_budget, kp_budget_power, position_source, refine_tolerance, \
 chatter_samples, sign_policy
         See :class:`AdaptivePDParameters`.
@@ -102,10 +102,16 @@ chatter_samples, sign_policy
     **Coulomb compensation.** To cancel :math:`-\mu\,\mathrm{sign}(\dot\theta)` in
     :math:`\ddot\theta = A V - B\dot\theta - \mu\,\mathrm{sign}(\dot\theta)` the law adds
     :math:`\tilde V = (\mu/A)\,\sigma` with :math:`\sigma` from :func:`compensation_sign`:
-    the sign of the velocity when moving, the sign of the PD command at standstill (the
-    direction of breakaway, eq. 48), blended continuously in between. At standstill the
-    motor then breaks away as soon as :math:`|V_{pd}|` leaves the command band, with net
-    acceleration :math:`A V_{pd}`, as if there were no friction. Departures from the paper:
+    the sign of the velocity when moving, at standstill the sign of the command the law
+    gives a motor at standstill, :math:`V_0 = k_p e + k_v \dot\theta^*` (the direction of
+    breakaway, eq. 48's sign(V) at :math:`\dot\theta = 0`), blended continuously in
+    between. At standstill the motor then breaks away as soon as :math:`|V_0|` leaves its
+    band, with net acceleration :math:`A V_{pd}`, as if there were no friction. The
+    velocity estimate enters the blend once, as the evidence of motion: taking the
+    standstill direction from :math:`V_{pd}` (with :math:`-k_v \hat{\dot\theta}` in it)
+    and its band from the velocity's noise would count that evidence against itself, and a
+    velocity estimate that overshoots a slow motion would under-compensate the moving motor
+    and stop it (docs/derivation.md, section 11). Departures from the paper:
     eqs. 47, 48 write :math:`\tilde V = \mu J n/k \cdot (-\mathrm{sign}(\cdot))`. The scale
     is the same, :math:`\mu J n / k = \mu/A` since :math:`A = k/(n J)`, and is computed from
     the latched identified A and mu (J, n, k are not identifiable separately; mu < 0 is
@@ -364,11 +370,14 @@ chatter_samples, sign_policy
         compensation_on = switched and parameters.compensation
         compensation_voltage = breakaway_voltage = 0.0
         if compensation_on:
-            velocity_band, command_band = compensation_bands(
-                estimate, self._kp, kv, position_noise, parameters.velocity_band,
+            # The direction to break away in is the law's command at standstill (velocity
+            # 0): the velocity estimate must not enter it (adaptive_pd.law).
+            velocity_band, standstill_band = compensation_bands(
+                estimate, kp, position_noise, parameters.velocity_band,
                 parameters.command_band)
             compensation_voltage = self._compensation_scale * compensation_sign(
-                velocity, pd_voltage, velocity_band, command_band) + self._offset_voltage
+                velocity, kp * error + kv * reference_velocity, velocity_band,
+                standstill_band) + self._offset_voltage
             if self._breakaway is not None:
                 noise_std = float(getattr(estimate, 'noise_std', math.nan))
                 breakaway_voltage = self._breakaway.update(

@@ -55,8 +55,8 @@ class AdaptivePDParameters:
         Least velocity band of :func:`compensation_sign`, rad/s; >= 0. Default 1e-3 rad/s;
         widened to three deviations of the estimate's velocity noise (see Notes).
     command_band : float
-        Least PD-command band of :func:`compensation_sign`, V; >= 0. Default 1e-5 V;
-        widened to three deviations of the noise on the PD command (see Notes).
+        Least band of :func:`compensation_sign`'s command at standstill, V; >= 0. Default
+        1e-5 V; widened to three deviations of the position noise on it (see Notes).
     velocity_noise_budget : float
         While the initial gains are active, the velocity gain is limited so that the noise of
         the velocity estimate puts at most this much noise on the command:
@@ -130,15 +130,17 @@ class AdaptivePDParameters:
 
     Bands, for the paper's motor with a = 10 (kp = 1.64 V/rad, kv = 0.079 V s/rad,
     mu/A = 0.568 V). With stiction the motor at rest stays stuck while :math:`|A V| \le \mu`;
-    inside the command band the compensation is only :math:`(\mu/A)\, V_{pd}/V_b`, so the
-    motor stays stuck while :math:`|V_{pd}| \le V_b / (1 + A V_b/\mu)`: a steady-state error
-    up to about :math:`V_b / k_p`. A narrower band lets the noise on the PD command flip the
-    compensation between :math:`\pm\mu/A` every sample at rest. So the bands are the
-    configured minima (``command_band`` = 1e-5 V, ``velocity_band`` = 1e-3 rad/s: a
-    steady-state error of 6e-6 rad on exact data), widened to three standard deviations of
-    the noise the estimate reports (``noise_std``, ``velocity_std``): with 1e-3 rad encoder
-    noise, the measured position and the moving filters' velocity deviation at rest that is
-    about 12 mV and 0.1 rad/s, a steady-state error of about 7 mrad.
+    inside the command band the compensation is only :math:`(\mu/A)\, V_0/V_b` (:math:`V_0
+    = k_p e + k_v \dot\theta^*`, the command at standstill), so the motor stays stuck while
+    :math:`|V_0| \le V_b / (1 + A V_b/\mu)`: a steady-state error up to about
+    :math:`V_b / k_p`. A narrower band lets the noise on :math:`V_0` flip the compensation
+    between :math:`\pm\mu/A` every sample at rest. So the bands are the configured minima
+    (``command_band`` = 1e-5 V, ``velocity_band`` = 1e-3 rad/s: a steady-state error of
+    6e-6 rad on exact data), widened to three standard deviations of the noise the estimate
+    reports: of the position in the error (``noise_std``, or the averaged position's
+    ``position_std``) times kp for the command band, of the velocity (``velocity_std``) for
+    the velocity band. With 1e-3 rad encoder noise and the measured position the command
+    band is about 5 mV, a steady-state error of about 3 mrad.
 
     ``position_source`` 'estimate' is a departure from the paper, which feeds the measured
     position to the PD. At rest the estimator averages the position over the samples since
@@ -212,8 +214,9 @@ class AdaptivePDParameters:
         0.001, 'Least velocity band of the compensation sign, widened to three deviations of '
         'the velocity estimate; 0 is the plain sign', 'rad/s', lower=0.0)
     command_band: float = parameter(
-        1e-5, 'Least PD-command band of the compensation sign at standstill, widened to three '
-        'deviations of the noise on the PD command; 0 is the plain sign', 'V', lower=0.0)
+        1e-5, 'Least band of the command at standstill (kp e + kv times the reference '
+        'velocity) in the compensation sign, widened to three deviations of the position '
+        'noise on it; 0 is the plain sign', 'V', lower=0.0)
     velocity_noise_budget: float = parameter(
         0.5, 'Before the switch, kv is limited to velocity_noise_budget / velocity_std so '
         'that the noise of the velocity estimate puts at most this much noise on the '

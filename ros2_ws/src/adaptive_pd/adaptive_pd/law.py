@@ -97,7 +97,7 @@ def _smooth_sign(value: float, band: float) -> float:
 
 
 def compensation_sign(
-    velocity: float, pd_voltage: float, velocity_band: float, command_band: float
+    velocity: float, standstill_voltage: float, velocity_band: float, standstill_band: float
 ) -> float:
     r"""Direction of the Coulomb compensation, a continuous stand-in for sign in [-1, 1].
 
@@ -105,30 +105,39 @@ def compensation_sign(
     ----------
     velocity : float
         Velocity estimate, rad/s.
-    pd_voltage : float
-        PD part of the command, V (its sign is the direction the controller pushes).
+    standstill_voltage : float
+        The PD command of a motor at standstill, :math:`V_0 = k_p e + k_v \dot\theta^*`, V
+        (its sign is the direction the law pushes a motor at rest).
     velocity_band : float
         Velocity below which the motor counts as at standstill, rad/s; >= 0 (0: plain sign).
-    command_band : float
-        PD command below which its sign counts as undecided, V; >= 0 (0: plain sign).
+    standstill_band : float
+        Band of :math:`V_0` below which its sign counts as undecided, V; >= 0 (0: plain
+        sign).
 
     Returns
     -------
     float
-        :math:`\sigma = s_\omega + (1 - |s_\omega|)\, s_V` with
+        :math:`\sigma = s_\omega + (1 - |s_\omega|)\, s_0` with
         :math:`s_\omega = \mathrm{clip}(\dot\theta / \omega_b, -1, 1)` and
-        :math:`s_V = \mathrm{clip}(V_{pd} / V_b, -1, 1)`; :math:`|\sigma| \le 1`.
+        :math:`s_0 = \mathrm{clip}(V_0 / V_b, -1, 1)`; :math:`|\sigma| \le 1`.
 
     Notes
     -----
     Moving (:math:`|\dot\theta| \ge \omega_b`) it is the sign of the velocity (paper
-    eq. 47); at standstill (:math:`\dot\theta = 0`) it is the saturated sign of the PD
-    command (eq. 48, the direction the motor will break away); in between it blends the two
-    linearly. It is continuous and Lipschitz in both inputs
+    eq. 47); at standstill (:math:`\dot\theta = 0`) it is the saturated sign of the command
+    there (eq. 48, the direction the motor will break away); in between it blends the two
+    linearly: :math:`s_\omega` weighs the evidence of motion, :math:`1 - |s_\omega|` that of
+    standstill. Under the second the velocity is 0, so the command is :math:`V_0`, and its
+    noise is the position's alone: the velocity estimate is evidence of the first only. A
+    :math:`V_0` taken as the whole PD command, :math:`V_0 - k_v \hat{\dot\theta}`, would
+    let a velocity estimate that overshoots a slow motion weaken both terms at once and
+    leave a moving motor under-compensated (docs/derivation.md, section 11). It is
+    continuous and Lipschitz in both inputs
     (:math:`|\partial\sigma/\partial\dot\theta| \le 2/\omega_b`,
-    :math:`|\partial\sigma/\partial V_{pd}| \le 1/V_b`), so noise smaller than the bands
+    :math:`|\partial\sigma/\partial V_0| \le 1/V_b`), so noise smaller than the bands
     cannot flip the compensation between :math:`\pm\mu/A` from one sample to the next, and it
     is memoryless, so it carries no state across a gain switch.
     """
     s_velocity = _smooth_sign(velocity, velocity_band)
-    return s_velocity + (1.0 - abs(s_velocity)) * _smooth_sign(pd_voltage, command_band)
+    return s_velocity + (1.0 - abs(s_velocity)) * _smooth_sign(standstill_voltage,
+                                                                standstill_band)

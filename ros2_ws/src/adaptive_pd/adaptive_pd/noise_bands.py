@@ -102,22 +102,23 @@ def budget_gains(kp: float, kv: float, kp0: float, kv0: float,
     return kp, kv
 
 
-def compensation_bands(estimate: Optional[EstimateLike], kp: float, kv: float, noise: float,
+def compensation_bands(estimate: Optional[EstimateLike], kp: float, noise: float,
                        velocity_band: float, command_band: float) -> tuple[float, float]:
     """Bands of the smooth sign: the configured ones, widened to three noise deviations.
 
-    ``noise`` (rad, the deviation of the position in the error) and the estimate's
-    ``velocity_std`` (rad/s), when it has one, give the noise on the PD command and on
-    the velocity; a band of three deviations keeps that noise from flipping the
-    compensation, and no wider, because the steady-state error is about the command band
-    over kp.
+    The velocity band is three deviations of the estimate's velocity (``velocity_std``,
+    rad/s, when it has one). The standstill band is that of the command at standstill,
+    ``kp e + kv theta*'`` (:func:`adaptive_pd.law.compensation_sign`): its only noise is the
+    position's, ``kp noise`` (``noise`` in rad, the deviation of the position in the error).
+    A band of three deviations keeps that noise from flipping the compensation, and no
+    wider, because the steady-state error is about the band over kp.
 
     Parameters
     ----------
     estimate : EstimateLike or None
         Latest estimate.
-    kp, kv : float
-        Gains the noise passes through, V/rad and V s/rad.
+    kp : float
+        Proportional gain the position noise passes through, V/rad.
     noise : float
         Deviation of the position in the error, rad.
     velocity_band, command_band : float
@@ -126,16 +127,16 @@ def compensation_bands(estimate: Optional[EstimateLike], kp: float, kv: float, n
     Returns
     -------
     tuple of float
-        ``(velocity_band, command_band)``, rad/s and V.
+        ``(velocity_band, standstill_band)``, rad/s and V.
     """
     velocity_std = float(getattr(estimate, 'velocity_std', 0.0)) \
         if estimate is not None else 0.0
-    if math.isfinite(noise) and math.isfinite(velocity_std) and noise >= 0.0 \
-            and velocity_std >= 0.0:
-        # max() of each pair, as comparisons (the builtin costs ten times as much).
+    # max() of each pair, as comparisons (the builtin costs ten times as much).
+    if math.isfinite(velocity_std) and velocity_std >= 0.0:
         wide_velocity = 3.0 * velocity_std
-        wide_command = 3.0 * (kp * noise + kv * velocity_std)
         velocity_band = wide_velocity if wide_velocity > velocity_band else velocity_band
+    if math.isfinite(noise) and noise >= 0.0:
+        wide_command = 3.0 * kp * noise
         command_band = wide_command if wide_command > command_band else command_band
     return velocity_band, command_band
 

@@ -617,14 +617,15 @@ def test_closed_loop_with_compensation_tracks_to_the_stiction_band(
     assert np.max(np.abs(log['voltage'])) < 0.2 * 10.0
     bound = stuck_error_bound(command_band)
     # After the reference stops (t = 1 s) the error decays at the double pole -a without
-    # overshoot, then the motor sticks once |V_pd| enters the command band: it ends at rest
-    # exactly on the edge of the dead zone the band leaves.
+    # overshoot; inside the command band the compensation fades with kp e, and the motor,
+    # still moving, stops in the dead zone the band leaves: at rest there for good, short of
+    # the target, closer than its edge by the distance it coasted.
     after_move = log['error'][log['t'] >= 1.0]
     assert np.all(np.diff(after_move) <= 1e-12) and np.all(after_move >= 0.0)
     assert np.all(log['error'][log['t'] >= 2.0] <= bound * 1.01)
     theta, omega = log['final']
     assert abs(omega) < 1e-9
-    assert_allclose(1.2 - theta, bound, rtol=1e-3)
+    assert 0.5 * bound < 1.2 - theta <= bound
     assert controller.state.switch_count == 1
 
 
@@ -695,13 +696,52 @@ def test_velocity_noise_budget_limits_the_initial_velocity_gain(
 def test_bands_widen_to_three_noise_deviations() -> None:
     controller = switched_controller()
     kp, kv = kp_kv()
-    # At rest with an error whose PD command is half of the widened band: partial sign.
+    # At rest with an error whose command at standstill is half of the widened band: partial
+    # sign. The band is the position's: the velocity's deviation does not widen it.
     noise, velocity_std = 1e-3, 0.03
-    band = 3.0 * (kp * noise + kv * velocity_std)
+    band = 3.0 * kp * noise
     error = 0.5 * band / kp
     controller.update(2.0, 1.2 - error, NoisyEstimate(velocity=0.0, noise_std=noise,
                                                       velocity_std=velocity_std))
     assert_allclose(controller.state.compensation_voltage, 0.5 * MU_TRUE / A_TRUE, rtol=1e-9)
+    # The velocity band is three of its deviations: a velocity of one deviation, with the
+    # error at the same half band, is a third of the way to motion.
+    controller.update(2.001, 1.2 - error, NoisyEstimate(velocity=velocity_std, noise_std=noise,
+                                                        velocity_std=velocity_std))
+    third = 1.0 / 3.0
+    assert_allclose(controller.state.compensation_voltage,
+                    (third + (1.0 - third) * 0.5) * MU_TRUE / A_TRUE, rtol=1e-9)
+
+
+def test_a_slow_motion_with_an_overshooting_velocity_estimate_stays_compensated() -> None:
+    """Crawling to the target over the last counts, the velocity estimate is no help.
+
+    Behind a quantizing encoder the estimate of a motion of a few counts per 10 ms jumps at
+    each new count (here 1.7 times the true 1.7e-3 rad/s, with a deviation of 1.7e-3
+    rad/s). Both hypotheses the sign blends, moving forward and at standstill under
+    kp e > 0, ask for the full forward compensation. Weighing the standstill direction
+    by the whole PD command, whose -kv velocity and its band come from the same estimate,
+    gives 0.83 of it here: a shortfall of 4.7 rad/s^2, which stops the motor within the
+    sample (docs/derivation.md, section 11).
+    """
+    controller = switched_controller()
+    kp, kv = kp_kv()
+    count = 2.0 * math.pi / 1e5
+    noise = count / math.sqrt(12.0)
+    velocity, velocity_std = 2.9e-3, 1.7e-3
+    error = 5.8 * count
+    controller.update(2.0, 1.2 - error, NoisyEstimate(velocity=velocity, noise_std=noise,
+                                                      velocity_std=velocity_std))
+    state = controller.state
+    assert_allclose(state.compensation_voltage, MU_TRUE / A_TRUE, rtol=1e-12)
+    # The command at standstill is well outside its band; the whole PD command is inside
+    # the band its velocity noise would give it.
+    assert kp * error > 3.0 * kp * noise
+    pd = kp * error - kv * velocity
+    assert_allclose(state.pd_voltage, pd, rtol=1e-12)
+    blended = compensation_sign(velocity, pd, 3.0 * velocity_std,
+                                3.0 * (kp * noise + kv * velocity_std))
+    assert blended < 0.9
 
 
 def test_a_friction_offset_is_compensated_with_the_gains() -> None:
