@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 H = 1e-3  # s
-#: The reference settles at 1 s. A motor stuck at the edge of the dead zone steps to the
-#: target about a count per braked hop, 20-120 ms a hop: behind the 2000-count encoder the
-#: paper's motor sticks 6.7 counts out at 1.7 s and rests 0.8 count out from 1.93 s
-#: (docs/derivation.md, section 11), so the rest window starts well after that.
+#: The reference settles at 1 s; the linear loop brings the error within 3 counts of the
+#: 2000-count encoder by 1.66 s (docs/derivation.md, section 11), and a motor stuck at the
+#: edge of a dead zone steps to the target about a count per braked hop: the rest window
+#: starts well after that.
 DURATION = 2.5  # s
 REST_WINDOW = 0.2  # s, the last stretch over which the motor must rest at the target
 COUNT = EncoderParameters(counts_per_revolution=2000).resolution  # rad at the output
@@ -81,12 +81,20 @@ def test_breakaway_friction_the_loop_rests_at_the_target(noise: float, counts: i
                   <= 1.3 * params.mu * (1.0 + 1e-9))
 
 
-def test_paper_model_behind_the_encoder_holds_at_the_target() -> None:
-    log = run(0.0, 2000, ramp_time=0.1, ratio=1.0)
+@pytest.mark.parametrize('ratio', [1.0, 1.3], ids=['paper-model', 'breakaway-1.3'])
+def test_behind_the_encoder_the_loop_follows_the_linear_loop_to_the_target(
+        ratio: float) -> None:
+    """The last counts are no stick-slip crawl: within 3 counts from 1.7 s on.
+
+    That is less than one hop after the linear loop gets there (1.66 s). A compensation
+    whose standstill direction took the velocity estimate's noise stopped the motor at each
+    new count from about 6 counts in, and it stick-slipped a count per 60-90 ms: 3.0 counts
+    out at 1.8 s on the paper's model (docs/derivation.md, section 11).
+    """
+    log = run(0.0, 2000, ramp_time=0.1, ratio=ratio)
     t = np.array(log['t'])
-    # The last counts are a crawl inside the compensation's command band (the bench's
-    # window from 1.8 s of a 2 s run fails at 0.21 mrad); by the end it is there.
-    assert abs(log['error'][-1]) <= 3.0 * COUNT
+    error = np.abs(np.array(log['error']))
+    assert np.all(error[t >= 1.7] <= 3.0 * COUNT)
     # Over the last 50 ms it holds: it moves less than a count.
     last = t > t[-1] - 0.05
     assert np.ptp(np.array(log['error'])[last]) < COUNT

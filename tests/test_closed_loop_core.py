@@ -189,7 +189,7 @@ class BackAndForth:
                 duration=move_time))
 
     def __call__(self, t: float) -> Tuple[float, float]:
-        """Reference position and velocity at t, rad and rad/s."""
+        """Return the reference position and velocity at t, rad and rad/s."""
         move = next(move for move in reversed(self._moves) if t >= move.start_time) \
             if t >= self._moves[0].start_time else self._moves[0]
         return move(t)

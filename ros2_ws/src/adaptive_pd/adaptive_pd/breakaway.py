@@ -43,9 +43,19 @@ The motor counts as stuck once it has been at rest for ``settle_time`` (the law'
 constant 1/a: a motor that the linear loop is still bringing in moves by more than the
 noise in that time unless it is within the noise of the target).
 
-The boost is 0 whenever the proportional command lies inside its noise band (three
-deviations of the position, at least the law's ``command_band``): there the motor is at the
-target as well as the data can tell. A motor settled there is *holding*
+The boost is 0 whenever the proportional command lies inside its noise band (two
+deviations of the position, ``adaptive_pd.noise_bands.BREAKAWAY_DEVIATIONS``, at least the
+law's ``command_band``): there the motor is at the target as well as the data can tell. The
+deviation is that of what the data tell of the rest position. Where the readings since the
+rest began differ, their mean averages the noise: the deviation of the position in the error
+(the estimator's ``position_std``, the noise over sqrt(n) for n readings). Where they are all
+equal (a quantizing encoder at rest reads one count over and over) their mean is no closer to
+the position than one reading, which lies anywhere within half a count of it: one reading's
+deviation, a count over sqrt(12), two of which are 0.58 count, so that a motor whose count
+reads the target rests rather than hunting between the two counts around it. Holding to one
+reading's band under Gaussian noise would leave a motor wherever it first stops within two
+deviations of the noise, ten times the mean's after 50 readings. A motor settled inside the
+band is *holding*
 (:attr:`BreakawayCompensation.holding`): the law then leaves out the Coulomb compensation
 too, so that the command at rest does not chatter with the sign of the noise.
 
@@ -117,6 +127,7 @@ class BreakawayCompensation:
         self._rest_start = math.nan
         self._count = 0
         self._mean = 0.0
+        self._low, self._high = math.inf, -math.inf
         self._boost = 0.0
         self._push = 0
         self._ramping = False
@@ -164,7 +175,7 @@ class BreakawayCompensation:
 
     def update(self, t: float, position: float, noise_std: float, error_voltage: float,
                command_band: float, coulomb_voltage: float, gain: float,
-               bandwidth: float) -> float:
+               bandwidth: float, mean_band: float = math.nan) -> float:
         """Return the boost to add to the command at t, V (signed, |.| <= the cap).
 
         Parameters
@@ -178,7 +189,13 @@ class BreakawayCompensation:
         error_voltage : float
             Proportional part of the command, kp e, V: its sign is the direction to push.
         command_band : float
-            Noise band of ``error_voltage``, V (>= 0): no boost inside it.
+            Noise band of ``error_voltage`` from one sample's noise, V (>= 0): no boost
+            inside it.
+        mean_band : float
+            Noise band of ``error_voltage`` from the deviation of the position in the error
+            (the mean of the readings since the rest began), V; NaN when there is none. It
+            replaces ``command_band`` where it is narrower and the readings since the rest
+            began are not all equal (module docstring, Motion and rest).
         coulomb_voltage : float
             Coulomb compensation mu/A of the law, V (> 0; otherwise no boost).
         gain : float
@@ -213,6 +230,12 @@ class BreakawayCompensation:
             self._rest_start = t
         self._count += 1
         self._mean += (position - self._mean) / self._count
+        # Equal readings since the rest began (a quantizing encoder): their mean knows the
+        # position no better than one of them. Readings that differ average their noise.
+        self._low = position if position < self._low else self._low
+        self._high = position if position > self._high else self._high
+        if self._high > self._low and mean_band < command_band:
+            command_band = mean_band
         self._braking = t < self._brake_until
         if self._braking:
             # Friction stops the hop by brake_until: from then on the motor is known stuck.

@@ -383,7 +383,8 @@ chatter_samples, sign_policy
                 breakaway_voltage = self._breakaway.update(
                     t, measured_position, noise_std, kp * error,
                     breakaway_position_band(kp, noise_std, parameters.command_band),
-                    self._compensation_scale, self._model_A, parameters.a)
+                    self._compensation_scale, self._model_A, parameters.a,
+                    breakaway_position_band(kp, position_noise, parameters.command_band))
                 # At rest at the target, or braking a hop: no friction to cancel.
                 if self._breakaway.withholds_compensation:
                     breakaway_voltage = self._offset_voltage - compensation_voltage

@@ -139,5 +139,5 @@ def compensation_sign(
     is memoryless, so it carries no state across a gain switch.
     """
     s_velocity = _smooth_sign(velocity, velocity_band)
-    return s_velocity + (1.0 - abs(s_velocity)) * _smooth_sign(standstill_voltage,
-                                                                standstill_band)
+    s_standstill = _smooth_sign(standstill_voltage, standstill_band)
+    return s_velocity + (1.0 - abs(s_velocity)) * s_standstill

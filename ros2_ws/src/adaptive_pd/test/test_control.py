@@ -721,7 +721,7 @@ def test_a_slow_motion_with_an_overshooting_velocity_estimate_stays_compensated(
     rad/s). Both hypotheses the sign blends, moving forward and at standstill under
     kp e > 0, ask for the full forward compensation. Weighing the standstill direction
     by the whole PD command, whose -kv velocity and its band come from the same estimate,
-    gives 0.83 of it here: a shortfall of 4.7 rad/s^2, which stops the motor within the
+    gives 0.89 of it here: a shortfall of 3.9 rad/s^2, which stops the motor within the
     sample (docs/derivation.md, section 11).
     """
     controller = switched_controller()
