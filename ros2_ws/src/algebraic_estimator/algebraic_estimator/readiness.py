@@ -226,7 +226,7 @@ class Readiness(DirectionFriction):
         variance of A and B is below that of the windows' running solution ``sol``
         (deviations ``a_std``, ``b_std``, both relative as for refinement), or the windows'
         deviations are not known (with one window). Readiness is not changed by it: the fit
-        is reported, not certified.
+        is reported, not certified, and with the deviations of ``_covering_fit_deviations``.
         """
         stage = self._stage
         fit = stage.fit if stage is not None else None
