@@ -19,13 +19,12 @@ from typing import Deque, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import kernels
 from .kernels import (
     binomial_matrix,
     FloatArray,
     homogeneous_degree,
-    kernel_gram,
     lagrange_interval_weights,
-    weight_monomials,
 )
 from .window_solution import filled, IdentifierSolution, WindowInformation
 
@@ -42,6 +41,25 @@ DEFAULT_INTERPOLATION_ORDER = 5
 # process instead of once per core, so that a warm-up run before a real-time loop
 # (adaptive_pd.warm_up) leaves none of it to the loop's first window.
 _WEIGHTS: Dict[Tuple[int, Tuple[int, ...]], FloatArray] = {}
+# The kernels' monomials and Gram matrices by their arguments, shared in the same way: about
+# 10 ms of numpy's polynomial routines per identifier, which a core built when the period
+# is known from the stamps (StampedEstimator) would spend on the sample of that decision.
+_KERNELS: Dict[Tuple[str, Tuple[int, ...], int, int], FloatArray] = {}
+
+
+def _kernel(kind: str, rows: Tuple[int, ...], first: int, second: int) -> FloatArray:
+    """Return ``weight_monomials(rows, first, second)`` or ``kernel_gram(...)``, cached.
+
+    ``kind`` is 'monomials' or 'gram'; the arrays returned are read-only (shared).
+    """
+    key = (kind, rows, first, second)
+    value = _KERNELS.get(key)
+    if value is None:
+        build = kernels.weight_monomials if kind == 'monomials' else kernels.kernel_gram
+        value = build(rows, first, second)
+        value.flags.writeable = False
+        _KERNELS[key] = value
+    return value
 
 
 class ParameterIdentifier:
@@ -90,31 +108,31 @@ class ParameterIdentifier:
         deg = self._degree
         self._binom = binomial_matrix(deg)
         # Kernels as monomials at t = 1: phi = w', phi' = w'', phi'' = w'''.
-        self._k_phi = weight_monomials(self._rows, 1, deg)
-        self._k_d1 = weight_monomials(self._rows, 2, deg)
-        self._k_d2 = weight_monomials(self._rows, 3, deg)
+        self._k_phi = _kernel('monomials', self._rows, 1, deg)
+        self._k_d1 = _kernel('monomials', self._rows, 2, deg)
+        self._k_d2 = _kernel('monomials', self._rows, 3, deg)
         self._exp_phi = self._exponents(self._rows, 1)
         self._exp_d1 = self._exponents(self._rows, 2)
         self._exp_d2 = self._exponents(self._rows, 3)
-        self._g22 = kernel_gram(self._rows, 2, 2)
-        self._g23 = kernel_gram(self._rows, 2, 3)
-        self._g33 = kernel_gram(self._rows, 3, 3)
+        self._g22 = _kernel('gram', self._rows, 2, 2)
+        self._g23 = _kernel('gram', self._rows, 2, 3)
+        self._g33 = _kernel('gram', self._rows, 3, 3)
         n_rows = np.array(self._rows, dtype=float)
         self._pow22 = (n_rows[:, None] + n_rows[None, :]) + 1.0
         self._pow23 = (n_rows[:, None] + n_rows[None, :] - 1.0) + 1.0
         self._pow33 = (n_rows[:, None] + n_rows[None, :] - 2.0) + 1.0
         # The friction row: w itself (its integral does not vanish).
         grow = (GAMMA_ROW,)
-        self._kg_w = weight_monomials(grow, 0, deg)[0]
-        self._kg_d1 = weight_monomials(grow, 1, deg)[0]
-        self._kg_d2 = weight_monomials(grow, 2, deg)[0]
+        self._kg_w = _kernel('monomials', grow, 0, deg)[0]
+        self._kg_d1 = _kernel('monomials', grow, 1, deg)[0]
+        self._kg_d2 = _kernel('monomials', grow, 2, deg)[0]
         self._expg_w = self._exponents(grow, 0)[0]
         self._expg_d1 = self._exponents(grow, 1)[0]
         self._expg_d2 = self._exponents(grow, 2)[0]
         self._g_int_w = float(np.sum(self._kg_w / (np.arange(deg + 1) + 1.0)))
         self._gram_g = (
-            kernel_gram(grow, 1, 1)[0, 0], kernel_gram(grow, 1, 2)[0, 0],
-            kernel_gram(grow, 2, 2)[0, 0])
+            _kernel('gram', grow, 1, 1)[0, 0], _kernel('gram', grow, 1, 2)[0, 0],
+            _kernel('gram', grow, 2, 2)[0, 0])
         self._steady_nodes = tuple(range(-(self._order - 1), 2))
         self._inv_ip1 = 1.0 / (np.arange(deg + 1) + 1.0)
         self._inv_ip2 = 1.0 / (np.arange(deg + 1) + 2.0)
