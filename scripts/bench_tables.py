@@ -280,11 +280,28 @@ def _time_miss_reason(run: Dict[str, object], peer: str) -> str:
     t_ab = max(_time(by_param['A']), _time(by_param['B']))
     t_mu = _time(by_param['mu'])
     if t_ab < t_peer <= t_mu:
-        return f'its A, B by {fmt_t(t_ab)}, mu only by {fmt_t(t_mu)}'
+        bound = _bound_text(run, 'mu', t_peer)
+        return f'its A, B by {fmt_t(t_ab)}, mu only by {fmt_t(t_mu)}{bound}'
     if math.isinf(t_peer):
         return 'neither converges'
     slowest = max(('A', 'B', 'mu'), key=lambda p: _time(by_param[p]))
-    return f'slower on A, B too ({fmt_t(t_ab)}; last: {slowest})'
+    return (f'slower on A, B too ({fmt_t(t_ab)}; last: {slowest}'
+            f'{_bound_text(run, slowest, t_peer)})')
+
+
+def _bound_text(run: Dict[str, object], parameter: str, t_peer: float) -> str:
+    """Say the Cramer-Rao bound on ``parameter`` at the last fixed time up to the peer's time.
+
+    Where it is beyond the 1 % of the race, no estimator is within 1 % there but by the draw
+    of the noise: the race is decided below the information in the record.
+    """
+    bounds = run.get('bound') or {}
+    assert isinstance(bounds, dict)
+    times = [tc for tc in bounds if float(tc) <= t_peer]
+    if not times:
+        return ''
+    tc = max(times, key=float)
+    return f', bound on {parameter} at {tc} s {_num(bounds[tc][parameter], True)}'
 
 
 def _batch_miss_reason(items: List[Dict[str, object]], tc: str) -> str:
