@@ -152,28 +152,33 @@ def shim(role: str, args: List[str], out: Path) -> int:
     from adaptive_pd import adaptive_loop
     from adaptive_pd.node import ControllerNode
     from algebraic_estimator.node import EstimatorNode
-    from algebraic_estimator.stamped import StampedEstimator
 
-    update = StampedEstimator.update
-    # The sample whose identification finish runs: the newest the core took.
-    newest = [0]
+    estimator_init = EstimatorNode.__init__
 
-    def core(self: Any, t: float, position: float, voltage: float) -> Any:
-        k = newest[0] = round(t * 1000.0)
-        stamps.mark('core', k)
-        estimate = update(self, t, position, voltage)
-        stamps.mark('core_done', k)
-        return estimate
+    def estimator(self: Any, *a: Any, **kw: Any) -> None:
+        # The node's own core: adaptive_loop warms a copy of it up first (warm_up), whose
+        # samples are not the loop's.
+        estimator_init(self, *a, **kw)
+        core = self.estimator
+        update, finish = core.update, core.finish
+        # The sample whose identification finish runs: the newest the core took.
+        newest = [0]
 
-    StampedEstimator.update = core
-    finish = StampedEstimator.finish
+        def core_update(t: float, position: float, voltage: float) -> Any:
+            k = newest[0] = round(t * 1000.0)
+            stamps.mark('core', k)
+            estimate = update(t, position, voltage)
+            stamps.mark('core_done', k)
+            return estimate
 
-    def core_finish(self: Any) -> None:
-        stamps.mark('finish', newest[0])
-        finish(self)
-        stamps.mark('finish_done', newest[0])
+        def core_finish() -> None:
+            stamps.mark('finish', newest[0])
+            finish()
+            stamps.mark('finish_done', newest[0])
 
-    StampedEstimator.finish = core_finish
+        core.update, core.finish = core_update, core_finish
+
+    EstimatorNode.__init__ = estimator
     for cls, what in ((EstimatorNode, 'estimator /diagnostics'),
                       (ControllerNode, 'controller /diagnostics')):
         stamps.timed(cls, 'publish_diagnostics', what)
