@@ -47,15 +47,17 @@ The boost is 0 whenever the proportional command lies inside its noise band (two
 deviations of the position, ``adaptive_pd.noise_bands.BREAKAWAY_DEVIATIONS``, at least the
 law's ``command_band``): there the motor is at the target as well as the data can tell. The
 deviation is that of what the data tell of the rest position. Where the readings since the
-rest began differ, their mean averages the noise: the deviation of the position in the error
-(the estimator's ``position_std``, the noise over sqrt(n) for n readings). Where they are all
-equal (a quantizing encoder at rest reads one count over and over) their mean is no closer to
-the position than one reading, which lies anywhere within half a count of it: one reading's
-deviation, a count over sqrt(12), two of which are 0.58 count, so that a motor whose count
-reads the target rests rather than hunting between the two counts around it. Holding to one
-reading's band under Gaussian noise would leave a motor wherever it first stops within two
-deviations of the noise, ten times the mean's after 50 readings. A motor settled inside the
-band is *holding*
+rest began spread over three levels or more, their errors are the noise's, and their mean
+averages it: the deviation of the position in the error (the estimator's ``position_std``,
+the noise over sqrt(n) for n readings). Where they lie on one or two levels (a quantizing
+encoder at rest reads one count over and over, or the two around a position near their
+boundary, when its noise deviation makes three of them more than a count) their mean is no
+closer to the position than one reading, which lies anywhere within half a count of it: one
+reading's deviation, a count over sqrt(12), two of which are 0.58 count, so that a motor
+whose count reads the target rests rather than hunting between the two counts around it.
+Holding to one reading's band under Gaussian noise would leave a motor wherever it first
+stops within two deviations of the noise, ten times the mean's after 50 readings. A motor
+settled inside the band is *holding*
 (:attr:`BreakawayCompensation.holding`): the law then leaves out the Coulomb compensation
 too, so that the command at rest does not chatter with the sign of the noise.
 
@@ -128,6 +130,7 @@ class BreakawayCompensation:
         self._count = 0
         self._mean = 0.0
         self._low, self._high = math.inf, -math.inf
+        self._spread = False
         self._boost = 0.0
         self._push = 0
         self._ramping = False
@@ -195,7 +198,7 @@ class BreakawayCompensation:
             Noise band of ``error_voltage`` from the deviation of the position in the error
             (the mean of the readings since the rest began), V; NaN when there is none. It
             replaces ``command_band`` where it is narrower and the readings since the rest
-            began are not all equal (module docstring, Motion and rest).
+            began lie on three levels or more (module docstring, Motion and rest).
         coulomb_voltage : float
             Coulomb compensation mu/A of the law, V (> 0; otherwise no boost).
         gain : float
@@ -230,11 +233,18 @@ class BreakawayCompensation:
             self._rest_start = t
         self._count += 1
         self._mean += (position - self._mean) / self._count
-        # Equal readings since the rest began (a quantizing encoder): their mean knows the
-        # position no better than one of them. Readings that differ average their noise.
-        self._low = position if position < self._low else self._low
-        self._high = position if position > self._high else self._high
-        if self._high > self._low and mean_band < command_band:
+        # Readings on one or two levels since the rest began (a quantizing encoder: one
+        # count, or the two around a position near their boundary): their mean knows the
+        # position no better than one of them. Readings on three levels or more spread
+        # their noise, and their mean averages it.
+        low, high = self._low, self._high
+        if position < low or position > high:
+            self._spread = self._spread or low < high
+            self._low = position if position < low else low
+            self._high = position if position > high else high
+        elif low < position < high:
+            self._spread = True
+        if self._spread and mean_band < command_band:
             command_band = mean_band
         self._braking = t < self._brake_until
         if self._braking:

@@ -71,14 +71,15 @@ def test_noise_within_three_deviations_is_rest_and_a_breakaway_drops_the_boost()
     assert math.isnan(compensation.breakaway_voltage(-1))
 
 
-@pytest.mark.parametrize('equal_readings', [True, False], ids=['one-count', 'noisy'])
-def test_the_band_is_the_mean_s_where_the_readings_differ(equal_readings: bool) -> None:
-    """A stuck motor 1 mrad off under 1e-3 rad of noise: pushed unless its readings are equal.
+@pytest.mark.parametrize('levels', [1, 2, 3], ids=['one-count', 'two-counts', 'noisy'])
+def test_the_band_is_the_mean_s_where_the_readings_spread(levels: int) -> None:
+    """A stuck motor 1 mrad off under 1e-3 rad of noise: pushed if its readings spread.
 
     The error is inside one reading's band (2 kp noise) and outside that of the mean of 50
-    readings (2 kp noise / sqrt(50)). Readings that differ average their noise, so the
-    mean's band applies and the motor is pushed; equal readings (a quantizing encoder reads
-    one count) know the position no better than one of them, and the motor holds.
+    readings (2 kp noise / sqrt(50)). Readings on three levels or more average their noise,
+    so the mean's band applies and the motor is pushed; readings on one or two levels (a
+    quantizing encoder reads one count, or the two around a boundary) know the position no
+    better than one of them, and the motor holds.
     """
     noise, kp = 1e-3, 100.0 / A_TRUE
     error_voltage = kp * noise
@@ -87,10 +88,10 @@ def test_the_band_is_the_mean_s_where_the_readings_differ(equal_readings: bool) 
     compensation = BreakawayCompensation(RAMP_S, MAX_RATIO)
     boosts = []
     for k in range(200):
-        position = 0.2 if equal_readings else 0.2 + (0.5 if k % 2 else -0.5) * noise
+        position = 0.2 + 0.5 * noise * (k % levels - (levels - 1) / 2.0)
         boosts.append(compensation.update(k * H, position, noise, error_voltage, sample_band,
                                           COULOMB_V, A_TRUE, BANDWIDTH, mean_band))
-    if equal_readings:
+    if levels < 3:
         assert boosts == [0.0] * 200 and compensation.holding
     else:
         assert boosts[-1] > 0.0 and compensation.stuck and not compensation.holding
