@@ -25,7 +25,7 @@ TYPED_CORES = [
           'friction', 'near_rest', 'hybrid', 'identifier', 'states', 'kernels', 'numerical',
           'output_error', 'output_error_filter', 'held_step', 'pooling', 'readiness',
           'settings', 'sample_period', 'stamped', 'window_solution', 'estimate_channels',
-          '__init__')),
+          'warm_up', '__init__')),
         ('adaptive_pd', ('control', 'control_parameters', 'law', 'noise_bands', 'signals',
                          'switching', 'fault', 'motion_model', 'breakaway', 'reference',
                          'safety', 'safety_settings', 'settings', 'warm_up', '__init__')),

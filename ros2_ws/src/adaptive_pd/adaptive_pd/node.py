@@ -60,6 +60,7 @@ from std_srvs.srv import Trigger
 from .estimate_message import estimate_from_message, EstimateSample
 from .settings import ControllerSettings, PARAMETERS
 from .signals import ControllerState
+from .warm_up import warm_up_controller
 
 __all__ = ['STATE_CHANNELS', 'ControllerNode', 'main']
 
@@ -585,8 +586,12 @@ class ControllerNode(Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the controller node until SIGINT or SIGTERM; return the exit status of ``run_node``."""
-    return run_node('controller', ControllerNode, args)
+    """Run the controller node until SIGINT or SIGTERM; return the exit status of ``run_node``.
+
+    A copy of its core warms the process up first (``warm_up.warm_up_controller``), so that
+    the first samples of the real one cost no more than the later ones.
+    """
+    return run_node('controller', lambda: warm_up_controller(ControllerNode()), args)
 
 
 if __name__ == '__main__':

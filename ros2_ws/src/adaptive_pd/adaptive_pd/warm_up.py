@@ -12,26 +12,14 @@ cores are not touched, and every cache it fills is a pure function of its key, s
 outputs stay the same to the bit.
 """
 
-import math
 from typing import Any, Tuple, TypeVar
 
 from algebraic_estimator.estimator_settings import EstimatorSettings
-from algebraic_estimator.stamped import StampedEstimator
-import numpy as np
+from algebraic_estimator.warm_up import warm_up_closed_loop, WARM_UP_DURATION, WARM_UP_NOISE
 
 from .settings import ControllerSettings
 
-__all__ = ['WARM_UP_DURATION', 'WARM_UP_NOISE', 'warm_up', 'warm_up_loop']
-
-#: Simulated time of the warm-up [s]: past the estimator's first windows and the switch of
-#: the paper's noisy scenario (0.27 s), so that the certification and the output-error
-#: stage have run once. It costs about 0.2 s of CPU at start-up at 1 kHz.
-WARM_UP_DURATION = 0.4
-#: Encoder noise of the simulated motor [rad], the paper's: the estimator's noise level and
-#: its certification take the paths of a real encoder.
-WARM_UP_NOISE = 1e-3
-#: Sample time [s] when the estimator takes it from the stamps: the paper's 1 kHz.
-_DEFAULT_SAMPLE_TIME = 1e-3
+__all__ = ['WARM_UP_DURATION', 'WARM_UP_NOISE', 'warm_up', 'warm_up_controller', 'warm_up_loop']
 
 
 def warm_up(estimator_settings: EstimatorSettings, controller_settings: ControllerSettings,
@@ -56,31 +44,13 @@ def warm_up(estimator_settings: EstimatorSettings, controller_settings: Controll
     Notes
     -----
     The motor is the controller's initial model, :math:`\ddot\theta = A_0 V - B_0
-    \dot\theta` without friction, stepped exactly over each held interval, with
-    ``WARM_UP_NOISE`` of Gaussian encoder noise from a fixed seed.
+    \dot\theta` without friction, with ``WARM_UP_NOISE`` of encoder noise
+    (``algebraic_estimator.warm_up.warm_up_closed_loop``).
     """
-    h = sample_time or estimator_settings.sample_time or _DEFAULT_SAMPLE_TIME
-    estimator = StampedEstimator(estimator_settings)
     controller = controller_settings.make_controller()
-    A, B = controller_settings.law.A0, controller_settings.law.B0
-    decay = math.exp(-B * h) if B > 0.0 else 1.0
-    noise = np.random.default_rng(0).normal(0.0, WARM_UP_NOISE, int(WARM_UP_DURATION / h) + 1)
-    position, velocity, voltage = 0.0, 0.0, 0.0
-    for k, measured_noise in enumerate(noise):
-        t = k * h
-        measured = position + float(measured_noise)
-        estimate = estimator.update(t, measured, voltage)
-        voltage = controller.update(t, measured, estimate, voltage)
-        estimator.finish()  # after the command, as the node does
-        # The exact response over the held interval of the linear model.
-        if B > 0.0:
-            terminal = A * voltage / B
-            position += terminal * h + (velocity - terminal) * (1.0 - decay) / B
-            velocity = terminal + (velocity - terminal) * decay
-        else:
-            position += velocity * h + 0.5 * A * voltage * h * h
-            velocity += A * voltage * h
-    return len(noise)
+    return warm_up_closed_loop(estimator_settings, controller.update,
+                               controller_settings.law.A0, controller_settings.law.B0,
+                               sample_time)
 
 
 _Estimator = TypeVar('_Estimator')
@@ -98,3 +68,18 @@ def warm_up_loop(estimator: _Estimator, controller: _Controller
     controller_node: Any = controller
     warm_up(estimator_node.estimator.settings, controller_node.settings)
     return estimator, controller
+
+
+_Node = TypeVar('_Node')
+
+
+def warm_up_controller(controller: _Node) -> _Node:
+    """Warm up (:func:`warm_up`) with the settings of a ``ControllerNode``; return it.
+
+    For the ``controller`` executable: its estimates come from another process, so the
+    copy of the estimator runs with the default settings (the controller's caches are what
+    this process fills); the node is not touched.
+    """
+    controller_node: Any = controller
+    warm_up(EstimatorSettings(), controller_node.settings)
+    return controller

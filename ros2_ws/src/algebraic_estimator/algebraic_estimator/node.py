@@ -56,6 +56,7 @@ from .estimate_channels import ESTIMATE_CHANNELS, estimate_diagnostics, estimate
 from .estimator import Estimate, EstimatorSettings, UNKNOWN_STD
 from .settings import NodeSettings, PARAMETERS, VOLTAGE_SOURCES
 from .stamped import StampedEstimator
+from .warm_up import warm_up
 
 __all__ = [
     'DIAGNOSTICS_QOS', 'LATCHED_QOS', 'SAMPLE_QOS', 'UNKNOWN_STD', 'VOLTAGE_SOURCES',
@@ -559,8 +560,17 @@ class EstimatorNode(CommandSource, Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the estimator node until SIGINT or SIGTERM; return the exit status of ``run_node``."""
-    return run_node('estimator', EstimatorNode, args)
+    """Run the estimator node until SIGINT or SIGTERM; return the exit status of ``run_node``.
+
+    A copy of its core warms the process up first (``warm_up.warm_up``), so that the first
+    samples of the real one cost no more than the later ones.
+    """
+    return run_node('estimator', lambda: _warmed_up(EstimatorNode()), args)
+
+
+def _warmed_up(node: EstimatorNode) -> EstimatorNode:
+    warm_up(node.estimator.settings)
+    return node
 
 
 if __name__ == '__main__':
