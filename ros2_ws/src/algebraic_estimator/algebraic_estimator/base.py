@@ -22,6 +22,7 @@ from .noise import (
     least_squares_slope, least_squares_slope_reference, MISFIT_FLOOR, NoiseMonitor)
 from .numerical import NumericalDifferentiator
 from .output_error import OutputErrorStage
+from .pooling import PoolIteration
 from .states import StateObserver
 from .window_solution import IdentifierSolution, WindowInformation
 
@@ -121,6 +122,8 @@ class EstimatorBase:
         self._between: FloatArray
         self._pool_information: FloatArray
         self._pool_moment: FloatArray
+        # The re-fit of T in progress after a window closed (identification._pool_window).
+        self._pool_fit: Optional[PoolIteration]
         # The information of the closed windows (set by _clear_archive()).
         self._archive_normal: FloatArray
         self._archive_moment: FloatArray
@@ -230,6 +233,7 @@ class EstimatorBase:
         self._between = np.zeros((2, 2))
         self._pool_information = np.zeros((2, 2))
         self._pool_moment = np.zeros(2)
+        self._pool_fit = None
         # Evidence on the model before ready (identification._record_evidence): the summed
         # misfit and redundancy of every closed window, and their (A, B, V_AA, V_AB, V_BB)
         # (at most POOLED_WINDOWS, the latest).

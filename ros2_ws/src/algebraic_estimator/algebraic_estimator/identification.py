@@ -22,7 +22,7 @@ from .noise import DIRECTION_DEVIATIONS, MISFIT_FLOOR
 from .pooling import (
     COVER_DEVIATIONS,
     one_step_between,
-    pool_windows,
+    PoolIteration,
     small_sample_factor,
     window_dispersion,
 )
@@ -91,6 +91,7 @@ class WindowIdentification(Readiness):
             max(float(covariance[0, 0]), 0.0))
 
     def _identify_delayed(self) -> None:
+        self._advance_pool()
         s = self._settings
         d = s.sign_window
         # The sample D back from the newest, once D samples after it are known; right after
@@ -389,10 +390,43 @@ class WindowIdentification(Readiness):
         return a_std, b_std, mismatch, unfit
 
     def _pool_window(self, estimate: FloatArray, covariance: FloatArray) -> None:
-        """Add a closed window to the pool of model error and update its sums."""
+        """Add a closed window to the pool of model error and start the re-fit of T.
+
+        The window joins the sums at once, weighted by (V_i + T)^-1 at the current T (and
+        the window the full pool drops leaves them). The between-window covariance T of the
+        pool with it, :func:`~algebraic_estimator.pooling.pool_windows`' fixed-point
+        iterations from T = 0, then runs one iteration per sample (:meth:`_advance_pool`),
+        the first on this one: where T needs n iterations, T, the sums weighted by it and
+        the pooled estimate take effect n - 1 samples after the window closed (at once
+        where the windows agree or T converges in one; at most ``ITERATIONS`` - 1 samples
+        later), the same sample in lock-step and in real time. A window that closes
+        meanwhile restarts the re-fit over the pool with it.
+        """
+        if len(self._pooled) == self._pooled.maxlen:
+            old_estimate, old_covariance = self._pooled[0]
+            weight = np.linalg.inv(old_covariance + self._between)
+            self._pool_information = self._pool_information - weight
+            self._pool_moment = self._pool_moment - weight @ old_estimate
         self._pooled.append((estimate, covariance))
-        _, _, self._between = pool_windows([w[0] for w in self._pooled],
-                                           [w[1] for w in self._pooled])
+        weight = np.linalg.inv(covariance + self._between)
+        self._pool_information = self._pool_information + weight
+        self._pool_moment = self._pool_moment + weight @ estimate
+        self._pool_fit = PoolIteration([w[0] for w in self._pooled],
+                                       [w[1] for w in self._pooled])
+        self._advance_pool()
+
+    def _advance_pool(self) -> None:
+        """One iteration of the pending re-fit of T; after its last, its result takes effect.
+
+        Once per sample (:meth:`_identify_delayed`), so a sample's work is at most two
+        passes over the pooled windows (this one and that of a window closing on it), not
+        ``ITERATIONS`` of them.
+        """
+        fit = self._pool_fit
+        if fit is None or not fit.step():
+            return
+        self._pool_fit = None
+        self._between = fit.between
         weights = np.linalg.inv(np.array([w[1] for w in self._pooled]) + self._between)
         self._pool_information = weights.sum(axis=0)
         self._pool_moment = np.einsum('kij,kj->i', weights,

@@ -20,7 +20,9 @@ from .kernels import FloatArray
 
 #: At most this many fixed-point iterations of the between-window covariance, a bound on the
 #: cost: they stop once T changes by less than 1e-6 of itself (each is a weighted mean of the
-#: windows' excess scatter, whose weights change little after the first few).
+#: windows' excess scatter, whose weights change little after the first few). The estimator
+#: does one per sample (:class:`PoolIteration`), so this also bounds the samples, less one,
+#: by which its pooled result follows a closed window.
 ITERATIONS = 20
 #: The deviations that must cover an error (issue 13): 3 of them are a Gaussian's 99.73 %.
 COVER_DEVIATIONS = 3.0
@@ -59,16 +61,52 @@ def pool_windows(estimates: Sequence[FloatArray], covariances: Sequence[FloatArr
     windows of comparable length weigh alike and the covariance is about T / k, the empirical
     covariance of the windows' estimates over their number.
     """
-    xs = np.asarray(estimates, dtype=float).reshape(-1, 2)
-    vs = np.asarray(covariances, dtype=float).reshape(-1, 2, 2)
-    count = xs.shape[0]
-    between = np.zeros((2, 2))
-    if count == 0:
-        raise ValueError('pool_windows needs at least one window')
-    if count == 1:
-        return xs[0].copy(), vs[0].copy(), between
-    for _ in range(max(1, iterations)):
-        total = vs + between
+    pool = PoolIteration(estimates, covariances, iterations)
+    while not pool.step():
+        pass
+    return pool.result()
+
+
+class PoolIteration:
+    """The fixed-point iterations of :func:`pool_windows`, one per :meth:`step`.
+
+    The same arithmetic as :func:`pool_windows`, which runs them all at once: a caller with
+    a deadline per sample (the estimator's :meth:`finish`) does one iteration per sample, so
+    the work of a sample is bounded by one pass over the windows, and the pooled result
+    takes effect at a sample fixed by the data (the number of iterations T needs, the same
+    whenever and wherever the samples are processed), not by the clock.
+
+    Parameters
+    ----------
+    estimates, covariances, iterations
+        As for :func:`pool_windows` (copied: later changes of the caller's windows do not
+        reach the iteration).
+    """
+
+    def __init__(self, estimates: Sequence[FloatArray], covariances: Sequence[FloatArray],
+                 iterations: int = ITERATIONS) -> None:
+        self._xs = np.array(estimates, dtype=float).reshape(-1, 2)
+        self._vs = np.array(covariances, dtype=float).reshape(-1, 2, 2)
+        if self._xs.shape[0] == 0:
+            raise ValueError('pool_windows needs at least one window')
+        #: The between-window covariance T of the latest iteration (2, 2), from T = 0.
+        self.between = np.zeros((2, 2))
+        #: Iterations done so far.
+        self.iterations = 0
+        # One window has no scatter: T = 0 with no iteration.
+        self._left = max(1, iterations) if self._xs.shape[0] > 1 else 0
+
+    @property
+    def done(self) -> bool:
+        """Whether T has converged or the iterations are used up."""
+        return self._left == 0
+
+    def step(self) -> bool:
+        """Do one fixed-point iteration of T (none once :attr:`done`); return :attr:`done`."""
+        if self._left == 0:
+            return True
+        xs, vs, count = self._xs, self._vs, self._xs.shape[0]
+        total = vs + self.between
         mean, _ = _weighted(xs, total)
         residual = xs - mean
         excess = np.einsum('ki,kj->kij', residual, residual) - vs
@@ -76,12 +114,19 @@ def pool_windows(estimates: Sequence[FloatArray], covariances: Sequence[FloatArr
         moment = np.einsum('k,kij->ij', omega, excess) / omega.sum() * count / (count - 1)
         values, vectors = np.linalg.eigh(0.5 * (moment + moment.T))
         updated = (vectors * np.maximum(values, 0.0)) @ vectors.T
-        if np.allclose(updated, between, rtol=1e-6, atol=0.0):
-            between = updated
-            break
-        between = updated
-    mean, covariance = _weighted(xs, vs + between)
-    return mean, covariance, between
+        # They stop once T changes by less than 1e-6 of itself.
+        converged = np.allclose(updated, self.between, rtol=1e-6, atol=0.0)
+        self.between = updated
+        self.iterations += 1
+        self._left = 0 if converged else self._left - 1
+        return self._left == 0
+
+    def result(self) -> Tuple[FloatArray, FloatArray, FloatArray]:
+        """Return (mean, covariance, between) as :func:`pool_windows` does, at the latest T."""
+        if self._xs.shape[0] == 1:
+            return self._xs[0].copy(), self._vs[0].copy(), np.zeros((2, 2))
+        mean, covariance = _weighted(self._xs, self._vs + self.between)
+        return mean, covariance, self.between
 
 
 def one_step_between(windows: Sequence[Tuple[float, float, float, float, float]]

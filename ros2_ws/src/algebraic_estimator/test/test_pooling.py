@@ -4,8 +4,10 @@ import math
 
 from algebraic_estimator.pooling import (
     COVER_PROBABILITY,
+    ITERATIONS,
     one_step_between,
     pool_windows,
+    PoolIteration,
     small_sample_factor,
     student_t_within,
     window_dispersion,
@@ -63,6 +65,43 @@ def test_a_short_window_with_a_large_own_error_barely_moves_the_pool() -> None:
 def test_no_window_is_refused() -> None:
     with pytest.raises(ValueError, match='at least one window'):
         pool_windows([], [])
+    with pytest.raises(ValueError, match='at least one window'):
+        PoolIteration([], [])
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2, 3], ids=['seed-0', 'seed-1', 'seed-2', 'seed-3'])
+def test_the_iterations_one_per_step_give_the_pool_of_all_at_once(seed: int) -> None:
+    # Windows scattered beyond their own errors, so T takes several iterations: stepped one
+    # at a time, each step does one (the bound on a sample's work), and the last gives
+    # pool_windows' result to the bit (the same arithmetic).
+    rng = np.random.default_rng(seed)
+    count = 6 + seed
+    xs = list(np.array([61.0, 15.0]) + rng.normal(size=(count, 2)) * [0.5, 0.3])
+    vs = [np.diag(rng.uniform(1e-3, 0.05, size=2)) for _ in range(count)]
+    pool = PoolIteration(xs, vs)
+    steps = 0
+    while not pool.done:
+        pool.step()
+        steps += 1
+        assert pool.iterations == steps
+    assert 1 < steps <= ITERATIONS
+    assert pool.step()  # done: no further iteration
+    assert pool.iterations == steps
+    expected = pool_windows(xs, vs)
+    for got, want in zip(pool.result(), expected):
+        np.testing.assert_array_equal(got, want)
+    _, _, between = pool_windows(xs, vs, iterations=steps - 1)
+    assert not np.array_equal(between, expected[2])
+
+
+def test_one_window_needs_no_iteration() -> None:
+    x, v = np.array([61.0, 15.0]), np.diag([1e-2, 4e-2])
+    pool = PoolIteration([x], [v])
+    assert pool.done and pool.iterations == 0
+    mean, covariance, between = pool.result()
+    np.testing.assert_array_equal(mean, x)
+    np.testing.assert_array_equal(covariance, v)
+    np.testing.assert_array_equal(between, np.zeros((2, 2)))
 
 
 @pytest.mark.parametrize('seed', [0, 1, 2, 3], ids=['seed-0', 'seed-1', 'seed-2', 'seed-3'])
