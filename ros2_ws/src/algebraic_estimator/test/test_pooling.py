@@ -2,6 +2,7 @@
 
 import math
 
+from algebraic_estimator import AlgebraicEstimator
 from algebraic_estimator.pooling import (
     COVER_PROBABILITY,
     ITERATIONS,
@@ -12,6 +13,7 @@ from algebraic_estimator.pooling import (
     student_t_within,
     window_dispersion,
 )
+from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters, PlantOptions
 import numpy as np
 import pytest
 
@@ -196,3 +198,40 @@ def test_the_corrected_deviation_covers_a_scatter_the_windows_do_not_state(count
         plain += bool(np.any(np.abs(mean - truth) > 3.0 * std))
     assert beyond <= 0.01 * draws
     assert plain > 0.02 * draws
+
+
+def test_the_estimator_refits_its_pool_one_iteration_per_sample() -> None:
+    # A motor with an electrical lag of 0.5 ms (off the model) under a 1 Hz square wave of
+    # 3 V, pooled under 'scale': each closed window starts a re-fit of T that does one
+    # iteration per sample, and where it ends the estimator's T is pool_windows' over the
+    # pooled windows, all iterations at once, to the bit; some re-fits need several
+    # iterations, so the bound matters.
+    h = 1e-3
+    motor = DCMotor(MotorParameters(), options=PlantOptions(electrical_lag=5e-4))
+    encoder = Encoder(EncoderParameters(noise_std=1e-3, seed=1))
+    estimator = AlgebraicEstimator(sample_time=h, misfit_policy='scale')
+    applied, landed, longest = 0.0, 0, 0
+    pending = None  # the re-fit in progress after the last sample, and its iterations
+    newest = None  # the newest pooled window after the last sample
+    for k in range(5000):
+        t = k * h
+        estimator.update(t, encoder.measure(motor.position, t), applied)
+        estimator.finish()
+        fit = estimator._pool_fit
+        closed = bool(estimator._pooled) and estimator._pooled[-1] is not newest
+        newest = estimator._pooled[-1] if estimator._pooled else None
+        if fit is not None:
+            # Started on this sample (one iteration) or one more than on the last one.
+            continued = pending is not None and fit is pending[0] and not closed
+            assert fit.iterations == (pending[1] + 1 if continued else 1)
+            pending = (fit, fit.iterations)
+        elif pending is not None or closed:
+            pooled = list(estimator._pooled)
+            _, _, between = pool_windows([w[0] for w in pooled], [w[1] for w in pooled])
+            np.testing.assert_array_equal(estimator._between, between)
+            longest = max(longest, pending[1] + 1 if pending is not None and not closed else 1)
+            landed += 1
+            pending = None
+        applied = motor.step(3.0 * math.copysign(1.0, math.sin(2.0 * math.pi * t) + 1e-9), h)
+    assert landed >= 3
+    assert longest > 1
