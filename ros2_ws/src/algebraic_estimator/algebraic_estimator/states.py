@@ -13,6 +13,7 @@ on the sampled signals instead of on their continuous-time idealization.
 """
 
 from dataclasses import dataclass
+from functools import lru_cache
 import math
 from typing import List, Optional, Tuple
 
@@ -351,34 +352,56 @@ def model_free_states(theta: FloatArray, volt: FloatArray,
     """
     h = sample_time
     n = volt.size
-    om1 = np.concatenate(([0.0], np.cumsum(volt) * h))
-    # The recursions in plain floats (numpy's scalar indexing costs more than the sums).
-    om1_list = om1.tolist()
+    # The recursions in plain floats (numpy's scalar indexing and its calls on vectors of a
+    # few tens cost more than the sums); om1 is the running sum of the voltages times h, as
+    # numpy's cumsum forms it.
+    om1_list = [0.0]
     om2_list = [0.0]
     om3_list = [0.0]
-    prev2 = prev3 = 0.0
-    for k, v_k in enumerate(volt.tolist(), start=1):
-        prev1 = om1_list[k - 1]
+    total = prev1 = prev2 = prev3 = 0.0
+    for v_k in volt.tolist():
         prev2, prev3 = (prev2 + prev1 * h + v_k * h * h / 2.0,
                         prev3 + prev2 * h + prev1 * h * h / 2.0 + v_k * h ** 3 / 6.0)
+        total += v_k
+        prev1 = total * h
+        om1_list.append(prev1)
         om2_list.append(prev2)
         om3_list.append(prev3)
-    om2 = np.array(om2_list)
-    om3 = np.array(om3_list)
-    tau = np.arange(n + 1) * h
-    span = n * h
+    polynomial, polynomial_scale = _polynomial_basis(n, h)
     # Scaled columns keep the least-squares problem well conditioned.
-    basis = np.column_stack((np.ones(n + 1), tau / span, (tau / span) ** 2, (tau / span) ** 3,
-                             om2, om3))
-    scale = np.maximum(np.abs(basis).max(axis=0), 1e-300)
-    inverse = _pinv(basis / scale, 1e-9) / scale[:, None]
+    scale2 = max(max(map(abs, om2_list)), 1e-300)
+    scale3 = max(max(map(abs, om3_list)), 1e-300)
+    scaled = polynomial.copy()
+    scaled[:, 4] = np.array(om2_list) / scale2
+    scaled[:, 5] = np.array(om3_list) / scale3
+    scale = np.array(polynomial_scale + (scale2, scale3))
+    inverse = _pinv(scaled, 1e-9) / scale[:, None]
+    span = n * h
     # Derivatives of the basis at the window's end, per coefficient.
-    vel_row = np.array([0.0, 1.0 / span, 2.0 / span, 3.0 / span, om1[-1], om2[-1]])
-    acc_row = np.array([0.0, 0.0, 2.0 / span ** 2, 6.0 / span ** 2, volt[-1], om1[-1]])
+    vel_row = np.array([0.0, 1.0 / span, 2.0 / span, 3.0 / span, prev1, prev2])
+    acc_row = np.array([0.0, 0.0, 2.0 / span ** 2, 6.0 / span ** 2, volt[-1], prev1])
     vel_weights = vel_row @ inverse
     rel = theta - theta[-1]
     return (float(vel_weights @ rel), float(acc_row @ (inverse @ rel)),
             float(np.linalg.norm(vel_weights)))
+
+
+@lru_cache(maxsize=64)
+def _polynomial_basis(n: int, h: float) -> Tuple[FloatArray, Tuple[float, float, float, float]]:
+    """Return the scaled columns 1, tau, tau^2, tau^3 of an n-interval window, and their scales.
+
+    The array has six columns (the last two, of Omega2 and Omega3, for the caller to fill); it
+    is shared between calls and must not be written to.
+    """
+    tau = np.arange(n + 1) * h
+    span = n * h
+    columns = np.column_stack((np.ones(n + 1), tau / span, (tau / span) ** 2,
+                               (tau / span) ** 3, np.zeros(n + 1), np.zeros(n + 1)))
+    scale = np.maximum(np.abs(columns[:, :4]).max(axis=0), 1e-300)
+    columns[:, :4] /= scale
+    columns.setflags(write=False)
+    first, second, third, fourth = scale.tolist()
+    return columns, (first, second, third, fourth)
 
 
 def _pinv(matrix: FloatArray, rcond: float) -> FloatArray:
@@ -388,6 +411,9 @@ def _pinv(matrix: FloatArray, rcond: float) -> FloatArray:
     much as the SVD of a window's basis.
     """
     u, s, vt = np.linalg.svd(matrix, full_matrices=False)
-    large = s > rcond * np.max(s)
-    s_inv = np.where(large, 1.0 / np.where(large, s, 1.0), 0.0)
+    # The singular values of a window's basis are six: their cut-off in plain floats (svd
+    # returns them in descending order, so the first is the largest).
+    values = s.tolist()
+    cutoff = rcond * values[0]
+    s_inv = np.array([1.0 / value if value > cutoff else 0.0 for value in values])
     return np.asarray(vt.T @ (s_inv[:, None] * u.T), dtype=np.float64)
