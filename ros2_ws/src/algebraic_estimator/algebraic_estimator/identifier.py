@@ -38,8 +38,8 @@ GAMMA_ROW = 5
 DEFAULT_INTERPOLATION_ORDER = 5
 # The Lagrange interval weights by (degree, nodes), shared by every identifier of the process
 # (a pure function of both; order + 1 sets of nodes): they cost about 14 ms of CPU, once per
-# process instead of once per core, so that a warm-up run before a real-time loop
-# (adaptive_pd.warm_up) leaves none of it to the loop's first window.
+# process instead of once per core, and the first identifier of the process builds them, so
+# that none of it falls on a sample.
 _WEIGHTS: Dict[Tuple[int, Tuple[int, ...]], FloatArray] = {}
 # The kernels' monomials and Gram matrices by their arguments, shared in the same way: about
 # 10 ms of numpy's polynomial routines per identifier, which a core built when the period
@@ -134,6 +134,11 @@ class ParameterIdentifier:
             _kernel('gram', grow, 1, 1)[0, 0], _kernel('gram', grow, 1, 2)[0, 0],
             _kernel('gram', grow, 2, 2)[0, 0])
         self._steady_nodes = tuple(range(-(self._order - 1), 2))
+        # The first window's stencils (its delayed start, then the steady one), built here
+        # rather than on the sample that fills the first stencil.
+        for i in range(1, self._order + 1):
+            self._weights(tuple(m - (i - 1) for m in range(self._order + 1)))
+        self._weights(self._steady_nodes)
         self._inv_ip1 = 1.0 / (np.arange(deg + 1) + 1.0)
         self._inv_ip2 = 1.0 / (np.arange(deg + 1) + 2.0)
         self._inv_ip3 = 1.0 / (np.arange(deg + 1) + 3.0)

@@ -12,6 +12,9 @@ import operator
 from typing import Deque, Sequence, Tuple
 
 import numpy as np
+# numpy.median consults numpy.ma, which numpy imports on its first use (about 10 ms): with this
+# module, rather than on the first sample that takes a median.
+import numpy.ma  # noqa: F401
 
 #: The least position noise the estimator assumes (its deviations, its misfit tests, its
 #: motion tests), rad: exact data still carry the rounding of the rows' integrals, which
