@@ -168,6 +168,43 @@ def test_model_free_states_do_not_need_a_or_b() -> None:
     assert abs(velocity - vel[-1]) < 2e-3 * abs(vel[-1])
 
 
+def plain_model_free_states(theta: np.ndarray, volt: np.ndarray,
+                            h: float) -> Tuple[float, float, float]:
+    """model_free_states' fit written out: the basis column by column and numpy's pinv."""
+    n = volt.size
+    om1 = np.concatenate(([0.0], np.cumsum(volt) * h))
+    om2, om3 = np.zeros(n + 1), np.zeros(n + 1)
+    for k in range(1, n + 1):
+        om2[k] = om2[k - 1] + om1[k - 1] * h + volt[k - 1] * h * h / 2.0
+        om3[k] = (om3[k - 1] + om2[k - 1] * h + om1[k - 1] * h * h / 2.0
+                  + volt[k - 1] * h ** 3 / 6.0)
+    tau = np.arange(n + 1) * h
+    span = n * h
+    basis = np.column_stack((np.ones(n + 1), tau / span, (tau / span) ** 2, (tau / span) ** 3,
+                             om2, om3))
+    scale = np.maximum(np.abs(basis).max(axis=0), 1e-300)
+    inverse = np.linalg.pinv(basis / scale, 1e-9) / scale[:, None]
+    vel_row = np.array([0.0, 1.0 / span, 2.0 / span, 3.0 / span, om1[-1], om2[-1]])
+    acc_row = np.array([0.0, 0.0, 2.0 / span ** 2, 6.0 / span ** 2, volt[-1], om1[-1]])
+    rel = theta - theta[-1]
+    return (float(vel_row @ inverse @ rel), float(acc_row @ (inverse @ rel)),
+            float(np.linalg.norm(vel_row @ inverse)))
+
+
+@pytest.mark.parametrize('voltage', ['varying', 'constant', 'zero'])
+@pytest.mark.parametrize('n', [6, 20, 40])
+def test_model_free_states_are_the_plain_fit(n: int, voltage: str) -> None:
+    # The same operations in plain floats and cached columns: the same estimates, to the
+    # rounding of a product's order (1e-12 relative). A constant voltage makes Omega2 and
+    # Omega3 multiples of tau^2 and tau^3, so the pseudo-inverse's cut-off decides the rank.
+    rng = np.random.default_rng(n)
+    theta = np.cumsum(rng.normal(size=n + 1)) * 1e-2 + 3.0
+    volt = {'varying': rng.normal(size=n) * 5.0, 'constant': np.full(n, 2.5),
+            'zero': np.zeros(n)}[voltage]
+    assert_allclose(model_free_states(theta, volt, H), plain_model_free_states(theta, volt, H),
+                    rtol=1e-12, atol=0.0)
+
+
 @pytest.mark.parametrize('derivative', [1, 2])
 def test_backward_differences_are_exact_for_quintics(derivative: int) -> None:
     weights = backward_difference_weights(derivative, 5)
