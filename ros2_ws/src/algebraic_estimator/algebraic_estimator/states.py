@@ -359,9 +359,10 @@ def model_free_states(theta: FloatArray, volt: FloatArray,
     om2_list = [0.0]
     om3_list = [0.0]
     total = prev1 = prev2 = prev3 = 0.0
+    cube = h ** 3
     for v_k in volt.tolist():
         prev2, prev3 = (prev2 + prev1 * h + v_k * h * h / 2.0,
-                        prev3 + prev2 * h + prev1 * h * h / 2.0 + v_k * h ** 3 / 6.0)
+                        prev3 + prev2 * h + prev1 * h * h / 2.0 + v_k * cube / 6.0)
         total += v_k
         prev1 = total * h
         om1_list.append(prev1)
