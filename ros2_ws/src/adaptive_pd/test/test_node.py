@@ -611,6 +611,93 @@ def test_a_timed_out_sample_is_answered_with_the_initial_gains(
     assert probe.count(PERIOD_NS) == 1
 
 
+def test_a_sample_overtaken_by_a_newer_one_is_superseded_without_the_fallback(
+        injected, spin_until, wait_until) -> None:
+    # The wall timer never fires within this test: the timeout is driven by process_timeouts.
+    controller, injector, probe = injected({'estimate_timeout': 3600.0})
+    timeout_ns = 3600 * NS_PER_S
+    law = AdaptivePD()
+    ms = PERIOD_NS
+    injector.estimate_of(0, **IDENTIFIED)
+    injector.sample(0, [0.0])
+    spin_until(probe.expect_command(0), 'the command of sample 0')
+    assert probe.voltages()[0] == law.update(0.0, 0.0, EstimateSample(**IDENTIFIED))
+
+    # The estimate of sample 1 is lost; sample 2 and its estimate come: 1 is superseded, not
+    # run through the law (it would fall back without an estimate), 2 is answered.
+    injector.sample(1 * ms, [0.001])
+    injector.sample(2 * ms, [0.002])
+    wait_until(lambda: controller.counters['samples'] == 3, 'samples 1 and 2 to be taken')
+    injector.estimate_of(2 * ms, **IDENTIFIED)
+    spin_until(probe.expect_command(2 * ms), 'the command of sample 2')
+    spin_until(probe.expect_state(2 * ms), 'the state of sample 2')
+    assert probe.voltages()[2 * ms] == law.update(0.002, 0.002, EstimateSample(**IDENTIFIED))
+    assert law.state.switched and probe.states[-1][1]['switched'] == 1.0
+
+    # Samples 3 and 4 wait; the estimator is behind (the estimate of 2 again, late) but
+    # sending: at the timeout of 3, overtaken by 4, it is superseded, and 4 still waits.
+    injector.sample(3 * ms, [0.003])
+    wait_until(lambda: controller.counters['samples'] == 4, 'sample 3 to be taken')
+    between_ns = time.monotonic_ns()  # after the arrival of 3, before that of 4
+    injector.sample(4 * ms, [0.004])
+    wait_until(lambda: controller.counters['samples'] == 5, 'sample 4 to be taken')
+    injector.estimate_of(2 * ms, **IDENTIFIED)
+    wait_until(lambda: controller.counters['late_estimates'] == 1, 'the late estimate')
+    controller.process_timeouts(between_ns + timeout_ns)
+    assert controller.counters['superseded'] == 2
+    injector.estimate_of(4 * ms, **IDENTIFIED)
+    spin_until(probe.expect_command(4 * ms), 'the command of sample 4')
+    spin_until(probe.expect_state(4 * ms), 'the state of sample 4')
+    assert probe.voltages()[4 * ms] == law.update(0.004, 0.004, EstimateSample(**IDENTIFIED))
+
+    assert sorted(probe.voltages()) == [0, 2 * ms, 4 * ms]
+    assert all(values['switched'] == 1.0 for _, values in probe.states)
+    counters = controller.counters
+    assert counters['superseded'] == 2 and counters['estimate_timeouts'] == 0
+    assert counters['commands'] == 3
+    wait_until(lambda: len(probe.events) >= 2, 'the event of the switch')
+    assert [event.split(' ')[1] for event in probe.events] == ['mode=initial',
+                                                               'mode=identified']
+    level, message, values = diagnostics_of(controller, probe, spin_until)
+    assert level == 1 and message.startswith('identified gains')  # WARN: the late estimate
+    assert 'late_estimates +1' in message and 'superseded' not in message
+    assert values['mode'] == 'identified' and values['superseded'] == '2'
+
+
+def test_a_silent_estimator_still_makes_the_waiting_samples_fall_back(
+        injected, spin_until, wait_until) -> None:
+    controller, injector, probe = injected({'estimate_timeout': 3600.0})
+    timeout_ns = 3600 * NS_PER_S
+    law = AdaptivePD()
+    ms = PERIOD_NS
+    injector.estimate_of(0, **IDENTIFIED)
+    injector.sample(0, [0.0])
+    spin_until(probe.expect_command(0), 'the command of sample 0')
+    law.update(0.0, 0.0, EstimateSample(**IDENTIFIED))
+
+    # Samples 1 to 3 come, no estimate after that of 0: at the timeout of them all the
+    # estimator has been silent as long, and each falls back in turn; only the newest is
+    # answered (the others' commands would be stale).
+    for k in (1, 2, 3):
+        injector.sample(k * ms, [0.001 * k])
+    wait_until(lambda: controller.counters['samples'] == 4, 'samples 1 to 3 to be taken')
+    controller.process_timeouts(time.monotonic_ns() + timeout_ns)
+    spin_until(probe.expect_command(3 * ms), 'the command of sample 3')
+    spin_until(probe.expect_state(3 * ms), 'the state of sample 3')
+    for k in (1, 2, 3):
+        law.mark_stale('no estimate within 3600 s')
+        voltage = law.update(0.001 * k, 0.001 * k, None)
+    assert sorted(probe.voltages()) == [0, 3 * ms]
+    assert probe.voltages()[3 * ms] == voltage
+    assert probe.states[-1][1]['switched'] == 0.0
+    counters = controller.counters
+    assert counters['estimate_timeouts'] == 3 and counters['superseded'] == 2
+    wait_until(lambda: len(probe.events) >= 3, 'the event of the fallback')
+    assert 'fallback: stale estimate (no estimate within 3600 s)' in probe.events[-1]
+    level, message, values = diagnostics_of(controller, probe, spin_until)
+    assert level == 2 and message.startswith('no estimate')  # ERROR: no estimator
+
+
 def test_time_reversal_restarts_the_controller(injected, spin_until, wait_until) -> None:
     controller, injector, probe = injected({'estimate_timeout': 3600.0})
     start = 100 * PERIOD_NS
