@@ -7,19 +7,26 @@ At 1 kHz, with the initial gains of A0 = 1 driving the paper's motor at the volt
 a loop that stalls there for 50 ms leaves the driver holding 10 V: the motor travels
 0.76 rad and reaches 30 rad/s before the next command (A = 61.13 rad/(V s^2)).
 :func:`warm_up` runs a copy of the estimator and of the controller, with the settings of the
-real ones, on a simulated motor for ``WARM_UP_DURATION`` before the loop starts; the real
-cores are not touched, and every cache it fills is a pure function of its key, so the loop's
-outputs stay the same to the bit.
+real ones, on a simulated motor for ``WARM_UP_DURATION`` before the loop starts: the paper's
+motor (``WARM_UP_MOTOR``), which the estimator identifies within the warm-up, so that the
+copy of the controller also runs its switch and its identified law (with the default
+settings ready at 0.32 s at 1 kHz, 0.37 s at 500 Hz; on its initial model A0 = B0 = 1
+under the voltage limit the estimator never becomes ready in that time). The real cores are
+not touched, and every cache it fills is a pure function of its key, so the loop's outputs
+stay the same to the bit.
 """
 
+import math
 from typing import Any, Tuple, TypeVar
 
 from algebraic_estimator.estimator_settings import EstimatorSettings
-from algebraic_estimator.warm_up import warm_up_closed_loop, WARM_UP_DURATION, WARM_UP_NOISE
+from algebraic_estimator.warm_up import (
+    warm_up_closed_loop, WARM_UP_DURATION, WARM_UP_MOTOR, WARM_UP_NOISE)
 
 from .settings import ControllerSettings
 
-__all__ = ['WARM_UP_DURATION', 'WARM_UP_NOISE', 'warm_up', 'warm_up_controller', 'warm_up_loop']
+__all__ = ['WARM_UP_DURATION', 'WARM_UP_MOTOR', 'WARM_UP_NOISE', 'warm_up',
+           'warm_up_controller', 'warm_up_loop']
 
 
 def warm_up(estimator_settings: EstimatorSettings, controller_settings: ControllerSettings,
@@ -43,14 +50,14 @@ def warm_up(estimator_settings: EstimatorSettings, controller_settings: Controll
 
     Notes
     -----
-    The motor is the controller's initial model, :math:`\ddot\theta = A_0 V - B_0
-    \dot\theta` without friction, with ``WARM_UP_NOISE`` of encoder noise
-    (``algebraic_estimator.warm_up.warm_up_closed_loop``).
+    The motor is ``WARM_UP_MOTOR``, :math:`\ddot\theta = A V - B \dot\theta` without
+    friction, with the sign of the controller's ``A0`` (the wiring it assumes), and
+    ``WARM_UP_NOISE`` of encoder noise (``algebraic_estimator.warm_up.warm_up_closed_loop``).
     """
     controller = controller_settings.make_controller()
+    A, B = WARM_UP_MOTOR
     return warm_up_closed_loop(estimator_settings, controller.update,
-                               controller_settings.law.A0, controller_settings.law.B0,
-                               sample_time)
+                               math.copysign(A, controller_settings.law.A0), B, sample_time)
 
 
 _Estimator = TypeVar('_Estimator')

@@ -11,8 +11,9 @@ import subprocess
 import sys
 
 from adaptive_pd.settings import ControllerSettings
-from adaptive_pd.warm_up import warm_up, WARM_UP_DURATION
+from adaptive_pd.warm_up import warm_up, WARM_UP_DURATION, WARM_UP_MOTOR
 from algebraic_estimator.estimator_settings import EstimatorSettings
+from algebraic_estimator.warm_up import warm_up_closed_loop
 import pytest
 
 # A closed loop on the paper's motor (without friction), 0.6 s at 1 kHz with 1e-3 rad of
@@ -72,3 +73,14 @@ def test_warm_up_runs_its_duration_at_the_estimators_rate(sample_time: float,
                                                           expected: int) -> None:
     samples = warm_up(EstimatorSettings(sample_time=sample_time), ControllerSettings())
     assert samples == expected == round(WARM_UP_DURATION / (sample_time or 1e-3)) + 1
+
+
+@pytest.mark.parametrize('sample_time', [0.0, 2e-3], ids=['from-the-stamps-1-kHz', 'set-500-Hz'])
+def test_warm_up_motor_gets_the_controller_past_its_switch(sample_time: float) -> None:
+    # What warm_up runs, with the copy of the controller kept to look at: on WARM_UP_MOTOR
+    # the estimator gets ready within WARM_UP_DURATION and the controller switches.
+    controller = ControllerSettings().make_controller()
+    samples = warm_up_closed_loop(EstimatorSettings(sample_time=sample_time), controller.update,
+                                  *WARM_UP_MOTOR, sample_time)
+    assert samples == round(WARM_UP_DURATION / (sample_time or 1e-3)) + 1
+    assert controller.state.switched and controller.state.switch_count == 1
