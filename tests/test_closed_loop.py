@@ -165,14 +165,20 @@ def multi_process_run(tmp_path_factory) -> Iterator[Tuple[Path, str]]:
 # The bring-up's reading of parameter files ----------------------------------------------------
 
 
-def test_realtime_plan_gives_the_estimator_the_simulators_period() -> None:
-    """Real time: the estimator's core is built at start-up with motor_sim's period."""
+def test_the_plan_gives_the_estimator_the_simulators_period_in_every_mode() -> None:
+    """The estimator's core is built at start-up with motor_sim's period, in both modes.
+
+    Lock-step and real time then run the same graph: an estimator that took the period from
+    the stamps would answer its first samples with A0, B0 and zero states. A period the
+    scenario sets stays as set.
+    """
     scenario = graph_plan.resolve_scenario('paper_noisy')
-    realtime = graph_plan.plan_graph(scenario, 0.5, realtime=True)
-    lockstep = graph_plan.plan_graph(scenario, 0.5)
-    assert realtime.node('estimator').parameters['sample_time'] == realtime.sample_time_s
-    assert realtime.node('estimator').overrides['sample_time'] == 1e-3
-    assert 'sample_time' not in lockstep.node('estimator').overrides
+    for realtime in (True, False):
+        plan = graph_plan.plan_graph(scenario, 0.5, realtime=realtime)
+        assert plan.node('estimator').parameters['sample_time'] == plan.sample_time_s == 1e-3
+        assert plan.node('estimator').overrides['sample_time'] == 1e-3
+    fast = graph_plan.plan_graph(scenario, 0.5, realtime=True, rate_hz=500.0)
+    assert fast.node('estimator').overrides['sample_time'] == fast.sample_time_s == 2e-3
 
 
 def test_bringup_reads_scenario_files_as_rcl_does(ros_context, add_node, tmp_path) -> None:

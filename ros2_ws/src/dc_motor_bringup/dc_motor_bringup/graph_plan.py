@@ -283,11 +283,13 @@ def plan_graph(scenario: Path, duration_s: Optional[float] = None, realtime: boo
             f'sample_time of motor_sim ({sample_time!r} s) and estimator '
             f'({estimator_sample_time!r} s) differ: set both (a /** section does), or the '
             "estimator's to 0 (from the stamps)")
-    if realtime and estimator_sample_time == 0.0:
-        # Real time: the estimator's core is built with the simulator's period at start-up,
-        # not at its tenth sample from the stamps (8 ms of CPU there, with the motor at the
-        # voltage limit under the initial gains); it identifies from the first sample either
-        # way (algebraic_estimator.stamped).
+    if estimator_sample_time == 0.0:
+        # The bring-up knows its driver's period: the estimator's core is built with it at
+        # start-up, in every mode, so that lock-step and real time run the same graph. From
+        # the stamps it would answer its first ten samples with A0, B0 and zero states (the
+        # controller's first commands differ), and in real time build the core at the tenth
+        # and replay the samples kept, a few ms of CPU with the motor at the voltage limit
+        # under the initial gains (algebraic_estimator.stamped).
         estimator = nodes[1]
         overrides = {**estimator.overrides, 'sample_time': sample_time}
         nodes[1] = replace(estimator, overrides=overrides,

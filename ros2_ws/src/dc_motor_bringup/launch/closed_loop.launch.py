@@ -30,6 +30,8 @@ def _nodes(context, *args, **kwargs):
     for node in plan.nodes:
         overrides = dict(node_overrides(node.node_name, plan.duration_s, plan.realtime,
                                         recorder=False))
+        if 'sample_time' in node.overrides:  # the estimator's: the simulator's period
+            overrides['sample_time'] = node.overrides['sample_time']
         if 'lockstep.wait_for_subscribers' in overrides:
             overrides['lockstep.wait_for_subscribers'] = wait
         actions.append(Node(
