@@ -748,7 +748,7 @@ def test_a_load_change_is_reidentified_and_the_controller_switches_to_the_new_ga
 INVALID_AT_START = [
     ('dc_motor_sim', 'motor_sim', 'sample_time', '0.0'),
     ('dc_motor_sim', 'motor_sim', 'mu', '-1.0'),
-    ('algebraic_estimator', 'estimator', 'ready_rel_std', '0.0'),
+    ('algebraic_estimator', 'estimator', 'noise_floor', '0.0'),
     ('algebraic_estimator', 'estimator', 'max_abs_position', '-1.0'),
     ('adaptive_pd', 'controller', 'voltage_limit', '0.0'),
     ('adaptive_pd', 'controller', 'B0', '30.0'),  # a = 10 must be > B0/2

@@ -18,8 +18,7 @@ from .estimator_settings import EstimatorSettings
 from .hybrid import VelocityEnvelope
 from .identifier import ParameterIdentifier
 from .kernels import FloatArray
-from .noise import (
-    least_squares_slope, least_squares_slope_reference, MISFIT_FLOOR, NoiseMonitor)
+from .noise import least_squares_slope, least_squares_slope_reference, NoiseMonitor
 from .numerical import NumericalDifferentiator
 from .output_error import OutputErrorStage
 from .pooling import PoolIteration
@@ -272,11 +271,12 @@ class EstimatorBase:
         std = self._noise.std
         if not math.isfinite(std):
             return math.inf
-        # max(std, quantization, MISFIT_FLOOR) as the builtin compares, which costs ten times
-        # as much on floats; it runs a few times per sample.
+        # max(std, quantization, floor) as the builtin compares, which costs ten times as
+        # much on floats; it runs a few times per sample.
         quantization = self._noise.quantization
+        floor = self._settings.noise_floor
         std = quantization if quantization > std else std
-        return MISFIT_FLOOR if MISFIT_FLOOR > std else std
+        return floor if floor > std else std
 
     def _slope(self, lo: int, hi: int) -> Tuple[float, float]:
         """Least-squares slope (rad/s) of the recent samples lo..hi and its noise gain (1/s)."""

@@ -74,6 +74,9 @@ class EstimatorSettings:
         Speeds below this are treated as standstill whatever the noise, rad/s. Default 0:
         standstill is decided by the hybrid model and by the position noise alone, and on
         exact data a creep of any speed is a motion.
+    noise_floor : float
+        Lower bound of the position noise used in the predicted deviations, rad: noise-free
+        data still carries rounding and quadrature errors.
     time_restart_threshold : float
         A sample older than the previous one by more than this is a restart of the time base
         (a restarted simulator): identification restarts. A smaller step back is an
@@ -206,6 +209,9 @@ class EstimatorSettings:
         0.0, 'Speeds below this are standstill whatever the noise; 0: standstill is decided '
         'by the model and the position noise alone', 'rad/s', lower=0.0, upper=math.inf,
         constraints='>= 0')
+    noise_floor: float = parameter(
+        1e-9, 'Least position noise in the predicted deviations (noise-free data still have '
+        'rounding and quadrature errors)', 'rad', lower=0.0, upper=math.inf, constraints='> 0')
     time_restart_threshold: float = parameter(
         0.01, 'A sample older than the previous one by more than this restarts '
         'identification (a restarted time base); a smaller step back is dropped', 's',
@@ -260,7 +266,7 @@ class EstimatorSettings:
                 if not math.isfinite(value):
                     raise ValueError(f'{field.name} must be finite, got {value!r}')
         positive = ('state_window', 'initial_state_window', 'ready_rel_std',
-                    'consistency_tol', 'max_window', 'change_tolerance',
+                    'consistency_tol', 'max_window', 'change_tolerance', 'noise_floor',
                     'time_restart_threshold', 'viscous_scale', 'stall_rel_std',
                     'output_error_ready_rel_std', 'output_error_prior_rel_std')
         for name in positive:

@@ -16,10 +16,8 @@ import numpy as np
 # module, rather than on the first sample that takes a median.
 import numpy.ma  # noqa: F401
 
-#: The least position noise the estimator assumes (its deviations, its misfit tests, its
-#: motion tests), rad: exact data still carry the rounding of the rows' integrals, which
-#: grows with the window (about 1e-9 rad after 0.3 s; the floor leaves a factor of ten for
-#: the longer windows, up to ``max_window``).
+#: The misfit test never assumes less position error than this, rad: on exact data the rows
+#: still disagree by rounding that grows with the window (about 1e-9 rad after 0.3 s).
 MISFIT_FLOOR = 1e-8
 #: A slope (or a trend) of positions shows a motion beyond this many of its deviations
 #: (dimensionless): a two-sided test on a Gaussian slope that white position noise alone fails

@@ -12,7 +12,6 @@ from algebraic_estimator import (
     UNKNOWN_STD,
 )
 from algebraic_estimator.hybrid import hybrid_step
-from algebraic_estimator.noise import MISFIT_FLOOR
 from algebraic_estimator.numerical import backward_difference_weights
 from algebraic_estimator.states import model_free_states
 from dc_motor_sim import DCMotor, Encoder, EncoderParameters, MotorParameters
@@ -325,7 +324,7 @@ def test_the_noise_behind_an_encoder_does_not_vanish_at_rest(noise: float, count
     elif noise:
         assert estimator.noise_std() == pytest.approx(noise, rel=0.15)
     else:
-        assert estimator.noise_std() == MISFIT_FLOOR
+        assert estimator.noise_std() == estimator.settings.noise_floor
 
 
 def stop_then_start(level: float) -> Callable[[float], float]:
