@@ -26,17 +26,8 @@ Safety (``adaptive_pd.safety``, parameters ``safety.*`` and ``sign_policy``): on
 law commands 0 V until ``~/clear_fault``.
 
 Pairing. Encoder sample k is answered with the estimate stamped t_k: at once if it is already
-here, else when it arrives. A waiting sample that a newer one has overtaken is superseded:
-counted as ``superseded`` and not answered, as its command could reach the driver only after
-the newer sample, stale. Overtaken means that a newer encoder sample has arrived (the law
-still runs on the sample once its estimate comes: the law sees the samples in order), or
-that the estimate of a newer sample has arrived (its own estimate is lost or out of order:
-the law does not see the sample, as it would take the missing estimate for a silent
-estimator and fall back). The estimate timeout is for a silent estimator: a sample whose
-estimate has not come within ``estimate_timeout`` wall seconds is superseded if a newer
-sample has arrived and the estimator is still sending (an estimate came within the last
-``estimate_timeout``); else, the newest sample or an estimator silent for that long, it is
-answered without its estimate: the law falls back to the initial gains, no compensation
+here, else when it arrives. If it has not come within ``estimate_timeout`` wall seconds the
+sample is answered without it: the law falls back to the initial gains, no compensation
 (``AdaptivePD.mark_stale``), and the next usable estimate switches again. A sample the law
 cannot use (no position, a non-finite one, or one beyond ``max_abs_position``) is answered at
 once with the held command, so that a lock-step simulator never stalls; the mode is left
@@ -116,11 +107,8 @@ class _Counters:
         self.position_out_of_range = 0
         self.missing_joint = 0
         self.duplicates = 0
-        # Samples not answered because a newer one had overtaken them, so that their command
-        # could only come stale: run through the law when a newer sample arrived before
-        # their estimate (or ``take_sample(answer=False)``), not run when their estimate
-        # never came (the estimate of a newer sample did, or the timeout passed while
-        # newer samples wait and the estimator still answers).
+        # Samples run through the law but not answered: a newer sample had already arrived
+        # (``take_sample(answer=False)``), so their command could only come stale.
         self.superseded = 0
         # Queued samples a process that fell behind skipped (``skip_samples``).
         self.skipped = 0
@@ -184,9 +172,6 @@ class ControllerNode(Node):
             collections.OrderedDict())
         # Answers [V] already sent, to repeat for a resent sample.
         self._answered: OrderedDict[int, float] = collections.OrderedDict()
-        # Monotonic wall time [ns] of the latest estimate message: an estimator that sent
-        # none for estimate_timeout is silent (process_timeouts).
-        self._last_estimate_ns: Optional[int] = None
         self._last_answer_timed_out = False
         # Answers since the last ~/state (state_decimation); the first answer publishes one.
         self._answers_since_state = self._settings.state_decimation - 1
@@ -316,11 +301,6 @@ class ControllerNode(Node):
             self._answer(stamp, self._controller.state.voltage, answer)
             return
         self._newest_encoder_ns = stamp
-        if self._pending:
-            # Their commands could reach the driver only after this sample: stale.
-            for old, waiting in list(self._pending.items()):
-                if waiting.answer:
-                    self._pending[old] = waiting._replace(answer=False)
         applied = (joint_value(msg.effort, index)
                    if self._settings.applied_voltage_source == 'effort' else None)
         if self._estimates:
@@ -353,14 +333,12 @@ class ControllerNode(Node):
             return
         buffered = self._estimates.pop(stamp, None)
         if buffered is not None:
-            self._supersede_before(stamp)
             self._compute(stamp, position, buffered[0], applied, answer, used_estimate=True)
             return
-        now_ns = time.monotonic_ns()
-        self._pending[stamp] = _Waiting(position, now_ns, applied, answer)
+        self._pending[stamp] = _Waiting(position, time.monotonic_ns(), applied, answer)
         while len(self._pending) > _MAX_BUFFERED:
             # Cannot happen with a live estimator; bounds the memory without one.
-            self._give_up(*self._pending.popitem(last=False), now_ns)
+            self._answer_without_estimate(*self._pending.popitem(last=False))
 
     def take_estimate(self, msg: JointState) -> None:
         """Take an estimate message as the ``estimator/estimate`` subscription would."""
@@ -383,10 +361,6 @@ class ControllerNode(Node):
     def _pair_estimate(self, stamp: int, estimate: EstimateSample) -> None:
         """Answer the sample waiting for the estimate of ``stamp``, or keep it for its sample."""
         counters = self._counters
-        now_ns = time.monotonic_ns()
-        self._last_estimate_ns = now_ns
-        if self._pending:
-            self._supersede_before(stamp)
         waiting = self._pending.pop(stamp, None)
         if waiting is not None:
             self._compute(stamp, waiting.position, estimate, waiting.applied, waiting.answer,
@@ -399,7 +373,7 @@ class ControllerNode(Node):
             return
         # Kept: a future sample's, or (far behind the newest sample) the first of a restarted
         # time base that reached the estimator before it reached this node.
-        self._estimates[stamp] = (estimate, now_ns)
+        self._estimates[stamp] = (estimate, time.monotonic_ns())
         while len(self._estimates) > _MAX_BUFFERED:
             self._estimates.popitem(last=False)
             counters.unmatched_estimates += 1
@@ -414,62 +388,18 @@ class ControllerNode(Node):
         ----------
         now_ns : int
             Monotonic wall time [ns]. Samples that arrived ``estimate_timeout`` or more before
-            it give up their estimate, oldest first (``_give_up``); buffered estimates that
-            waited as long for their sample are dropped.
+            it are answered without an estimate, oldest first; buffered estimates that waited
+            as long for their sample are dropped.
         """
         timeout_ns = round(self._settings.estimate_timeout * NS_PER_S)
         expired = [stamp for stamp, waiting in self._pending.items()
                    if now_ns - waiting.arrival_ns >= timeout_ns]
         for stamp in sorted(expired):
-            self._give_up(stamp, self._pending.pop(stamp), now_ns)
+            self._answer_without_estimate(stamp, self._pending.pop(stamp))
         for stamp in [key for key, (_, arrival) in self._estimates.items()
                       if now_ns - arrival >= timeout_ns]:
             del self._estimates[stamp]
             self._counters.unmatched_estimates += 1
-
-    def _give_up(self, stamp: int, waiting: _Waiting, now_ns: int) -> None:
-        """Give up the estimate of a waiting sample at monotonic wall time ``now_ns`` [ns].
-
-        Superseded (``_supersede``) if a newer sample has arrived while the estimator still
-        sends estimates (one within ``estimate_timeout`` before ``now_ns``): it is behind,
-        and the newer samples' estimates will come. Else the estimator is silent, or this is
-        the newest sample: answered with the fallback (``_answer_without_estimate``).
-        """
-        last = self._last_estimate_ns
-        timeout_ns = round(self._settings.estimate_timeout * NS_PER_S)
-        if not waiting.answer and last is not None and now_ns - last < timeout_ns:
-            self._supersede(stamp)
-        else:
-            self._answer_without_estimate(stamp, waiting)
-
-    def _supersede_before(self, stamp: int) -> None:
-        """Supersede the samples waiting for an estimate older than ``stamp`` [ns].
-
-        Called when the estimate of ``stamp`` (or its sample, with its estimate) arrived:
-        the estimates of the older ones are lost or out of order. The pending samples are
-        in order of their stamps (only a newest sample is added).
-        """
-        pending = self._pending
-        while pending:
-            oldest = next(iter(pending))
-            if oldest >= stamp:
-                return
-            del pending[oldest]
-            self._supersede(oldest)
-
-    def _supersede(self, stamp: int) -> None:
-        """Drop a sample whose estimate never came and that a newer one overtook.
-
-        Neither answered nor run through the law: without its estimate the law would fall
-        back to the initial gains (``AdaptivePD.update`` with None). The held command is
-        kept to repeat for a resend.
-        """
-        self._counters.superseded += 1
-        self._log_once('superseded', f'no estimate for the sample at {stamp_text(stamp)} s '
-                       'before a newer one overtook it: superseded, not answered')
-        self._answered[stamp] = self._controller.state.voltage
-        while len(self._answered) > _MAX_BUFFERED:
-            self._answered.popitem(last=False)
 
     def _answer_without_estimate(self, stamp: int, waiting: _Waiting) -> None:
         """Answer a sample whose estimate never came: the law falls back to initial gains."""

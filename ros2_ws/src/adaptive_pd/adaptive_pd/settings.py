@@ -59,9 +59,7 @@ class ControllerSettings(ParameterSettings):
         default with wide values.
     estimate_timeout : float
         Wall time an encoder sample waits for the estimate with the same stamp before it is
-        answered without one [s], > 0; a sample that a newer one overtook is superseded
-        instead while the estimator still sends (``adaptive_pd.node``). The only parameter
-        that may change at run time.
+        answered without one [s], > 0. The only parameter that may change at run time.
     time_restart_threshold : float
         An encoder stamp this much older than the newest one or more is a restart of the
         time base (a restarted simulator): the controller starts over [s], > 0. A smaller step
@@ -99,8 +97,7 @@ class ControllerSettings(ParameterSettings):
     safety: SafetySettings = group(SafetySettings, 'safety.')
     estimate_timeout: float = parameter(
         0.05, 'Wall time an encoder sample waits for the estimate with its stamp before it is '
-        'answered without one (initial gains, no compensation), or dropped as superseded if '
-        'a newer sample came and the estimator is still sending; may change at run time',
+        'answered without one (initial gains, no compensation); may change at run time',
         's', lower=0.0, upper=3600.0, read_only=False, constraints='> 0')
     time_restart_threshold: float = parameter(
         0.01, 'An encoder stamp older than the newest by at least this is a restart of the '
