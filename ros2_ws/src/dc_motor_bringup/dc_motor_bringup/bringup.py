@@ -338,19 +338,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Command line of the bring-up; returns the exit code (see the module docstring).
 
     SIGINT and SIGTERM are taken for the run. With ``argv`` None this is the program (the
-    console script, ``python -m``): the handlers stay after the run, so that a signal that
-    comes while the interpreter exits, the bag already closed, ends nothing early (the
-    default action would kill the process with the signal instead of its exit code). A caller
-    that passes ``argv`` gets its own handlers back.
+    console script, ``python -m``): after the run the two signals are ignored, so that a
+    signal that comes while the interpreter exits, the bag already closed, ends nothing
+    early. A Python handler would not do: the interpreter's finalization puts the default
+    action back for every signal with a Python handler (not for an ignored one), and the
+    default action kills the process with the signal instead of its exit code. A caller that
+    passes ``argv`` gets its own handlers back.
     """
     stop = StopRequest()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         return _main(argv, stop)
     finally:
-        if argv is not None:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler if argv is not None else signal.SIG_IGN)
 
 
 def _main(argv: Optional[Sequence[str]], stop: StopRequest) -> int:
