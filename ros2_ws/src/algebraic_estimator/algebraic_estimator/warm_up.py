@@ -17,6 +17,7 @@ import numpy as np
 
 from .estimates import Estimate
 from .estimator_settings import EstimatorSettings
+from .hybrid import hybrid_step
 from .stamped import StampedEstimator
 
 __all__ = ['Law', 'WARM_UP_DURATION', 'WARM_UP_MOTOR', 'WARM_UP_NOISE', 'WARM_UP_POLE',
@@ -75,12 +76,11 @@ def warm_up_closed_loop(settings: EstimatorSettings, law: Law, A: float, B: floa
     Notes
     -----
     The motor is :math:`\ddot\theta = A V - B \dot\theta` without friction, stepped exactly
-    over each held interval, with ``WARM_UP_NOISE`` of Gaussian encoder noise from a fixed
-    seed.
+    over each held interval (:func:`~algebraic_estimator.hybrid.hybrid_step`), with
+    ``WARM_UP_NOISE`` of Gaussian encoder noise from a fixed seed.
     """
     h = sample_time or settings.sample_time or _DEFAULT_SAMPLE_TIME
     estimator = StampedEstimator(settings)
-    decay = math.exp(-B * h) if B > 0.0 else 1.0
     noise = np.random.default_rng(0).normal(0.0, WARM_UP_NOISE, int(WARM_UP_DURATION / h) + 1)
     position, velocity, voltage = 0.0, 0.0, 0.0
     for k, measured_noise in enumerate(noise):
@@ -89,14 +89,8 @@ def warm_up_closed_loop(settings: EstimatorSettings, law: Law, A: float, B: floa
         estimate = estimator.update(t, measured, voltage)
         voltage = law(t, measured, estimate, voltage)
         estimator.finish()  # after the command, as the nodes do
-        # The exact response over the held interval of the linear model.
-        if B > 0.0:
-            terminal = A * voltage / B
-            position += terminal * h + (velocity - terminal) * (1.0 - decay) / B
-            velocity = terminal + (velocity - terminal) * decay
-        else:
-            position += velocity * h + 0.5 * A * voltage * h * h
-            velocity += A * voltage * h
+        velocity, displacement = hybrid_step(velocity, A * voltage, 0.0, B, h)
+        position += displacement
     return len(noise)
 
 
