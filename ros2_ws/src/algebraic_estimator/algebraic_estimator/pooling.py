@@ -12,7 +12,7 @@ windows, the deviations that cover the error are Student-t's (:func:`small_sampl
 
 import functools
 import math
-from typing import Sequence, Tuple
+from typing import List, Sequence, Tuple
 
 import numpy as np
 
@@ -145,22 +145,9 @@ def one_step_between(windows: Sequence[Tuple[float, float, float, float, float]]
         Each window's estimate and own error covariance (positive definite); at least two.
     """
     count = len(windows)
-    i00 = i01 = i11 = m0 = m1 = 0.0
-    weights = []
-    for x0, x1, v00, v01, v11 in windows:
-        det = v00 * v11 - v01 * v01
-        w00, w01, w11 = v11 / det, -v01 / det, v00 / det
-        weights.append(det)
-        i00 += w00
-        i01 += w01
-        i11 += w11
-        m0 += w00 * x0 + w01 * x1
-        m1 += w01 * x0 + w11 * x1
-    info_det = i00 * i11 - i01 * i01
-    mean0 = (i11 * m0 - i01 * m1) / info_det
-    mean1 = (i00 * m1 - i01 * m0) / info_det
+    mean0, mean1, weights = _weighted_mean(windows)
     total = t00 = t01 = t11 = 0.0
-    for (x0, x1, v00, v01, v11), det in zip(windows, weights):
+    for (x0, x1, v00, v01, v11), (det, _, _, _) in zip(windows, weights):
         omega = 1.0 / math.sqrt(max(det, 1e-300))
         r0, r1 = x0 - mean0, x1 - mean1
         total += omega
@@ -182,6 +169,30 @@ def one_step_between(windows: Sequence[Tuple[float, float, float, float, float]]
     vector = first if math.hypot(*first) >= math.hypot(*second) else second
     norm = vector[0] * vector[0] + vector[1] * vector[1]
     return np.asarray(high * np.outer(vector, vector) / norm, dtype=np.float64)
+
+
+def _weighted_mean(windows: Sequence[Tuple[float, float, float, float, float]],
+                   t00: float = 0.0, t01: float = 0.0, t11: float = 0.0
+                   ) -> Tuple[float, float, List[Tuple[float, float, float, float]]]:
+    """Return the windows' (V_i + T)^-1-weighted mean of (A, B), in plain floats.
+
+    The mean's two components and, per window, det(V_i + T) and the three entries
+    (00, 01, 11) of (V_i + T)^-1. T = 0 by default.
+    """
+    weights = []
+    i00 = i01 = i11 = m0 = m1 = 0.0
+    for x0, x1, v00, v01, v11 in windows:
+        s00, s01, s11 = v00 + t00, v01 + t01, v11 + t11
+        det = s00 * s11 - s01 * s01
+        w00, w01, w11 = s11 / det, -s01 / det, s00 / det
+        weights.append((det, w00, w01, w11))
+        i00 += w00
+        i01 += w01
+        i11 += w11
+        m0 += w00 * x0 + w01 * x1
+        m1 += w01 * x0 + w11 * x1
+    info_det = i00 * i11 - i01 * i01
+    return (i11 * m0 - i01 * m1) / info_det, (i00 * m1 - i01 * m0) / info_det, weights
 
 
 def _weighted(xs: FloatArray, total: FloatArray) -> Tuple[FloatArray, FloatArray]:
@@ -257,24 +268,10 @@ def window_dispersion(windows: Sequence[Tuple[float, float, float, float, float]
     between : ndarray, shape (2, 2)
         The between-window covariance T (positive semi-definite).
     """
-    t00, t01, t11 = float(between[0, 0]), float(between[0, 1]), float(between[1, 1])
-    weights = []
-    i00 = i01 = i11 = m0 = m1 = 0.0
-    for x0, x1, v00, v01, v11 in windows:
-        s00, s01, s11 = v00 + t00, v01 + t01, v11 + t11
-        det = s00 * s11 - s01 * s01
-        w00, w01, w11 = s11 / det, -s01 / det, s00 / det
-        weights.append((w00, w01, w11))
-        i00 += w00
-        i01 += w01
-        i11 += w11
-        m0 += w00 * x0 + w01 * x1
-        m1 += w01 * x0 + w11 * x1
-    info_det = i00 * i11 - i01 * i01
-    mean0 = (i11 * m0 - i01 * m1) / info_det
-    mean1 = (i00 * m1 - i01 * m0) / info_det
+    mean0, mean1, weights = _weighted_mean(
+        windows, float(between[0, 0]), float(between[0, 1]), float(between[1, 1]))
     total = 0.0
-    for (x0, x1, _, _, _), (w00, w01, w11) in zip(windows, weights):
+    for (x0, x1, _, _, _), (_, w00, w01, w11) in zip(windows, weights):
         r0, r1 = x0 - mean0, x1 - mean1
         total += w00 * r0 * r0 + 2.0 * w01 * r0 * r1 + w11 * r1 * r1
     return total / (2 * (len(windows) - 1))
