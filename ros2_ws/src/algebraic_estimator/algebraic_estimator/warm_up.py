@@ -25,7 +25,8 @@ __all__ = ['Law', 'WARM_UP_DURATION', 'WARM_UP_MOTOR', 'WARM_UP_NOISE', 'WARM_UP
 
 #: Simulated time of the warm-up [s]: past the estimator's first windows and its readiness
 #: on ``WARM_UP_MOTOR`` (0.16 s under warm_up's PD, 0.32 s under the default controller), so
-#: that the certification and the output-error stage have run once. It costs about 0.2 s of CPU at start-up at 1 kHz.
+#: that the certification and the output-error stage have run once. It costs about 0.2 s
+#: of CPU at start-up at 1 kHz.
 WARM_UP_DURATION = 0.4
 #: Encoder noise of the simulated motor [rad], the paper's: the estimator's noise level and
 #: its certification take the paths of a real encoder.
